@@ -1,0 +1,1 @@
+"""Analysis of parsed tables: seating and strain, moduli, porosity, permeability."""

@@ -1,0 +1,152 @@
+"""Test table -> oedometer curve: seating, axial strain, stresses, porosity, K.
+
+The strain origin is the seating point: the first time the top-plate stress
+reaches the seating stress (interpolated between output rows). The initial
+height H0 is the plate height there (the bottom plate is at z = 0), and the
+initial porosity is taken there too.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .permeability import kozeny_carman, void_ratio
+
+
+def seating_index(stress, seating_stress) -> float:
+    """Fractional row index where stress first reaches seating_stress."""
+    stress = np.asarray(stress, float)
+    above = np.nonzero(stress >= seating_stress)[0]
+    if above.size == 0:
+        raise ValueError(f"the stress never reaches the seating stress ({seating_stress:g} Pa)")
+    i = int(above[0])
+    if i == 0:
+        return 0.0
+    s0, s1 = stress[i - 1], stress[i]
+    return i - 1 + (seating_stress - s0) / (s1 - s0)
+
+
+def _interp_at(values, frac_index: float) -> float:
+    values = np.asarray(values, float)
+    i = int(np.floor(frac_index))
+    if i >= len(values) - 1:
+        return float(values[-1])
+    f = frac_index - i
+    return float(values[i] * (1 - f) + values[i + 1] * f)
+
+
+def branch_labels(stage_dirs: dict, stages) -> np.ndarray:
+    """'load' for virgin loading, 'unload', and 'reload' for loading after an unload."""
+    out = []
+    seen_unload = False
+    labels = {}
+    for s in sorted(stage_dirs):
+        d = stage_dirs[s]
+        if d == "unload":
+            seen_unload = True
+            labels[s] = "unload"
+        else:
+            labels[s] = "reload" if seen_unload else "load"
+    for s in stages:
+        out.append(labels.get(int(s), "load"))
+    return np.array(out, dtype=object)
+
+
+def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
+                    specific_surface: float, seating_stress: float,
+                    stage_directions: dict, kc_constant: float = 5.0) -> tuple[pd.DataFrame, dict]:
+    """The curve from the seating point on, and the seating facts."""
+    t = table
+    stress = t["top_force_N"].to_numpy() / area
+    fi = seating_index(stress, seating_stress)
+    H0 = _interp_at(t["plate_z_m"], fi)
+    i0 = int(np.ceil(fi))
+    rows = t.iloc[i0:].copy()
+    z = rows["plate_z_m"].to_numpy()
+    out = pd.DataFrame({
+        "step": rows["step"].to_numpy(),
+        "time_s": rows["time"].to_numpy(),
+        "stage": rows["stage"].to_numpy(),
+        "plate_z_m": z,
+        "axial_strain": (H0 - z) / H0,
+        "axial_stress_MPa": rows["top_force_N"].to_numpy() / area / 1e6,
+        "bottom_stress_MPa": rows["bottom_force_N"].to_numpy() / area / 1e6,
+        "ring_force_N": rows["ring_force_N"].to_numpy(),
+        "kinetic_energy_J": rows["kinetic_energy_J"].to_numpy(),
+        "particles": rows["particles"].to_numpy(),
+    })
+    # prepend the interpolated seating point itself, so strain starts at 0
+    seat = {c: _interp_at(t[c], fi) for c in ("step", "time", "top_force_N",
+                                              "bottom_force_N", "ring_force_N",
+                                              "kinetic_energy_J")}
+    first = pd.DataFrame([{
+        "step": int(round(seat["step"])), "time_s": seat["time"], "stage": int(t["stage"].iloc[min(i0, len(t) - 1)]) if i0 < len(t) else 0,
+        "plate_z_m": H0, "axial_strain": 0.0, "axial_stress_MPa": seating_stress / 1e6,
+        "bottom_stress_MPa": seat["bottom_force_N"] / area / 1e6,
+        "ring_force_N": seat["ring_force_N"], "kinetic_energy_J": seat["kinetic_energy_J"],
+        "particles": int(t["particles"].iloc[0]),
+    }])
+    if i0 > fi:
+        out = pd.concat([first, out], ignore_index=True)
+    porosity = 1.0 - solid_volume / (area * out["plate_z_m"].to_numpy())
+    out["porosity"] = porosity
+    out["void_ratio"] = void_ratio(porosity)
+    out["permeability_m2"] = kozeny_carman(out["void_ratio"].to_numpy(), specific_surface, kc_constant)
+    out["branch"] = branch_labels(stage_directions, out["stage"].to_numpy())
+    if "dt_rayleigh_fraction" in t:
+        out["dt_rayleigh_fraction"] = t["dt_rayleigh_fraction"].iloc[max(0, i0 - 1):].to_numpy()[-len(out):]
+    seating = {"seating_stress_MPa": seating_stress / 1e6, "initial_height_m": H0,
+               "seating_step": seat["step"], "plate_travel_before_seating_m":
+               float(t["plate_z_m"].iloc[0] - H0)}
+    return out, seating
+
+
+def first_loading(curve: pd.DataFrame) -> pd.DataFrame:
+    """The virgin loading branch up to the first unload (or the whole curve)."""
+    b = curve["branch"].to_numpy()
+    stop = np.nonzero(b != "load")[0]
+    return curve.iloc[: stop[0] if stop.size else len(curve)]
+
+
+def constrained_modulus(curve: pd.DataFrame, lo: float, hi: float) -> dict:
+    """Secant and tangent constrained modulus (Pa) on the first loading branch.
+
+    Secant: (sigma_hi - sigma_lo)/(eps_hi - eps_lo) between the first crossings
+    of lo and hi; tangent: least-squares slope of the points in [lo, hi].
+    """
+    load = first_loading(curve)
+    s = load["axial_stress_MPa"].to_numpy() * 1e6
+    e = load["axial_strain"].to_numpy()
+    smax = np.maximum.accumulate(s)
+    out = {"range_MPa": [lo / 1e6, hi / 1e6], "secant_MPa": None, "tangent_MPa": None}
+    if smax[-1] < hi:
+        hi = float(smax[-1])
+        out["range_MPa"][1] = hi / 1e6
+        if hi <= lo:
+            return out
+    def eps_at(level):
+        i = int(np.nonzero(smax >= level)[0][0])
+        if i == 0:
+            return float(e[0])
+        return float(np.interp(level, [smax[i - 1], smax[i]], [e[i - 1], e[i]]))
+    e_lo, e_hi = eps_at(lo), eps_at(hi)
+    if e_hi > e_lo:
+        out["secant_MPa"] = (hi - lo) / (e_hi - e_lo) / 1e6
+    m = (s >= lo) & (s <= hi)
+    if m.sum() >= 3:
+        out["tangent_MPa"] = float(np.polyfit(e[m], s[m], 1)[0] / 1e6)
+    return out
+
+
+def tangent_modulus(strain, stress_MPa, window: int = 9) -> np.ndarray:
+    """Local slope d sigma / d eps (MPa) by a centred least-squares window."""
+    e = np.asarray(strain, float)
+    s = np.asarray(stress_MPa, float)
+    n = len(e)
+    out = np.full(n, np.nan)
+    h = window // 2
+    for i in range(n):
+        a, b = max(0, i - h), min(n, i + h + 1)
+        if b - a >= 3 and np.ptp(e[a:b]) > 0:
+            out[i] = np.polyfit(e[a:b], s[a:b], 1)[0]
+    return out

@@ -1,0 +1,33 @@
+"""Errors that name the file, key or column at fault and what would be valid."""
+from __future__ import annotations
+
+
+class OedoError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class CaseError(OedoError, ValueError):
+    """A case file (or a value in it) is invalid."""
+
+    def __init__(self, file, key: str, message: str):
+        self.file, self.key = str(file), key
+        where = f"{self.file}: [{key}]" if key else self.file
+        super().__init__(f"{where}: {message}")
+
+
+class LabDataError(OedoError, ValueError):
+    """A lab data folder or file is invalid."""
+
+
+class ParseError(OedoError, ValueError):
+    """A LIGGGHTS output file is malformed, truncated or not what was expected."""
+
+
+class LiggghtsError(OedoError, RuntimeError):
+    """LIGGGHTS failed: an ERROR line, lost particles, a stage never reached..."""
+
+    def __init__(self, message: str, run_dir=None):
+        self.run_dir = run_dir
+        if run_dir is not None:
+            message = f"{message}\n  run directory kept for inspection: {run_dir}"
+        super().__init__(message)

@@ -1,0 +1,68 @@
+"""Matplotlib figures of oedometer results (PNG, headless)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+BRANCH_STYLE = {"load": "-", "unload": "--", "reload": "-."}
+
+
+def _branches(ax, curve, x, y, label, color=None, **kw):
+    first = True
+    b = curve["branch"].to_numpy()
+    cuts = np.r_[0, np.nonzero(b[1:] != b[:-1])[0] + 1, len(b)]
+    line = None
+    for a, e in zip(cuts[:-1], cuts[1:]):
+        seg = curve.iloc[max(0, a - 1):e]
+        line, = ax.plot(seg[x], seg[y], BRANCH_STYLE.get(b[a], "-"),
+                        color=color if line is None else line.get_color(),
+                        label=label if first else None, **kw)
+        first = False
+    return line
+
+
+def stress_strain(curves: dict, path, title="", lab=None):
+    """curves: label -> curve DataFrame. Optional lab curve (DataFrame) overlaid."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    for label, c in curves.items():
+        _branches(ax, c.assign(axial_strain_pct=c["axial_strain"] * 100),
+                  "axial_strain_pct", "axial_stress_MPa", label)
+    if lab is not None:
+        ax.plot(lab["axial_strain"] * 100, lab["axial_stress_MPa"], "k.", ms=3, label="lab")
+    ax.set_xlabel("axial strain (%)")
+    ax.set_ylabel("axial stress (MPa)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def porosity_permeability(curve, path, title=""):
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
+    _branches(a1, curve, "axial_stress_MPa", "porosity", "specimen (plate height)")
+    if "porosity_window" in curve:
+        _branches(a1, curve, "axial_stress_MPa", "porosity_window", "central window", color="C1")
+    a1.set_xlabel("axial stress (MPa)")
+    a1.set_ylabel("porosity")
+    a1.grid(alpha=0.3)
+    a1.legend(fontsize=8)
+    c2 = curve.assign(K_mm2=curve["permeability_m2"] * 1e6)
+    _branches(a2, c2, "axial_stress_MPa", "K_mm2", "Kozeny-Carman, specimen")
+    if "permeability_window_m2" in curve:
+        _branches(a2, curve.assign(Kw=curve["permeability_window_m2"] * 1e6),
+                  "axial_stress_MPa", "Kw", "Kozeny-Carman, window", color="C1")
+    a2.set_xlabel("axial stress (MPa)")
+    a2.set_ylabel("permeability K (mm$^2$)")
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)

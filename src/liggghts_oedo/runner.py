@@ -1,0 +1,218 @@
+"""The LIGGGHTS process: machine profile, progress, errors, run directories.
+
+A *profile* holds what is machine-specific (binary, MPI launcher, ranks),
+apart from the physics. A *run store* gives each run its own directory named
+by a hash of its full definition; the definition is stored beside the
+results, a repeated request is a cache hit, and a run is built in a temporary
+directory that is renamed into place only when it finished: an interrupted or
+failed run never leaves a half result where a finished one would be, and a
+finished one is never overwritten.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .case import stable_hash
+from .errors import LiggghtsError
+from .parse import LogInfo, parse_log
+
+INSTALL_HINT = ("install it with `sudo apt-get install -y liggghts` (Debian/Ubuntu), "
+                "or point LIGGGHTS_OEDO_BINARY (or --liggghts) at the binary")
+
+
+@dataclass
+class Profile:
+    """How to launch LIGGGHTS on this machine."""
+    binary: str = field(default_factory=lambda: os.environ.get("LIGGGHTS_OEDO_BINARY", "liggghts"))
+    np: int = field(default_factory=lambda: int(os.environ.get("LIGGGHTS_OEDO_NP", "1")))
+    mpirun: str = field(default_factory=lambda: os.environ.get("LIGGGHTS_OEDO_MPIRUN", "mpirun"))
+
+    def resolve(self) -> str:
+        path = shutil.which(self.binary) if os.sep not in self.binary else (
+            self.binary if os.access(self.binary, os.X_OK) else None)
+        if not path:
+            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} not found; {INSTALL_HINT}")
+        return path
+
+    def command(self, deck: str) -> list[str]:
+        exe = self.resolve()
+        cmd = [exe, "-in", deck, "-log", "log.liggghts"]
+        if self.np > 1:
+            mpi = shutil.which(self.mpirun)
+            if not mpi:
+                raise LiggghtsError(f"--np {self.np} needs {self.mpirun!r}, which is not on PATH "
+                                    "(apt-get install -y openmpi-bin)")
+            cmd = [mpi, "--allow-run-as-root", "--oversubscribe", "-np", str(self.np)] + cmd
+        return cmd
+
+    def environment(self) -> dict:
+        env = dict(os.environ)
+        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        env.setdefault("OMPI_MCA_btl_vader_single_copy_mechanism", "none")
+        return env
+
+
+class Progress:
+    """A progress bar fed with thermo rows (step, stress) from the live screen output."""
+
+    def __init__(self, label: str, total_steps: float, enabled: bool | None = None,
+                 stage_names: dict | None = None):
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.bar = None
+        self.stage_names = stage_names or {}
+        if self.enabled:
+            from tqdm import tqdm
+            self.bar = tqdm(total=max(1, int(total_steps)), desc=label, unit="step",
+                            unit_scale=True, dynamic_ncols=True, leave=False)
+        self.last = 0
+
+    def update(self, step: int, info: dict):
+        if self.bar is None:
+            return
+        if step > self.last:
+            if step > self.bar.total:
+                self.bar.total = int(step * 1.1)
+            self.bar.update(step - self.last)
+            self.last = step
+        post = {}
+        if "sig_top" in info:
+            post["stress"] = f"{info['sig_top']/1e6:.2f} MPa"
+        if "stage" in info:
+            post["stage"] = self.stage_names.get(info["stage"], info["stage"])
+        if post:
+            self.bar.set_postfix(post, refresh=False)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def execute(workdir: Path, deck: str, profile: Profile | None = None,
+            progress: Progress | None = None, timeout: float | None = None) -> LogInfo:
+    """Run one deck in ``workdir``; stream its screen output; raise on any failure."""
+    profile = profile or Profile()
+    workdir = Path(workdir)
+    cmd = profile.command(deck)
+    t0 = time.time()
+    header: list[str] | None = None
+    first_error = None
+    with open(workdir / "screen.txt", "wb") as screen:
+        proc = subprocess.Popen(cmd, cwd=workdir, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, env=profile.environment())
+        try:
+            for raw in proc.stdout:
+                screen.write(raw)
+                line = raw.decode("utf-8", errors="replace").strip()
+                if line.startswith("ERROR") and first_error is None:
+                    first_error = line
+                if line.startswith("Step "):
+                    header = line.split()
+                    continue
+                if header and progress is not None:
+                    parts = line.split()
+                    if len(parts) == len(header) and parts[0].isdigit():
+                        try:
+                            vals = dict(zip(header, map(float, parts)))
+                        except ValueError:
+                            continue
+                        progress.update(int(vals["Step"]), {k: v for k, v in (
+                            ("sig_top", vals.get("v_sig_top")),) if v is not None})
+                    elif not parts or not parts[0].lstrip("-").replace(".", "").isdigit():
+                        header = None if line.startswith("Loop time") else header
+                if timeout and time.time() - t0 > timeout:
+                    proc.kill()
+                    raise LiggghtsError(f"LIGGGHTS ran longer than {timeout:.0f} s and was stopped",
+                                        workdir)
+            rc = proc.wait()
+        except BaseException:
+            with contextlib.suppress(Exception):
+                proc.kill()
+                proc.wait()
+            raise
+        finally:
+            if progress is not None:
+                progress.close()
+    log = workdir / "log.liggghts"
+    if first_error:
+        raise LiggghtsError(f"LIGGGHTS stopped with: {first_error}", workdir)
+    if not log.exists():
+        raise LiggghtsError(f"LIGGGHTS wrote no log (exit code {rc}); see screen.txt", workdir)
+    info = parse_log(log, raise_errors=False)
+    if info.errors:
+        raise LiggghtsError(f"LIGGGHTS stopped with: {info.errors[0]}", workdir)
+    fails = info.marker("OEDO_FAIL")
+    if fails:
+        raise LiggghtsError(f"LIGGGHTS run failed: {fails[0]}", workdir)
+    if rc != 0:
+        raise LiggghtsError(f"LIGGGHTS exited with code {rc}; see {workdir/'screen.txt'}", workdir)
+    if not info.done:
+        raise LiggghtsError("LIGGGHTS ended before the deck finished (no OEDO_DONE marker)",
+                            workdir)
+    info.wall_time_s = time.time() - t0
+    return info
+
+
+class RunStore:
+    """Run directories named by a hash of their definition, written atomically."""
+
+    def __init__(self, root=None):
+        self.root = Path(root or os.environ.get("LIGGGHTS_OEDO_RUNS", "runs")).resolve()
+        self.root.mkdir(parents=True, exist_ok=True)
+
+    def path(self, kind: str, definition: dict) -> Path:
+        return self.root / f"{kind}-{stable_hash(definition)}"
+
+    @staticmethod
+    def is_done(path: Path) -> bool:
+        return (Path(path) / "done.json").exists()
+
+    @contextlib.contextmanager
+    def _lock(self, name: str):
+        with open(self.root / f".{name}.lock", "w") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    def run(self, kind: str, definition: dict, build: Callable[[Path], dict]) -> Path:
+        """Return the finished directory for ``definition``, building it if needed.
+
+        ``build(tmpdir)`` does the work and returns facts for done.json. Two
+        processes asking for the same run wait for each other (file lock).
+        """
+        final = self.path(kind, definition)
+        if self.is_done(final):
+            return final
+        with self._lock(final.name):
+            if self.is_done(final):
+                return final
+            if final.exists():   # a directory without done.json: never ours to trust
+                final.rename(self.root / f"stale-{final.name}-{int(time.time())}")
+            tmp = self.root / f".tmp-{final.name}-{os.getpid()}-{int(time.time()*1e3)}"
+            tmp.mkdir()
+            (tmp / "definition.json").write_text(json.dumps(definition, indent=1, sort_keys=True,
+                                                            default=str))
+            try:
+                facts = build(tmp) or {}
+                (tmp / "done.json").write_text(json.dumps(facts, indent=1, default=float))
+                os.rename(tmp, final)
+            except BaseException as exc:
+                failed = self.root / f"failed-{final.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+                with contextlib.suppress(OSError):
+                    os.rename(tmp, failed)
+                if isinstance(exc, LiggghtsError) and exc.run_dir is not None:
+                    exc.args = (str(exc.args[0]).replace(str(tmp), str(failed)),)
+                raise
+            return final

@@ -1,0 +1,276 @@
+"""Case -> packing run -> compression run -> analysed result.
+
+``pack`` and ``compress`` each produce a run directory in a RunStore; the
+packing is keyed by what defines a packing only, so one packing serves every
+compression that differs in moduli, friction, contact model or protocol.
+``analyse`` turns a finished compression into the curve and the summary.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .analysis.curve import constrained_modulus, oedometer_curve
+from .analysis.permeability import kozeny_carman, void_ratio
+from .analysis.porosity import window_porosity
+from .case import Case
+from .decks import geometry, pack_context, render_pack, render_test, templates_dir, test_context
+from .effects import CATALOGUE
+from .errors import LiggghtsError
+from .parse import PACK_COLUMNS, TEST_COLUMNS, iter_dump, parse_marker_fields, parse_table
+from .runner import Profile, Progress, RunStore, execute
+
+KE_EXPLOSION_FACTOR = 1e4   # kinetic energy above this x (pack weight x d) is an explosion
+
+
+def templates_version() -> str:
+    h = hashlib.sha256()
+    for p in sorted(templates_dir().rglob("*.j2")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def pack_definition(case: Case) -> dict:
+    return {"kind": "pack", "case": case.packing_definition(), "templates": templates_version()}
+
+
+def test_definition(case: Case, pack_dir: Path) -> dict:
+    d = case.definition()
+    d["effects"] = {k: v for k, v in d["effects"].items() if CATALOGUE[k].needs_dem}
+    return {"kind": "test", "packing": pack_dir.name, "case": d, "templates": templates_version()}
+
+
+def pack(case: Case, store: RunStore | None = None, profile: Profile | None = None,
+         progress: bool | None = None) -> Path:
+    store = store or RunStore()
+    ctx = pack_context(case)
+
+    def build(d: Path) -> dict:
+        render_pack(case).write(d)
+        bar = Progress(f"pack {case.name}", ctx["settle"]["max_chunks"] * ctx["settle"]["chunk"] / 3,
+                       enabled=progress)
+        info = execute(d, "pack.in", profile, bar)
+        counts = {}
+        for text in info.marker("OEDO_INSERTED"):
+            f = text.split()   # type T n of N
+            counts[int(f[1])] = (int(f[2]), int(f[4]))
+        short = {t: c for t, c in counts.items() if c[0] < c[1]}
+        if short:
+            raise LiggghtsError(
+                "insertion placed fewer particles than asked: " + ", ".join(
+                    f"class {t}: {a} of {b}" for t, (a, b) in short.items()) +
+                "; lower packing.insertion_volume_fraction or raise specimen.cell_height", d)
+        table = parse_table(d / "pack_table.txt", PACK_COLUMNS)
+        settled = parse_marker_fields(info.marker("OEDO_SETTLED")[-1])
+        quiet = table[table["step"] > settled["step"] - ctx["settle"]["quiet_steps"]]
+        n = int(settled["particles"])
+        if n != sum(c[0] for c in counts.values()):
+            raise LiggghtsError(f"particles were lost while packing: {n} left of "
+                                f"{sum(c[0] for c in counts.values())}", d)
+        return {"particles": n, "class_counts": {str(k): v[0] for k, v in counts.items()},
+                "settle_time_s": settled["time"], "settle_steps": int(settled["step"]),
+                "kinetic_ratio": settled["ke_ratio"], "zmax_m": settled["zmax_m"],
+                "bottom_force_N": float(quiet["bottom_force_N"].mean()),
+                "ring_force_N": float(quiet["ring_force_N"].mean()),
+                "loop_time_s": info.loop_time_s, "wall_time_s": info.wall_time_s,
+                "timestep_s": ctx["_dt"], "version": __version__}
+    return store.run("pack", pack_definition(case), build)
+
+
+def compress(case: Case, store: RunStore | None = None, profile: Profile | None = None,
+             progress: bool | None = None, pack_dir: Path | None = None) -> Path:
+    """Run the oedometer test of ``case`` (packing it first if needed)."""
+    store = store or RunStore()
+    pack_dir = pack_dir or pack(case, store, profile, progress)
+    ctx = test_context(case)
+
+    def build(d: Path) -> dict:
+        render_test(case).write(d)
+        shutil.copyfile(pack_dir / "packed.data", d / "packed.data")
+        bar = Progress(f"test {case.name}", ctx["_steps_estimate"], enabled=progress,
+                       stage_names={s["index"]: s["label"] for s in ctx["stages"]})
+        info = execute(d, "oedometer.in", profile, bar)
+        table = parse_table(d / "test_table.txt", TEST_COLUMNS)
+        check_test_table(table, case, d)
+        return {"loop_time_s": info.loop_time_s, "wall_time_s": info.wall_time_s,
+                "steps": int(table["step"].iloc[-1]), "timestep_s": ctx["_dt"],
+                "warnings": info.warnings[:20], "packing": pack_dir.name,
+                "stages_done": info.marker("OEDO_STAGE_DONE"), "version": __version__}
+    return store.run("test", test_definition(case, pack_dir), build)
+
+
+def check_test_table(table: pd.DataFrame, case: Case, d: Path):
+    n0 = int(table["particles"].iloc[0])
+    if (table["particles"] < n0).any():
+        i = int(np.argmax(table["particles"].to_numpy() < n0))
+        raise LiggghtsError(f"particles were lost at step {int(table['step'].iloc[i])}: "
+                            f"{int(table['particles'].iloc[i])} of {n0} left "
+                            "(timestep too large, or a gap in the walls)", d)
+    ke = table["kinetic_energy_J"].to_numpy()
+    if not np.all(np.isfinite(ke)):
+        raise LiggghtsError("kinetic energy became non-finite: the run blew up", d)
+    psd = case.psd
+    m = case["particle.density"] * psd.mean_particle_volume()
+    scale = n0 * m * 9.81 * psd.d.max()
+    work = np.abs(table["top_force_N"].to_numpy()).max() * psd.d.max()
+    if ke.max() > KE_EXPLOSION_FACTOR * max(scale, work):
+        raise LiggghtsError(f"kinetic energy exploded (max {ke.max():.3g} J against a work "
+                            f"scale of {max(scale, work):.3g} J): reduce the timestep", d)
+
+
+@dataclass
+class Result:
+    case: Case
+    curve: pd.DataFrame
+    summary: dict
+    snapshots: pd.DataFrame      # window porosity at each particle snapshot
+    run_dir: Path | None = None
+
+
+def stage_directions(case: Case) -> dict:
+    dirs = {0: "load"}
+    for i, s in enumerate(case.stages, start=1):
+        dirs[i] = s.direction
+    return dirs
+
+
+def window_table(case: Case, run_dir: Path, table: pd.DataFrame) -> pd.DataFrame:
+    """Porosity inside the central measurement cylinder at each snapshot."""
+    geo = geometry(case)
+    dmax = case.psd.d.max()
+    m = case["analysis.window_margin"] * dmax
+    Rw = geo.radius - m
+    rows = []
+    steps = table["step"].to_numpy()
+    z = table["plate_z_m"].to_numpy()
+    path = Path(run_dir) / "snapshots.dump"
+    if not path.exists():
+        return pd.DataFrame(columns=["step", "plate_z_m", "porosity_window"])
+    for snap in iter_dump(path):
+        zt = float(np.interp(snap.step, steps, z))
+        z1, z2 = m, zt - m
+        if Rw <= dmax or z2 - z1 < dmax:
+            continue
+        rows.append({"step": snap.step, "plate_z_m": zt,
+                     "porosity_window": window_porosity(snap.xyz, snap.radius, Rw, z1, z2)})
+    return pd.DataFrame(rows)
+
+
+def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
+    run_dir = Path(run_dir)
+    done = json.loads((run_dir / "done.json").read_text()) if (run_dir / "done.json").exists() else {}
+    if pack_dir is None and done.get("packing"):
+        pack_dir = run_dir.parent / done["packing"]
+    table = parse_table(run_dir / "test_table.txt", TEST_COLUMNS)
+    geo = geometry(case)
+    psd = case.psd
+    from .parse import read_data_file
+    atoms = read_data_file(run_dir / "packed.data")
+    solid = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3))
+    S0 = psd.specific_surface()
+    C = case["analysis.kozeny_carman_constant"]
+    curve, seating = oedometer_curve(
+        table, area=geo.area, solid_volume=solid, specific_surface=S0,
+        seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
+        kc_constant=C)
+    for name, params in case.effects.items():
+        eff = CATALOGUE[name]
+        if eff.postprocess is not None:
+            curve = eff.postprocess(curve, case, params)
+    win = window_table(case, run_dir, table)
+    if len(win) >= 2:
+        curve["porosity_window"] = np.interp(curve["step"], win["step"], win["porosity_window"],
+                                             left=np.nan, right=np.nan)
+        curve["permeability_window_m2"] = kozeny_carman(void_ratio(curve["porosity_window"]), S0, C)
+    summary = summarise(case, curve, seating, win, atoms, done, pack_dir)
+    return Result(case, curve, summary, win, run_dir)
+
+
+def quasi_static(case: Case, curve: pd.DataFrame) -> dict:
+    """Inertial number, kinetic/elastic energy ratio, top-bottom balance."""
+    psd = case.psd
+    d = float(np.sum(psd.w * psd.d))
+    rho = case["particle.density"]
+    v = case["test.plate_speed"]
+    H = curve["plate_z_m"].to_numpy()
+    s = np.clip(curve["axial_stress_MPa"].to_numpy() * 1e6, 1.0, None)
+    rate = v / H
+    inertial = rate * d * np.sqrt(rho / s)
+    above = s > 0.1 * s.max()
+    top = curve["axial_stress_MPa"].to_numpy()
+    bot = curve["bottom_stress_MPa"].to_numpy()
+    # elastic energy stored ~ sigma * eps * V / 2 (lower bound of the work done)
+    vol = H * geometry(case).area
+    eps = curve["axial_strain"].to_numpy()
+    elastic = np.clip(0.5 * s * np.clip(eps, 0, None) * vol, 1e-30, None)
+    ke = curve["kinetic_energy_J"].to_numpy()
+    return {
+        "inertial_number_max": float(inertial.max()),
+        "inertial_number_at_max_stress": float(inertial[np.argmax(s)]),
+        "kinetic_to_elastic_max_above_10pct": float((ke[above] / elastic[above]).max()) if above.any() else None,
+        "top_bottom_imbalance_median": float(np.median(np.abs(top[above] - bot[above]) / top[above])) if above.any() else None,
+    }
+
+
+def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
+    psd = case.psd
+    lo, hi = case["analysis.modulus_stress_range"]
+    M = constrained_modulus(curve, lo, hi)
+    n0, n1 = float(curve["porosity"].iloc[0]), float(curve["porosity"].iloc[-1])
+    k0, k1 = float(curve["permeability_m2"].iloc[0]), float(curve["permeability_m2"].iloc[-1])
+    pack_facts = {}
+    if pack_dir is not None and (Path(pack_dir) / "done.json").exists():
+        pack_facts = json.loads((Path(pack_dir) / "done.json").read_text())
+    weight = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3 * atoms.extra["density"])) * 9.81
+    out = {
+        "case": case.name,
+        "particle_count": int(len(atoms.id)),
+        "class_counts": {str(t): int(np.sum(atoms.type == t)) for t in np.unique(atoms.type)},
+        "psd": psd.metrics(),
+        "seating": seating,
+        "initial_porosity": n0, "final_porosity": n1,
+        "initial_void_ratio": n0 / (1 - n0), "final_void_ratio": n1 / (1 - n1),
+        "initial_permeability_m2": k0, "final_permeability_m2": k1,
+        "permeability_reduction_percent": 100 * (1 - k1 / k0),
+        "max_axial_stress_MPa": float(curve["axial_stress_MPa"].max()),
+        "max_axial_strain": float(curve["axial_strain"].max()),
+        "constrained_modulus": M,
+        "constrained_modulus_MPa": M["secant_MPa"],
+        "quasi_static": quasi_static(case, curve),
+        "timestep_s": done.get("timestep_s"),
+        "timestep_rayleigh_fraction": (float(np.nanmax(curve["dt_rayleigh_fraction"]))
+                                       if "dt_rayleigh_fraction" in curve else None),
+        "packing": {k: pack_facts.get(k) for k in ("settle_time_s", "settle_steps",
+                                                   "bottom_force_N", "loop_time_s")},
+        "pack_weight_N": weight,
+        "run_time_s": {"packing_loop": pack_facts.get("loop_time_s"),
+                       "test_loop": done.get("loop_time_s"),
+                       "test_wall": done.get("wall_time_s")},
+        "steps": done.get("steps"),
+    }
+    if len(win):
+        w0, w1 = float(win["porosity_window"].iloc[0]), float(win["porosity_window"].iloc[-1])
+        out["window"] = {"initial_porosity": w0, "final_porosity": w1,
+                         "snapshots": int(len(win)),
+                         "margin_diameters": case["analysis.window_margin"]}
+    return out
+
+
+def run_case(case: Case, store: RunStore | None = None, profile: Profile | None = None,
+             progress: bool | None = None) -> Result:
+    store = store or RunStore()
+    t0 = time.time()
+    pack_dir = pack(case, store, profile, progress)
+    test_dir = compress(case, store, profile, progress, pack_dir=pack_dir)
+    res = analyse(case, test_dir, pack_dir)
+    res.summary["run_time_s"]["this_call_wall"] = time.time() - t0
+    return res
