@@ -84,7 +84,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "seed": F("int", 10007, doc="random seed of the insertion (a prime > 10000 is best)",
                   bounds=(10000, 2**31 - 1)),
         "settle_kinetic_ratio": F("float", 1e-6,
-                                  doc="settled when kinetic energy per particle < this x m g d",
+                                  doc="settled when translational kinetic energy per particle < this x m g d",
                                   bounds=(1e-14, 1.0)),
         "max_settle_time": F("time", "1.5 s", doc="fail if not settled by then"),
         "insertion_volume_fraction": F("float", 0.25, bounds=(0.01, 0.45),
@@ -134,7 +134,8 @@ ALIASES = {  # short names used by calibrate/sweep --param
 
 # Keys that define the packing: a change in any other key reuses the packing.
 PACKING_KEYS = ("specimen.", "psd.", "particle.density", "particle.poisson_ratio",
-                "particle.restitution", "wall.", "packing.", "timestep.safety_factor")
+                "particle.restitution", "wall.friction", "wall.poisson_ratio", "packing.",
+                "timestep.safety_factor")
 
 STAGE_RE = re.compile(
     r"^\s*(load|unload)\s+to\s+(?:(strain)\s+([-+0-9.eE]+)\s*(%?)|(.+))\s*$", re.I)

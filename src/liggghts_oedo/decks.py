@@ -281,6 +281,19 @@ def contact(case: Case, phase: str, mat: dict) -> dict:
     return c
 
 
+def _apply_effects(case: Case, phase: str, mat: dict, c: dict, lines: list, loop_lines: list,
+                   geo: Geometry):
+    """Let each effect of the case edit the deck context (materials, contact model,
+    extra deck lines, lines run after every chunk of a stage). An effect acts on
+    the packing only if it declares ``affects_packing``."""
+    for name, params in case.effects.items():
+        eff = CATALOGUE[name]
+        if eff.materials is None or (phase == "pack" and not eff.affects_packing):
+            continue
+        eff.materials({"phase": phase, "materials": mat, "contact": c, "lines": lines,
+                       "loop_lines": loop_lines, "geometry": geo}, case, params)
+
+
 def _pair_args(c: dict) -> str:
     s = f"model {c['normal']} tangential {c['tangential']}"
     if c["rolling"]:
@@ -310,6 +323,8 @@ def pack_context(case: Case) -> dict:
     geo = geometry(case)
     mat = materials(case, "pack")
     c = contact(case, "pack", mat)
+    effect_lines: list[str] = []
+    _apply_effects(case, "pack", mat, c, effect_lines, [], geometry(case))
     dt = case["timestep.safety_factor"] * critical_time(case, "pack")
     dmax, dmin = psd.d.max(), psd.d.min()
     rho = case["particle.density"]
@@ -336,6 +351,7 @@ def pack_context(case: Case) -> dict:
                        "number_fraction": _fmt(geo.class_counts[i] / geo.n_particles)}
                       for i, d in enumerate(psd.d)],
         "seed_distribution": seeds[-2], "seed_insert": seeds[-1],
+        "effect_lines": effect_lines,
         "insertion": {"radius": _fmt(geo.insertion_radius), "zlo": _fmt(geo.insertion_zlo),
                       "zhi": _fmt(geo.insertion_zhi)},
         "settle": {"energy_scale": _fmt(rho * vp * GRAVITY * d_mean),
@@ -376,11 +392,8 @@ def test_context(case: Case, packing_file: str = "packed.data") -> dict:
     mat = materials(case, "test")
     c = contact(case, "test", mat)
     effect_lines: list[str] = []
-    for name, params in case.effects.items():
-        eff = CATALOGUE[name]
-        if eff.materials is not None:
-            eff.materials({"materials": mat, "contact": c, "lines": effect_lines,
-                           "geometry": geo}, case, params)
+    loop_lines: list[str] = []
+    _apply_effects(case, "test", mat, c, effect_lines, loop_lines, geo)
     if case["timestep.value"] is not None:
         dt = case["timestep.value"]
     else:
@@ -411,6 +424,7 @@ def test_context(case: Case, packing_file: str = "packed.data") -> dict:
             "condition": f"${{{var}}} {op} {_fmt(tgt)}", "chunk": chunk,
             "max_chunks": max_chunks_total,
             "report": "stress ${sig_top_now} Pa, strain ${strain_now}",
+            "loop_lines": loop_lines,
         })
     travel += 0.5 * dmax  # seating toe
     steps_est = travel / (v * dt)

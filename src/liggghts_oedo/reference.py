@@ -1,0 +1,40 @@
+"""The reference cases in decks/: each folder a case.toml plus its rendered decks.
+
+``render_reference_decks`` re-renders them (one command: ``liggghts-oedo
+render-decks``); with ``check=True`` it instead fails when a stored deck
+differs from what the templates render now, so decks cannot drift.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .case import Case
+from .decks import atomic_write, render_pack, render_test
+from .errors import OedoError
+
+
+def rendered_files(case: Case) -> dict:
+    files = {f"pack/{k}": v for k, v in render_pack(case).files.items()}
+    files.update({f"test/{k}": v for k, v in
+                  render_test(case, packing_file="../pack/packed.data").files.items()})
+    return files
+
+
+def render_reference_decks(decks_dir: Path, check: bool = False) -> list[Path]:
+    decks_dir = Path(decks_dir)
+    written, drift = [], []
+    for case_file in sorted(decks_dir.glob("*/case.toml")):
+        case = Case.load(case_file)
+        for rel, text in rendered_files(case).items():
+            path = case_file.parent / rel
+            if check:
+                if not path.exists() or path.read_text() != text:
+                    drift.append(path)
+                continue
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, text)
+            written.append(path)
+    if drift:
+        raise OedoError("rendered decks drifted from the templates (run `liggghts-oedo "
+                        "render-decks`): " + ", ".join(map(str, drift)))
+    return written
