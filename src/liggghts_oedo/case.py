@@ -97,6 +97,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "plate_speed": F("velocity", "200 mm/s", bounds=(1e-6, 100.0)),
         "stages": F("stages", ["load to 20 MPa"],
                     doc='e.g. ["load to 10 MPa", "unload to 1 MPa", "load to strain 0.03"]'),
+        "approach_speed_factor": F("float", 4.0, bounds=(1.0, 20.0),
+                                   doc="the plate approaches the pack this much faster, until half "
+                                       "the seating stress (before the strain origin)"),
         "output_strain_interval": F("float", 1e-4, doc="axial strain between output rows",
                                     bounds=(1e-7, 0.05)),
         "snapshots": F("int", 12, doc="particle snapshots along the test (porosity window)",
@@ -226,10 +229,15 @@ def _convert(f: Field, raw, file, key):
         if isinstance(exc, CaseError):
             raise
         fail(str(exc))
+    return _in_bounds(f, raw, value, file, key)
+
+
+def _in_bounds(f: Field, raw, value: float, file, key) -> float:
     lo, hi = f.bounds
     if value != value or (lo is not None and value < lo) or (hi is not None and value > hi):
-        fail(f"{raw!r} is out of range; valid: {lo if lo is not None else '-inf'} .. "
-             f"{hi if hi is not None else 'inf'} (SI units)")
+        raise CaseError(file, key, f"{raw!r} is out of range; valid: "
+                        f"{lo if lo is not None else '-inf'} .. "
+                        f"{hi if hi is not None else 'inf'} (SI units)")
     return value
 
 
@@ -395,8 +403,8 @@ class Case:
             f = flat_defaults()[key]
             if isinstance(value, str) or f.kind in ("int", "stages", "choice"):
                 new.values[key] = _convert(f, value, self.source, key)
-            else:
-                new.values[key] = float(value)
+            else:   # an SI number: the same bounds as in a file
+                new.values[key] = _in_bounds(f, value, float(value), self.source, key)
         new._check_consistency()
         return new
 
