@@ -97,9 +97,6 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "plate_speed": F("velocity", "200 mm/s", bounds=(1e-6, 100.0)),
         "stages": F("stages", ["load to 20 MPa"],
                     doc='e.g. ["load to 10 MPa", "unload to 1 MPa", "load to strain 0.03"]'),
-        "approach_speed_factor": F("float", 4.0, bounds=(1.0, 20.0),
-                                   doc="the plate approaches the pack this much faster, until half "
-                                       "the seating stress (before the strain origin)"),
         "output_strain_interval": F("float", 1e-4, doc="axial strain between output rows",
                                     bounds=(1e-7, 0.05)),
         "snapshots": F("int", 12, doc="particle snapshots along the test (porosity window)",

@@ -118,15 +118,16 @@ def geometry(case: Case) -> Geometry:
                     r_ins, zlo, zhi)
 
 
-def ring_meshes(geo: Geometry) -> dict:
+def ring_meshes(geo: Geometry, ring_height: float | None = None) -> dict:
     """ASCII STL text of the ring (side), bottom plate and top plate, via meshio."""
     import meshio
     n = RING_SEGMENTS
+    height = ring_height or geo.cell_height
     ang = 2 * np.pi * (np.arange(n) + 0.5) / n
     xy = np.c_[geo.vertex_radius * np.cos(ang), geo.vertex_radius * np.sin(ang)]
     out = {}
     # side: quads split into two triangles, normals facing the axis
-    pts = np.vstack([np.c_[xy, np.zeros(n)], np.c_[xy, np.full(n, geo.cell_height)]])
+    pts = np.vstack([np.c_[xy, np.zeros(n)], np.c_[xy, np.full(n, height)]])
     tris = []
     for i in range(n):
         j = (i + 1) % n
@@ -386,7 +387,10 @@ def estimated_strain(case: Case, stress: float) -> float:
     return 0.03 * (stress / 20e6) ** (2 / 3) * (case["particle.youngs_modulus"] / 25e9) ** (-2 / 3)
 
 
-def test_context(case: Case, packing_file: str = "packed.data") -> dict:
+def test_context(case: Case, packing_file: str = "packed.data",
+                 packed_zmax: float | None = None) -> dict:
+    """Context of the oedometer deck. With ``packed_zmax`` (highest particle centre of
+    the packing) the ring is cut just above the pack and the box shrunk to it."""
     psd = case.psd
     geo = geometry(case)
     mat = materials(case, "test")
@@ -406,7 +410,8 @@ def test_context(case: Case, packing_file: str = "packed.data") -> dict:
     # plate travel allowance per stage: max_strain of the specimen plus the seating toe
     max_chunks_total = int((case["test.max_strain"] * H + 3 * dmax) / (v * dt * chunk)) + 1
     stages = [Stage("load", case["test.seating_stress"], "stress")] + case.stages
-    ctx_stages, travel = [], 0.0
+    ctx_stages = []
+    travel = 0.0
     prev = 0.0
     for i, s in enumerate(stages):
         if s.kind == "stress":
@@ -419,7 +424,7 @@ def test_context(case: Case, packing_file: str = "packed.data") -> dict:
         travel += abs(eps - prev) * H
         prev = eps
         ctx_stages.append({
-            "index": i, "label": "seating: " + s.label() if i == 0 else s.label(),
+            "index": i, "tag": str(i), "speed_factor": 1, "label": "seating: " + s.label() if i == 0 else s.label(),
             "direction": -1 if s.direction == "load" else 1,
             "condition": f"${{{var}}} {op} {_fmt(tgt)}", "chunk": chunk,
             "max_chunks": max_chunks_total,
@@ -441,7 +446,9 @@ def test_context(case: Case, packing_file: str = "packed.data") -> dict:
         "timestep": _fmt(dt),
         "dt_check": {"rayleigh": 0.5, "hertz": 0.5},
         "effect_lines": effect_lines,
-        "plate_gap": _fmt(plate_gap), "plate_offset": _fmt(dmax / 2 + plate_gap),
+        "plate_gap": _fmt(plate_gap), "box_zlo": _fmt(-dmax), "box_headroom": _fmt(dmax),
+        "shrink_box": packed_zmax is not None,
+        "_ring_height": None if packed_zmax is None else packed_zmax + dmax, "plate_offset": _fmt(dmax / 2 + plate_gap),
         "walls": _walls(geo, mat, "0 0 ${zplate0}"),
         "plate_speed": _fmt(v), "area": _fmt(geo.area),
         "z_strain_ref": "v_zseat", "h_strain_ref": "v_zseat",
@@ -459,9 +466,10 @@ def render_pack(case: Case) -> DeckSet:
     return DeckSet(files, "pack.in")
 
 
-def render_test(case: Case, packing_file: str = "packed.data") -> DeckSet:
-    ctx = test_context(case, packing_file)
+def render_test(case: Case, packing_file: str = "packed.data",
+                packed_zmax: float | None = None) -> DeckSet:
+    ctx = test_context(case, packing_file, packed_zmax)
     deck = jinja_env().get_template("oedometer.in.j2").render(**ctx)
     files = {"oedometer.in": deck}
-    files.update(ring_meshes(ctx["_geometry"]))
+    files.update(ring_meshes(ctx["_geometry"], ctx["_ring_height"]))
     return DeckSet(files, "oedometer.in")

@@ -91,10 +91,11 @@ def compress(case: Case, store: RunStore | None = None, profile: Profile | None 
     """Run the oedometer test of ``case`` (packing it first if needed)."""
     store = store or RunStore()
     pack_dir = pack_dir or pack(case, store, profile, progress)
-    ctx = test_context(case)
+    zmax = json.loads((pack_dir / "done.json").read_text())["zmax_m"]
+    ctx = test_context(case, packed_zmax=zmax)
 
     def build(d: Path) -> dict:
-        render_test(case).write(d)
+        render_test(case, packed_zmax=zmax).write(d)
         shutil.copyfile(pack_dir / "packed.data", d / "packed.data")
         bar = Progress(f"test {case.name}", ctx["_steps_estimate"], enabled=progress,
                        stage_names={s["index"]: s["label"] for s in ctx["stages"]})
