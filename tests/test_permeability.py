@@ -57,7 +57,7 @@ XFAIL_REASON = (
     "Kozeny-Carman with S0 = 6/d = 12 per mm gives 2.66e-4 mm^2 there and at least "
     "2.65e-4 mm^2 anywhere in 0.4065-0.4075; 2.63e-4 needs porosity 0.406. The same "
     "formula reproduces the other seven K values, so the table's entry is inconsistent "
-    "with its own porosity (probably computed from a porosity rounded differently).")
+    "with its own porosity.")
 
 
 def k_cases():
