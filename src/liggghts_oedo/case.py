@@ -94,7 +94,10 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "seating_stress": F("pressure", "50 kPa",
                             doc="strain origin, initial height and porosity are taken here",
                             bounds=(0.0, 1e9)),
-        "plate_speed": F("velocity", "200 mm/s", bounds=(1e-6, 100.0)),
+        "plate_speed": F("velocity", None, bounds=(1e-6, 100.0),
+                         doc="top-plate speed (default 200 mm/s); or give strain_rate"),
+        "strain_rate": F("rate", None, bounds=(1e-6, 1e5),
+                         doc="axial strain rate; plate speed = rate x estimated fill height"),
         "stages": F("stages", ["load to 20 MPa"],
                     doc='e.g. ["load to 10 MPa", "unload to 1 MPa", "load to strain 0.03"]'),
         "output_strain_interval": F("float", 1e-4, doc="axial strain between output rows",
@@ -118,6 +121,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
                                   doc="stress range of the secant constrained modulus"),
     },
 }
+
+DEFAULT_PLATE_SPEED = 0.2   # m/s, the study's 200 mm/s
+
+# Keys that exclude each other: setting one clears the other.
+EXCLUSIVE = {"test.plate_speed": "test.strain_rate", "test.strain_rate": "test.plate_speed",
+             "specimen.fill_height": "specimen.particle_count",
+             "specimen.particle_count": "specimen.fill_height"}
 
 ALIASES = {  # short names used by calibrate/sweep --param
     "youngs_modulus": "particle.youngs_modulus",
@@ -323,6 +333,8 @@ class Case:
         if ch is not None and fh is not None and ch < 1.2 * fh:
             raise CaseError(src, "specimen.cell_height",
                             "must be at least 1.2 x fill_height to leave room for the plate")
+        if v["test.plate_speed"] is not None and v["test.strain_rate"] is not None:
+            raise CaseError(src, "test", "give plate_speed or strain_rate, not both")
         stages = self.stages
         if stages[0].direction != "load":
             raise CaseError(src, "test.stages", "the first stage must be a load stage")
@@ -356,6 +368,15 @@ class Case:
     @property
     def stages(self) -> list[Stage]:
         return [Stage(**s) for s in self.values["test.stages"]]
+
+    @property
+    def plate_speed(self) -> float:
+        """Top-plate speed (m/s): given, or strain_rate x the estimated fill height."""
+        v = self.values
+        if v["test.strain_rate"] is not None:
+            from .decks import geometry
+            return v["test.strain_rate"] * geometry(self).fill_height_estimate
+        return v["test.plate_speed"] if v["test.plate_speed"] is not None else DEFAULT_PLATE_SPEED
 
     def wall_value(self, key: str) -> float:
         """Wall property, defaulting to the particle's (the documented default)."""
@@ -398,6 +419,8 @@ class Case:
                 new.effects.setdefault(eff, {})[par] = _effect_value(eff, par, value, self.source)
                 continue
             f = flat_defaults()[key]
+            if key in EXCLUSIVE and value is not None:
+                new.values[EXCLUSIVE[key]] = None
             if isinstance(value, str) or f.kind in ("int", "stages", "choice"):
                 new.values[key] = _convert(f, value, self.source, key)
             else:   # an SI number: the same bounds as in a file
@@ -481,7 +504,7 @@ def stable_hash(obj) -> str:
 
 
 _DISPLAY = {"length": "mm", "pressure": "MPa", "density": "kg/m^3", "velocity": "mm/s",
-            "time": "s", "energy": "J"}
+            "time": "s", "energy": "J", "rate": "1/s"}
 
 
 def _fmt_value(f: Field, v):

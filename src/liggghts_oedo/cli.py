@@ -75,6 +75,26 @@ def cmd_estimate(args):
     print(cost_estimate(case, _profile(args)).describe())
 
 
+def cmd_rate_check(args):
+    from .case import Case
+    from .rate_check import rate_check
+    from .results import ResultFolder, write_json
+    from .units import to_si
+    case = Case.load(args.case)
+    speeds = [to_si(s if any(c.isalpha() for c in s) else f"{s} mm/s", "velocity")
+              for s in args.speeds.split(",")]
+    ref = to_si(args.reference, "velocity") if args.reference else None
+    rc = rate_check(case, speeds, args.tolerance, ref, _store(args), _profile(args))
+    print(rc.describe())
+    if args.output:
+        with ResultFolder(args.output) as d:
+            rc.table.to_csv(d / "rate_check.csv", index=False)
+            write_json(d / "rate_check.json", {"recommended_speed_m_s": rc.recommended_speed,
+                                               "reference_speed_m_s": rc.reference_speed,
+                                               "tolerance": rc.tolerance,
+                                               "speeds": rc.table.to_dict("records")})
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="liggghts-oedo", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -102,6 +122,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("case")
     _common(p)
     p.set_defaults(func=cmd_estimate)
+
+    p = sub.add_parser("rate-check", help="fastest plate speed whose curve matches a slow one")
+    p.add_argument("case")
+    p.add_argument("--speeds", default="1000,500,200,100,25",
+                   help="comma-separated plate speeds (mm/s unless a unit is given)")
+    p.add_argument("--reference", help="reference speed (default: the slowest)")
+    p.add_argument("--tolerance", type=float, default=0.01,
+                   help="allowed RMS stress misfit / peak stress (default 0.01)")
+    p.add_argument("-o", "--output", help="folder for rate_check.csv/json")
+    _common(p)
+    p.set_defaults(func=cmd_rate_check)
 
     from . import cli_lab
     cli_lab.add_commands(sub, _common)

@@ -402,7 +402,7 @@ def test_context(case: Case, packing_file: str = "packed.data",
         dt = case["timestep.value"]
     else:
         dt = case["timestep.safety_factor"] * critical_time(case, "test", mat)
-    v = case["test.plate_speed"]
+    v = case.plate_speed
     H = geo.fill_height_estimate
     dmax, dmin = psd.d.max(), psd.d.min()
     output_every = max(1, int(round(case["test.output_strain_interval"] * H / (v * dt))))

@@ -201,7 +201,7 @@ def quasi_static(case: Case, curve: pd.DataFrame) -> dict:
     psd = case.psd
     d = float(np.sum(psd.w * psd.d))
     rho = case["particle.density"]
-    v = case["test.plate_speed"]
+    v = case.plate_speed
     H = curve["plate_z_m"].to_numpy()
     s = np.clip(curve["axial_stress_MPa"].to_numpy() * 1e6, 1.0, None)
     rate = v / H

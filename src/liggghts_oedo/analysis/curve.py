@@ -13,13 +13,24 @@ import pandas as pd
 from .permeability import kozeny_carman, void_ratio
 
 
-def seating_index(stress, seating_stress) -> float:
-    """Fractional row index where stress first reaches seating_stress."""
+def seating_index(stress, seating_stress, first_loading_rows: int | None = None) -> float:
+    """Fractional row index where the stress reaches seating_stress for good.
+
+    That is the last upward crossing within the first loading (the first
+    ``first_loading_rows`` rows): a plate that hits the loose top of a pack
+    can spike above the seating stress and fall back, and such a transient
+    must not become the strain origin.
+    """
     stress = np.asarray(stress, float)
-    above = np.nonzero(stress >= seating_stress)[0]
-    if above.size == 0:
+    n = len(stress) if first_loading_rows is None else max(1, min(len(stress), first_loading_rows))
+    below = np.nonzero(stress[:n] < seating_stress)[0]
+    if not np.any(stress[:n] >= seating_stress):
         raise ValueError(f"the stress never reaches the seating stress ({seating_stress:g} Pa)")
-    i = int(above[0])
+    if below.size == 0:
+        return 0.0
+    i = int(below[-1]) + 1
+    if i >= n:
+        raise ValueError(f"the stress does not stay above the seating stress ({seating_stress:g} Pa)")
     if i == 0:
         return 0.0
     s0, s1 = stress[i - 1], stress[i]
@@ -58,7 +69,11 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
     """The curve from the seating point on, and the seating facts."""
     t = table
     stress = t["top_force_N"].to_numpy() / area
-    fi = seating_index(stress, seating_stress)
+    unloads = [s for s, d in stage_directions.items() if d == "unload"]
+    stage = t["stage"].to_numpy()
+    first_unload = np.nonzero(np.isin(stage, unloads))[0] if unloads else np.array([], int)
+    fi = seating_index(stress, seating_stress,
+                       int(first_unload[0]) if first_unload.size else None)
     H0 = _interp_at(t["plate_z_m"], fi)
     i0 = int(np.ceil(fi))
     rows = t.iloc[i0:].copy()

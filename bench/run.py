@@ -1,0 +1,210 @@
+#!/usr/bin/env python
+"""Benchmarks of liggghts-oedo, each a ratio measured side by side in one run.
+
+    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi] [--case CASE]
+
+1. overhead:   `liggghts-oedo run` against the same rendered decks run with bare `liggghts`
+2. throughput: particle-steps/s/core of the package's test deck against the same physics in
+               a minimal hand-written deck (no tables, dumps, checks or stage loops)
+3. parse:      our table and dump parsers against numpy.loadtxt on the same files, and the
+               peak memory of streaming a dump with 4x more snapshots
+4. mpi:        np=2 against np=1 on a specimen of about 20,000 particles (slow: --only mpi)
+The machine is shared and noisy: ratios, not absolute times, are the result.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from liggghts_oedo.case import Case  # noqa: E402
+from liggghts_oedo.decks import render_pack, render_test  # noqa: E402
+from liggghts_oedo.parse import iter_dump, parse_table  # noqa: E402
+from liggghts_oedo.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.simulation import compress, pack  # noqa: E402
+
+ROWS: list[tuple[str, str, str, str]] = []
+
+
+def row(name, ours, theirs, ratio, note=""):
+    ROWS.append((name, ours, theirs, f"{ratio:.3f}" + (f"  {note}" if note else "")))
+
+
+def bare(workdir: Path, deck: str) -> float:
+    t = time.perf_counter()
+    subprocess.run(["liggghts", "-in", deck], cwd=workdir, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.STDOUT, check=True)
+    return time.perf_counter() - t
+
+
+def bench_overhead(case: Case, tmp: Path):
+    """Whole `liggghts-oedo run` (render, pack, test, parse, analyse, plots) vs bare runs."""
+    store = tmp / "runs"
+    t = time.perf_counter()
+    subprocess.run([str(ROOT / ".venv/bin/liggghts-oedo"), "run", case.source, "--runs", str(store),
+                    "-o", str(tmp / "res"), "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+    ours = time.perf_counter() - t
+    pdir = next(store.glob("pack-*"))
+    zmax = json.loads((pdir / "done.json").read_text())["zmax_m"]
+    d = tmp / "bare"
+    render_pack(case).write(d / "pack")
+    render_test(case, packing_file="../pack/packed.data", packed_zmax=zmax).write(d / "test")
+    theirs = bare(d / "pack", "pack.in")
+    theirs += bare(d / "test", "oedometer.in")
+    row("overhead: liggghts-oedo run / bare liggghts", f"{ours:.1f} s", f"{theirs:.1f} s",
+        ours / theirs, "target <= 1.02")
+    return pdir
+
+
+def minimal_deck(deck: str, steps: int, speed: float) -> str:
+    """The package's test deck stripped to physics: one run, no outputs, no loops."""
+    keep = []
+    for line in deck.splitlines():
+        s = line.strip()
+        if s.startswith(("fix             table", "dump", "fix             dtcheck",
+                         "# ---- stage", "variable        stage", "variable        dir",
+                         "variable        it", "label", "run ", "if ", "next", "jump",
+                         "print", "thermo")):
+            continue
+        if s.startswith("fix             plate"):
+            line = f"fix             plate all move/mesh mesh top linear 0 0 {-speed}"
+        keep.append(line)
+    keep += ["thermo 100000", f"run {steps}"]
+    return "\n".join(keep) + "\n"
+
+
+def loop_time(log: Path) -> float:
+    return sum(float(m.group(1)) for m in
+               re.finditer(r"^Loop time of ([0-9.eE+-]+)", log.read_text(errors="replace"), re.M))
+
+
+def bench_throughput(case: Case, tmp: Path, pdir: Path):
+    store = RunStore(tmp / "runs")
+    tdir = compress(case, store, pack_dir=pdir, progress=False)
+    done = json.loads((tdir / "done.json").read_text())
+    n = json.loads((pdir / "done.json").read_text())["particles"]
+    steps = done["steps"]
+    ours = n * steps / done["loop_time_s"]
+    # the load stage only, in the minimal deck, for the same number of steps
+    d = tmp / "minimal"
+    d.mkdir()
+    for f in tdir.glob("*.stl"):
+        shutil.copy(f, d)
+    shutil.copy(tdir / "packed.data", d)
+    (d / "min.in").write_text(minimal_deck((tdir / "oedometer.in").read_text(), steps,
+                                           case["test.plate_speed"]))
+    subprocess.run(["liggghts", "-in", "min.in", "-log", "log.min"], cwd=d, check=True,
+                   stdout=subprocess.DEVNULL)
+    theirs = n * steps / loop_time(d / "log.min")
+    row("throughput: package deck / minimal deck (particle-steps/s/core)",
+        f"{ours/1e6:.2f} M", f"{theirs/1e6:.2f} M", ours / theirs)
+    return tdir
+
+
+def bench_parse(tdir: Path, tmp: Path):
+    table = tdir / "test_table.txt"
+    big = tmp / "big_table.txt"
+    lines = table.read_text().splitlines()
+    data = np.loadtxt(table, skiprows=1)
+    span = data[-1, 0] + 1
+    reps = np.vstack([data + np.r_[k * span, np.zeros(data.shape[1] - 1)] for k in range(20)])
+    np.savetxt(big, reps, fmt="%.15g", header=lines[0], comments="")
+    t = time.perf_counter()
+    for _ in range(3):
+        parse_table(big)
+    ours = (time.perf_counter() - t) / 3
+    t = time.perf_counter()
+    for _ in range(3):
+        np.loadtxt(big, skiprows=1)
+    theirs = (time.perf_counter() - t) / 3
+    nrows = len(lines) * 20
+    row("parse: table rows/s ours / numpy.loadtxt", f"{nrows/ours:,.0f}", f"{nrows/theirs:,.0f}",
+        theirs / ours)
+    dump = tdir / "snapshots.dump"
+    t = time.perf_counter()
+    natoms = sum(len(s.id) for s in iter_dump(dump))
+    ours = time.perf_counter() - t
+    atoms_only = tmp / "atoms.txt"
+    with open(dump) as fh, open(atoms_only, "w") as out:
+        out.writelines(l for l in fh if l[:1].isdigit() and len(l.split()) == 6)
+    t = time.perf_counter()
+    np.loadtxt(atoms_only)
+    theirs = time.perf_counter() - t
+    row("parse: dump atoms/s ours / numpy.loadtxt (atom lines only)", f"{natoms/ours:,.0f}",
+        f"{natoms/theirs:,.0f}", theirs / ours)
+    # memory of streaming: 4x the snapshots must not need 4x the memory
+    text = dump.read_text()
+    quad = tmp / "quad.dump"
+    quad.write_text(text * 4)
+    peaks = []
+    for path in (dump, quad):
+        tracemalloc.start()
+        for _ in iter_dump(path):
+            pass
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+    row("parse: peak memory streaming 4x snapshots / 1x", f"{peaks[1]/1e6:.1f} MB",
+        f"{peaks[0]/1e6:.1f} MB", peaks[1] / peaks[0], "flat = streaming")
+
+
+def bench_mpi(tmp: Path):
+    base = Case.load(ROOT / "decks/uniform_0p7mm_hertz/case.toml")
+    big = base.with_values({"specimen.cell_diameter": "22 mm", "specimen.particle_count": 20000,
+                            "test.stages": ["load to 2 MPa"]})
+    times = {}
+    for np_ in (1, 2):
+        store = RunStore(tmp / f"mpi{np_}")
+        prof = Profile()
+        prof.np = np_
+        pdir = pack(big, store, prof, progress=False)
+        tdir = compress(big, store, prof, progress=False, pack_dir=pdir)
+        times[np_] = (json.loads((pdir / "done.json").read_text())["loop_time_s"],
+                      json.loads((tdir / "done.json").read_text())["loop_time_s"])
+    row("mpi: pack loop time np=2 / np=1 (20,000 particles)", f"{times[2][0]:.0f} s",
+        f"{times[1][0]:.0f} s", times[2][0] / times[1][0], "< 0.5 would be ideal")
+    row("mpi: test loop time np=2 / np=1 (20,000 particles)", f"{times[2][1]:.0f} s",
+        f"{times[1][1]:.0f} s", times[2][1] / times[1][1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", default="overhead,throughput,parse")
+    ap.add_argument("--case", default=str(ROOT / "decks/uniform_0p7mm_hertz/case.toml"))
+    args = ap.parse_args()
+    only = set(args.only.split(","))
+    case = Case.load(args.case)
+    with tempfile.TemporaryDirectory(prefix="oedo-bench-") as tmp:
+        tmp = Path(tmp)
+        pdir = tdir = None
+        if only & {"overhead", "throughput", "parse"}:
+            pdir = bench_overhead(case, tmp) if "overhead" in only else pack(
+                case, RunStore(tmp / "runs"), progress=False)
+        if only & {"throughput", "parse"}:
+            tdir = bench_throughput(case, tmp, pdir)
+        if "parse" in only:
+            bench_parse(tdir, tmp)
+        if "mpi" in only:
+            bench_mpi(tmp)
+    w = max(len(r[0]) for r in ROWS)
+    print(f"\n{'benchmark'.ljust(w)}  {'ours':>14}  {'reference':>14}  ratio")
+    for name, ours, theirs, ratio in ROWS:
+        print(f"{name.ljust(w)}  {ours:>14}  {theirs:>14}  {ratio}")
+    print(f"\nrerun: .venv/bin/python bench/run.py --only {args.only} --case {args.case}")
+    print(f"date: {time.strftime('%Y-%m-%d %H:%M')}, cores: {os.cpu_count()}")
+
+
+if __name__ == "__main__":
+    main()
