@@ -127,7 +127,9 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
                         except ValueError:
                             continue
                         progress.update(int(vals["Step"]), {k: v for k, v in (
-                            ("sig_top", vals.get("v_sig_top")),) if v is not None})
+                            ("sig_top", vals.get("v_sig_top")),
+                            ("stage", None if "v_stage" not in vals else int(vals["v_stage"])))
+                            if v is not None})
                     elif not parts or not parts[0].lstrip("-").replace(".", "").isdigit():
                         header = None if line.startswith("Loop time") else header
                 if timeout and time.time() - t0 > timeout:

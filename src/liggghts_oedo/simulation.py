@@ -70,6 +70,9 @@ def pack(case: Case, store: RunStore | None = None, profile: Profile | None = No
                     f"class {t}: {a} of {b}" for t, (a, b) in short.items()) +
                 "; lower packing.insertion_volume_fraction or raise specimen.cell_height", d)
         table = parse_table(d / "pack_table.txt", PACK_COLUMNS)
+        if not np.all(np.isfinite(table["kinetic_energy_J"])):
+            raise LiggghtsError("kinetic energy became non-finite while packing: the packing "
+                                "timestep or modulus is wrong", d)
         settled = parse_marker_fields(info.marker("OEDO_SETTLED")[-1])
         quiet = table[table["step"] > settled["step"] - ctx["settle"]["quiet_steps"]]
         n = int(settled["particles"])
