@@ -35,6 +35,7 @@ class LogInfo:
     errors: list = field(default_factory=list)
     loop_time_s: float = 0.0
     done: bool = False
+    truncated: bool = False    # the last line has no end-of-line (run cut off or still going)
 
     def marker(self, key: str) -> list[str]:
         return [t for k, t in self.markers if k == key]
@@ -49,7 +50,16 @@ def parse_log(path, raise_errors: bool = True) -> LogInfo:
     if not path.exists():
         raise ParseError(f"{path}: no such log file")
     info = LogInfo()
-    for line in read_text(path).splitlines():
+    text = read_text(path)
+    lines = text.split("\n")
+    # the piece after the last end-of-line is cut off: never read a marker or a
+    # loop time from it (a cut 'OEDO_STAGE_DONE 3 step 346...' would lie), but an
+    # ERROR is an error even when cut
+    partial = lines.pop()
+    info.truncated = partial != ""
+    if partial.strip().startswith("ERROR"):
+        info.errors.append(partial.strip())
+    for line in lines:
         s = line.strip()
         m = _MARKER.match(s)
         if m:
@@ -101,22 +111,31 @@ def parse_table(path, required=()) -> pd.DataFrame:
     missing = [c for c in required if c not in header]
     if missing:
         raise ParseError(f"{path}: missing columns {missing}; found {header}")
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise ParseError(f"{path}: header repeats column(s) {dup}: {lines[0][:120]!r}")
     ncol = len(header)
     rows = []
     for i, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
         parts = line.split()
-        if len(parts) != ncol:
-            last = i == len(lines) and not text.endswith("\n")
+        last = i == len(lines) and not text.endswith("\n")
+        if len(parts) != ncol or last:
+            # a last line without its end-of-line may be cut inside a number
             what = "truncated (the run was cut off?)" if last or len(parts) < ncol else "malformed"
-            raise ParseError(f"{path}: line {i} is {what}: {len(parts)} fields, "
-                             f"expected {ncol} ({', '.join(header)})")
+            raise ParseError(f"{path}: line {i} is {what}: {len(parts)} fields"
+                             + (" and no end-of-line" if last else "")
+                             + f", expected {ncol} ({', '.join(header)})")
         try:
             vals = [float(p) for p in parts]
         except ValueError:
             raise ParseError(f"{path}: line {i} has a value that is not a number: "
                              f"{line[:120]!r}") from None
+        bad = [h for h, v in zip(header, vals) if not math.isfinite(v)]
+        if bad:
+            raise ParseError(f"{path}: line {i}: {', '.join(bad)} not finite "
+                             f"({line[:120]!r}); the run blew up?")
         rows.append(vals)
     if not rows:
         raise ParseError(f"{path}: header only, no data rows")
@@ -155,7 +174,7 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
             nonlocal lineno
             raw = fh.readline()
             lineno += 1
-            if not raw:
+            if not raw or not raw.endswith(b"\n"):
                 raise ParseError(f"{path}: ends early at line {lineno}"
                                  + (f" (expected {expect})" if expect else ""))
             return raw.decode("utf-8", errors="replace").rstrip("\n")
@@ -166,9 +185,9 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
             if not raw:
                 return
             line = raw.decode("utf-8", errors="replace").strip()
-            if not line:
+            if not line and raw.endswith(b"\n"):
                 continue
-            if line != "ITEM: TIMESTEP":
+            if line != "ITEM: TIMESTEP" or not raw.endswith(b"\n"):
                 raise ParseError(f"{path}: line {lineno}: expected 'ITEM: TIMESTEP', got {line[:60]!r}")
             try:
                 step = int(nxt("a timestep").strip())
@@ -193,7 +212,7 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
             start = lineno + 1
             block = [fh.readline() for _ in range(n)]
             lineno += n
-            if any(not b for b in block):
+            if any(not b.endswith(b"\n") for b in block):   # missing or cut-off lines
                 raise ParseError(f"{path}: snapshot at step {step} is truncated "
                                  f"(expected {n} atom lines from line {start})")
             try:
@@ -218,6 +237,8 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
 def read_data_file(path) -> Snapshot:
     """Atoms of a LIGGGHTS ``write_data`` file (atom_style granular)."""
     path = Path(path)
+    if not path.exists():
+        raise ParseError(f"{path}: no such data file (did the packing finish?)")
     lines = read_text(path).splitlines()
     try:
         i = next(k for k, l in enumerate(lines) if l.strip().startswith("Atoms"))
@@ -227,6 +248,10 @@ def read_data_file(path) -> Snapshot:
     body = [l.split() for l in lines[i + 1:] if l.strip()][:n]
     if len(body) != n:
         raise ParseError(f"{path}: Atoms section has {len(body)} lines, expected {n}")
+    if len({len(b) for b in body}) != 1 or len(body[0]) < 7:
+        # a cut or damaged line has fewer fields than its neighbours
+        raise ParseError(f"{path}: Atoms lines have unequal numbers of fields "
+                         f"({sorted({len(b) for b in body})}); the file is damaged")
     try:
         # granular: id type diameter density x y z [ix iy iz]
         arr = np.array([b[:7] for b in body], dtype=float)
