@@ -331,3 +331,16 @@ def test_definition_changes_with_physics_not_name(write_case):
     # friction of the test does not define the packing; the packing friction does
     assert c.packing_definition() == a.packing_definition()
     assert a.with_values({"packing_friction": 0.3}).packing_definition() != a.packing_definition()
+
+
+def test_with_values_takes_lists():
+    case = Case.load(SMALL_CASE)
+    new = case.with_values({"psd.sizes": ["0.5 mm", "2 mm"], "psd.mass_fractions": [0.5, 0.5],
+                            "specimen.cell_diameter": "10 mm",
+                            "analysis.modulus_stress_range": ["1 MPa", "5 MPa"]})
+    assert new["psd.sizes"] == pytest.approx([5e-4, 2e-3])
+    assert new.psd.specific_surface() == pytest.approx(7500.0)
+    assert new["analysis.modulus_stress_range"] == pytest.approx([1e6, 5e6])
+    with pytest.raises(CaseError, match=r"\[psd.mass_fractions\].*sum to 1"):
+        case.with_values({"psd.sizes": ["0.5 mm", "2 mm"], "psd.mass_fractions": [0.5, 0.4],
+                          "specimen.cell_diameter": "10 mm"})

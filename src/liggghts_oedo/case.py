@@ -421,7 +421,8 @@ class Case:
             f = flat_defaults()[key]
             if key in EXCLUSIVE and value is not None:
                 new.values[EXCLUSIVE[key]] = None
-            if isinstance(value, str) or f.kind in ("int", "stages", "choice"):
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or f.kind in (
+                    "int", "stages", "choice", "str", "length_list", "float_list", "pressure_pair"):
                 new.values[key] = _convert(f, value, self.source, key)
             else:   # an SI number: the same bounds as in a file
                 new.values[key] = _in_bounds(f, value, float(value), self.source, key)
