@@ -416,7 +416,8 @@ class Case:
             key = self.resolve_key(key)
             if key.startswith("effects."):
                 _, eff, par = key.split(".")
-                new.effects.setdefault(eff, {})[par] = _effect_value(eff, par, value, self.source)
+                new.effects.setdefault(eff, {})[par] = _effect_value(eff, par, value, self.source,
+                                                                     si_numbers=True)
                 continue
             f = flat_defaults()[key]
             if key in EXCLUSIVE and value is not None:
@@ -439,7 +440,11 @@ class Case:
         eff = CATALOGUE[name]
         merged = {p: spec.default for p, spec in eff.parameters.items()}
         merged.update(new.effects.get(name, {}))
-        merged.update(params or {})
+        for p, v in (params or {}).items():
+            if p not in eff.parameters:
+                raise CaseError(self.source, f"effects.{name}.{p}", "unknown parameter." +
+                                _closest(p, eff.parameters))
+            merged[p] = _effect_value(name, p, v, self.source, si_numbers=True)
         new.effects[name] = merged
         return new
 
@@ -485,12 +490,18 @@ def _validate_effects(raw: dict, source) -> dict:
     return out
 
 
-def _effect_value(eff_name, par, value, source):
+def _effect_value(eff_name, par, value, source, si_numbers=False):
+    """An effect parameter in SI, bounds-checked. Case files write units out;
+    ``si_numbers`` (with_values, with_effect) also takes a bare number as SI."""
     from .effects import CATALOGUE
     spec = CATALOGUE[eff_name].parameters[par]
     key = f"effects.{eff_name}.{par}"
     try:
-        v = to_si(value, spec.kind) if spec.kind not in ("float",) else float(value)
+        if spec.kind == "float" or (si_numbers and isinstance(value, (int, float))
+                                    and not isinstance(value, bool)):
+            v = float(value)
+        else:
+            v = to_si(value, spec.kind)
     except (UnitError, ValueError) as exc:
         raise CaseError(source, key, str(exc)) from None
     if not spec.lo <= v <= spec.hi:

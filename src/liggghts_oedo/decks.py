@@ -170,12 +170,15 @@ def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> 
     rho, nu = case["particle.density"], case["particle.poisson_ratio"]
     if phase == "pack":
         return rayleigh_time(psd.d.min() / 2, rho, case["packing.youngs_modulus"], nu)
+    # effects that shrink particles (crushing) set the smallest radius they allow,
+    # as a fraction of the original; both critical times scale with the radius
+    shrink = (ctx_materials or {}).get("min_radius_factor", 1.0)
     if ctx_materials is not None and ctx_materials.get("linear"):
         kn = np.asarray(ctx_materials["linear"]["kn"])
         meff = np.asarray(ctx_materials["linear"]["meff"])
-        return float(np.sqrt(meff / kn).min())
+        return shrink * float(np.sqrt(meff / kn).min())
     moduli = (ctx_materials or {}).get("class_moduli") or [case["particle.youngs_modulus"]] * psd.n_classes
-    return min(rayleigh_time(d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
+    return min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
 
 
 # ----------------------------------------------------------------------------

@@ -186,6 +186,7 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
         table, area=geo.area, solid_volume=solid, specific_surface=S0,
         seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
         kc_constant=C)
+    curve.attrs["run_dir"] = str(run_dir)   # effects' postprocess may read their own outputs
     for name, params in case.effects.items():
         eff = CATALOGUE[name]
         if eff.postprocess is not None:

@@ -1,2 +1,10 @@
-"""Physical effects that can be switched on in a case (catalogue in catalogue.py)."""
-from .catalogue import CATALOGUE, Effect, Param, packing_relevant  # noqa: F401
+"""Physical effects that can be switched on in a case (catalogue in catalogue.py).
+
+Importing this package registers every effect in ``CATALOGUE``:
+contact_plasticity, particle_crushing, wall_friction, rolling_resistance,
+apparatus_compliance, size_dependent_stiffness (one module each).
+"""
+from .catalogue import CATALOGUE, Effect, Param, packing_relevant, register  # noqa: F401
+from . import (apparatus_compliance, contact_plasticity, rolling_resistance,  # noqa: F401
+               size_dependent_stiffness, wall_friction)
+from .signatures import FEATURES, curve_features, residual_features  # noqa: F401

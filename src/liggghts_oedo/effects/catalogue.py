@@ -5,9 +5,17 @@ what it models, the signature it leaves in an oedometer curve, and a way to
 act: deck lines (rendered into the test deck), material changes, or a
 post-processing step on the parsed curve. Absent from the case = off, and
 "off" renders nothing.
+
+The signature is also machine-checkable: ``signature_features`` maps curve
+features (defined in :mod:`liggghts_oedo.effects.signatures`) to the
+direction the effect moves them (+1 up, -1 down) against the same model
+without it. A lab-minus-model residual of those features that points the same
+way is what the effect can explain; :meth:`Effect.signature_score` says how
+well a residual agrees (+1 fully, 0 no evidence, -1 contradicts).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -21,6 +29,7 @@ class Param:
     unit: str = ""       # display unit
     log_scale: bool = False
     doc: str = ""
+    fit: bool = True     # False: a convention or numerical setting, not calibrated
 
 
 @dataclass(frozen=True)
@@ -34,12 +43,43 @@ class Effect:
     # hooks, filled by the effect modules
     materials: Callable | None = None   # (ctx, case, params) -> None, edits deck context
     postprocess: Callable | None = None  # (curve, case, params) -> curve
+    # feature name (signatures.FEATURES) -> +1 / -1: direction against the baseline
+    signature_features: dict = field(default_factory=dict)
+
+    def fit_parameters(self) -> dict:
+        """The parameters a calibration should vary (``fit=True``)."""
+        return {k: p for k, p in self.parameters.items() if p.fit}
+
+    def signature_score(self, residual: dict, scales: dict | None = None) -> float:
+        """Agreement of a lab-minus-model feature residual with this signature.
+
+        ``residual``: feature -> lab value minus model value (features missing
+        or None are skipped). ``scales``: feature -> the size of a residual that
+        counts as clear (e.g. the packing-to-packing scatter); default
+        ``signatures.FEATURE_SCALES``. Each declared feature contributes
+        direction * tanh(residual / scale); the score is their mean, in
+        [-1, 1], and 0.0 when no declared feature can be checked.
+        """
+        from .signatures import FEATURE_SCALES
+        scales = {**FEATURE_SCALES, **(scales or {})}
+        terms = []
+        for feat, direction in self.signature_features.items():
+            r = residual.get(feat)
+            if r is None or not math.isfinite(r):
+                continue
+            terms.append(direction * math.tanh(r / scales[feat]))
+        return sum(terms) / len(terms) if terms else 0.0
 
 
 CATALOGUE: dict[str, Effect] = {}
 
 
 def register(effect: Effect) -> Effect:
+    from .signatures import FEATURES
+    unknown = set(effect.signature_features) - set(FEATURES)
+    if unknown:
+        raise ValueError(f"effect {effect.name}: unknown signature features {sorted(unknown)}; "
+                         f"known: {', '.join(FEATURES)}")
     CATALOGUE[effect.name] = effect
     return effect
 

@@ -1,0 +1,107 @@
+"""contact_plasticity: yielding contacts that keep a permanent indentation.
+
+LIGGGHTS ``model edinburgh`` (EEPA, Thakur et al. 2014, without adhesion) with
+the Hertz exponent: contacts load along the Hertz curve F = k1 delta^1.5
+(k1 = 4/3 E* sqrt(R*), the baseline's), and unload along a stiffer curve
+F = k2 (delta^1.5 - delta_p^1.5), so a contact unloaded from a peak overlap
+delta_max keeps a plastic overlap delta_p = lambda_p^(2/3) delta_max, where
+the plasticity ratio lambda_p = 1 - k1/k2 is the effect's parameter.
+lambda_p = 0 is the elastic Hertz baseline (nested: measured on the small
+case, 0.2337 against 0.2360 strain at 4.9 MPa). No adhesion: pullOffForce,
+coefficientAdhesionStiffness and surfaceEnergy are zero.
+
+Why not thornton_ning (elastic-perfectly-plastic Hertz): in LIGGGHTS 3.8 it
+has no normal damping and integrates the force incrementally; on the small
+case its plate stress was jagged (rms 0.57 MPa about a running median,
+against 0.02 MPa for Hertz) even with a yield pressure no contact reached,
+still 0.31 MPa at a quarter of the timestep, and a background drag (fix
+viscous) did not help. EEPA is smooth (0.02 MPa).
+
+Damping: EEPA computes its normal damping from ln(e) and k1 (units N/m^1.5),
+not from the overlap-dependent Hertz stiffness, so the case's restitution
+would damp about 30 times harder than Hertz does. The effect sets the
+restitution seen by EEPA so that its damping equals the Hertz damping of the
+case at a reference contact (the mean contact force sigma_ref d^2 at
+sigma_ref = geometric mean of seating and peak stress); see
+``matched_restitution``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import CaseError
+from .catalogue import Effect, Param, register
+
+OVERLAP_EXPONENT = 1.5      # Hertz: loading is the baseline's curve
+
+
+def reference_overlap(case) -> float:
+    """Hertz overlap (m) of two typical particles at the mean contact force of the test."""
+    psd = case.psd
+    d = float(np.exp(np.sum(psd.w * np.log(psd.d))))
+    peak = max([s.target for s in case.stages if s.kind == "stress"] or [10e6])
+    sigma = math.sqrt(max(case["test.seating_stress"], 1e3) * peak)
+    force = sigma * d * d
+    E, nu = case["particle.youngs_modulus"], case["particle.poisson_ratio"]
+    e_star = E / (2 * (1 - nu ** 2))
+    r_star = d / 4
+    return (3 * force / (4 * e_star * math.sqrt(r_star))) ** (2 / 3)
+
+
+def matched_restitution(case) -> float:
+    """Restitution that gives EEPA's damping the Hertz damping of the case at
+    the reference overlap: |beta'| = |beta| sqrt(5/4) delta_ref^(1/4), with
+    beta = ln e / sqrt(ln^2 e + pi^2) (LIGGGHTS' Hertz damping law) and
+    EEPA's gamma_n = 2 |beta'| sqrt(m* k1)."""
+    e = case["particle.restitution"]
+    beta = abs(math.log(e)) / math.sqrt(math.log(e) ** 2 + math.pi ** 2)
+    b2 = min(beta * math.sqrt(1.25) * reference_overlap(case) ** 0.25, 0.999)
+    return math.exp(-math.pi * b2 / math.sqrt(1 - b2 * b2))
+
+
+def unloading_stiffness_ratio(plasticity_ratio: float) -> float:
+    """k2/k1 from lambda_p = 1 - k1/k2."""
+    return 1.0 / (1.0 - plasticity_ratio)
+
+
+def apply(ctx, case, params):
+    if ctx["phase"] != "test":
+        return
+    if case["contact.model"] != "hertz":
+        raise CaseError(case.source, "effects.contact_plasticity",
+                        'needs contact.model = "hertz" (EEPA loads along the Hertz curve); '
+                        f'the case uses "{case["contact.model"]}"')
+    mat, c = ctx["materials"], ctx["contact"]
+    nt = mat["n_types"]
+    lam = params["plasticity_ratio"]
+    zero = np.zeros((nt, nt))
+    e_matched = matched_restitution(case)
+    c["normal"] = "edinburgh"
+    c["description"] = (f"EEPA elasto-plastic Hertz normal (edinburgh, plasticity ratio "
+                        f"{lam:g}, k2/k1 = {unloading_stiffness_ratio(lam):.4g}; restitution "
+                        f"{e_matched:.4g} gives the Hertz damping), history tangential")
+    mat["coefficientRestitution"] = np.full((nt, nt), e_matched)
+    mat["extra"]["UnloadingStiffness"] = ("peratomtypepair",
+                                          np.full((nt, nt), unloading_stiffness_ratio(lam)))
+    mat["extra"]["coefficientAdhesionStiffness"] = ("peratomtypepair", zero)
+    mat["extra"]["pullOffForce"] = ("peratomtypepair", zero)
+    mat["extra"]["surfaceEnergy"] = ("peratomtypepair", zero)
+    mat["extra"]["overlapExponent"] = ("scalar", f"{OVERLAP_EXPONENT:g}")
+    mat["extra"]["adhesionExponent"] = ("scalar", f"{OVERLAP_EXPONENT:g}")
+
+
+EFFECT = register(Effect(
+    name="contact_plasticity",
+    models="yielding contacts that keep a permanent indentation (EEPA: Hertz loading, stiffer unloading)",
+    signature="more permanent strain after unloading, an unload much stiffer than the loading, "
+              "a wider unload-reload loop, slightly softer virgin loading",
+    parameters={
+        "plasticity_ratio": Param("float", 0.5, 0.0, 0.95,
+                                  doc="lambda_p = 1 - k1/k2 (0: elastic Hertz); a contact keeps "
+                                      "lambda_p^(2/3) of its peak overlap when unloaded"),
+    },
+    materials=apply,
+    signature_features={"permanent_strain_ratio": +1, "unload_stiffness_ratio": +1},
+))

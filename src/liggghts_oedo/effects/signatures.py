@@ -1,0 +1,189 @@
+"""Curve features that tell the effects apart: the vocabulary of effect signatures.
+
+Each feature is a number computed from one oedometer curve (a model run or a
+lab test) and chosen to be insensitive to the overall particle modulus, so it
+survives the calibration of E: what remains in the lab-minus-model residual of
+these features after E is fitted is the shape the model lacks.
+
+A curve is a DataFrame with ``axial_strain`` and ``axial_stress_MPa``;
+``branch`` ('load' | 'unload' | 'reload') is derived from the stress history
+when absent; ``bottom_stress_MPa`` and ``porosity`` are used when present.
+A feature the curve cannot give (no unload, no bottom stress) is None.
+
+Features (all dimensionless):
+
+- ``permanent_strain_ratio``: strain left at the end of the first unload over
+  the strain at its start (1 = nothing recovered, 0 = all recovered).
+- ``unload_stiffness_ratio``: secant modulus of the first unload over the
+  secant modulus of virgin loading across the same stress range
+  (plastic or crushing packs unload much stiffer than they load).
+- ``loop_width``: mean strain gap between the first unload and the following
+  reload at equal stress, over the strain recovered in the unload.
+- ``stiffness_growth``: d ln M / d ln sigma of the virgin loading, from the
+  secant constrained moduli over [0.1, 0.3] and [0.5, 1.0] x its peak stress
+  (about 1/3 for an elastic Hertzian pack; lower when something yields).
+- ``bottom_top_ratio``: median bottom/top plate stress on virgin loading
+  above 0.2 x its peak stress (below 1 when the ring carries load).
+- ``initial_porosity``: porosity at the seating point.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+FEATURES = ("permanent_strain_ratio", "unload_stiffness_ratio", "loop_width",
+            "stiffness_growth", "bottom_top_ratio", "initial_porosity")
+
+# The size of a residual that counts as clear when nothing better (packing
+# scatter, lab noise) is known: used by Effect.signature_score.
+FEATURE_SCALES = {
+    "permanent_strain_ratio": 0.05,
+    "unload_stiffness_ratio": 0.2,
+    "loop_width": 0.03,
+    "stiffness_growth": 0.05,
+    "bottom_top_ratio": 0.02,
+    "initial_porosity": 0.005,
+}
+
+REVERSAL_FRACTION = 0.05   # a stress reversal counts when it exceeds 5 % of the stress range
+
+
+def branch_labels(stress) -> np.ndarray:
+    """'load' / 'unload' / 'reload' from a stress history alone (lab data)."""
+    s = np.asarray(stress, float)
+    tol = REVERSAL_FRACTION * (np.nanmax(s) - np.nanmin(s))
+    out = np.empty(len(s), dtype=object)
+    state, seen_unload = "load", False
+    peak = trough = s[0] if len(s) else 0.0
+    start = 0       # where the current branch began (relabelled once confirmed)
+    for i, v in enumerate(s):
+        if state in ("load", "reload"):
+            if v >= peak:
+                peak, start = v, i
+            elif peak - v > tol:
+                state, seen_unload, trough = "unload", True, v
+                out[start + 1:i + 1] = "unload"
+                start = i
+                out[i] = state
+                continue
+        else:
+            if v <= trough:
+                trough, start = v, i
+            elif v - trough > tol:
+                state, peak = "reload", v
+                out[start + 1:i + 1] = "reload"
+                start = i
+                out[i] = state
+                continue
+        out[i] = state
+    return out
+
+
+def _blocks(labels, name):
+    """(start, stop) index ranges of the contiguous runs of one branch label."""
+    out, i, n = [], 0, len(labels)
+    while i < n:
+        if labels[i] == name:
+            j = i
+            while j < n and labels[j] == name:
+                j += 1
+            out.append((i, j))
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def _strain_at_stress(strain, stress, level):
+    """Strain where a loading branch first reaches ``level`` (on its running maximum)."""
+    env = np.maximum.accumulate(stress)
+    if level > env[-1] or level < env[0]:
+        return None
+    i = int(np.searchsorted(env, level))
+    if i == 0:
+        return float(strain[0])
+    s0, s1 = env[i - 1], env[i]
+    f = 0.0 if s1 == s0 else (level - s0) / (s1 - s0)
+    return float(strain[i - 1] + f * (strain[i] - strain[i - 1]))
+
+
+def curve_features(curve: pd.DataFrame) -> dict:
+    """The signature features of one curve (see the module docstring)."""
+    eps = curve["axial_strain"].to_numpy(float)
+    sig = curve["axial_stress_MPa"].to_numpy(float)
+    labels = (curve["branch"].to_numpy() if "branch" in curve else branch_labels(sig))
+    out = dict.fromkeys(FEATURES)
+    loads = _blocks(labels, "load")
+    if not loads:
+        return out
+    a, b = loads[0]
+    e_load, s_load = eps[a:b], sig[a:b]
+    smax = float(np.max(s_load))
+    if "porosity" in curve and len(curve):
+        out["initial_porosity"] = float(curve["porosity"].iloc[0])
+
+    # stiffness growth on virgin loading
+    def secant(lo, hi):
+        e1, e2 = _strain_at_stress(e_load, s_load, lo), _strain_at_stress(e_load, s_load, hi)
+        return None if e1 is None or e2 is None or e2 <= e1 else (hi - lo) / (e2 - e1)
+    lo_w = (max(0.1 * smax, float(s_load[0])), 0.3 * smax)
+    hi_w = (0.5 * smax, 1.0 * smax)
+    m1, m2 = (secant(*lo_w) if lo_w[1] > lo_w[0] else None), secant(*hi_w)
+    if m1 and m2:
+        mid1, mid2 = math.sqrt(lo_w[0] * lo_w[1]), math.sqrt(hi_w[0] * hi_w[1])
+        out["stiffness_growth"] = math.log(m2 / m1) / math.log(mid2 / mid1)
+
+    if "bottom_stress_MPa" in curve:
+        bot = curve["bottom_stress_MPa"].to_numpy(float)[a:b]
+        keep = (s_load > 0.2 * smax) & np.isfinite(bot)
+        if keep.any():
+            out["bottom_top_ratio"] = float(np.median(bot[keep] / s_load[keep]))
+
+    unloads = [u for u in _blocks(labels, "unload") if u[0] >= b]
+    if not unloads:
+        return out
+    u0, u1 = unloads[0]
+    i_top = a + int(np.argmax(s_load))
+    e_top, s_top = float(eps[i_top]), float(sig[i_top])
+    e_end, s_end = float(eps[u1 - 1]), float(sig[u1 - 1])
+    if e_top > 0:
+        out["permanent_strain_ratio"] = e_end / e_top
+    e_vl = _strain_at_stress(e_load, s_load, s_end)
+    if e_vl is not None and e_top > e_end and s_top > s_end:
+        out["unload_stiffness_ratio"] = (e_top - e_vl) / (e_top - e_end)
+
+    reloads = [r for r in _blocks(labels, "reload") if r[0] >= u1]
+    if reloads and e_top > e_end:
+        r0, r1 = reloads[0]
+        e_rel, s_rel = eps[r0:r1], sig[r0:r1]
+        e_un, s_un = eps[u0:u1], sig[u0:u1]
+        top = min(s_top, float(np.max(s_rel)))
+        span = top - s_end
+        if span > 0 and len(e_un) > 2 and len(e_rel) > 2:
+            levels = s_end + span * np.linspace(0.1, 0.9, 17)
+            # unload: stress falls; interpolate on the running minimum reversed
+            env_un = np.minimum.accumulate(s_un)
+            e_u = np.interp(levels, env_un[::-1], e_un[::-1])
+            e_r = np.array([_strain_at_stress(e_rel, s_rel, v) or np.nan for v in levels])
+            gap = e_u - e_r
+            if np.isfinite(gap).any():
+                out["loop_width"] = float(np.nanmean(gap) / (e_top - e_end))
+    return out
+
+
+def residual_features(lab: pd.DataFrame | dict, model: pd.DataFrame | dict) -> dict:
+    """Lab minus model, feature by feature (None where either lacks it)."""
+    fl = lab if isinstance(lab, dict) else curve_features(lab)
+    fm = model if isinstance(model, dict) else curve_features(model)
+    return {k: (None if fl.get(k) is None or fm.get(k) is None else fl[k] - fm[k])
+            for k in FEATURES}
+
+
+def explains(residual: dict, scales: dict | None = None, threshold: float = 0.3) -> list:
+    """Catalogue effects whose signature agrees with a residual, best first:
+    [(name, score)] with score > threshold."""
+    from . import CATALOGUE
+    scored = [(name, eff.signature_score(residual, scales)) for name, eff in CATALOGUE.items()]
+    return sorted([x for x in scored if x[1] > threshold], key=lambda x: -x[1])

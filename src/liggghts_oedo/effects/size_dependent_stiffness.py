@@ -1,0 +1,70 @@
+"""size_dependent_stiffness: smaller particles are stiffer (per-class Young's modulus).
+
+E_i = E (d_i / d_ref)^(-alpha) for size class i, with E the case's particle
+modulus and d_ref the mass-weighted geometric mean diameter of the PSD, so
+E stays the modulus of a typical particle and a one-size pack is unchanged.
+Walls keep their modulus. The timestep follows the stiffest class through
+``class_moduli`` (decks.critical_time). With the linear contact model the
+normal stiffness of each pair is scaled by the series combination of the two
+class factors (walls: the particle's), and its damping with sqrt(k_n).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .catalogue import Effect, Param, register
+
+
+def reference_diameter(psd) -> float:
+    """Mass-weighted geometric mean diameter (m)."""
+    return float(np.exp(np.sum(psd.w * np.log(psd.d))))
+
+
+def class_factors(psd, alpha: float) -> np.ndarray:
+    return (psd.d / reference_diameter(psd)) ** (-alpha)
+
+
+def apply(ctx, case, params):
+    if ctx["phase"] != "test":
+        return
+    mat = ctx["materials"]
+    n = mat["n_classes"]
+    f = class_factors(case.psd, params["exponent"])
+    E = list(mat["youngsModulus"])
+    for i in range(n):
+        E[i] = E[i] * f[i]
+    mat["youngsModulus"] = E
+    mat["class_moduli"] = E[:n]
+    lin = mat.get("linear")
+    if lin is not None:
+        nt = mat["n_types"]
+        g = np.ones(nt)
+        g[:n] = f
+        pair = np.empty((nt, nt))
+        for i in range(nt):
+            for j in range(nt):
+                if i < n and j < n:
+                    pair[i, j] = 2.0 / (1.0 / g[i] + 1.0 / g[j])
+                else:
+                    pair[i, j] = g[min(i, j)]
+        for k in ("kn", "kt"):
+            lin[k] = lin[k] * pair
+        for k in ("gamman", "gammat"):
+            lin[k] = lin[k] * np.sqrt(pair)
+    ctx["contact"]["description"] += (f"; size-dependent modulus E_i = E (d_i/"
+                                      f"{reference_diameter(case.psd)*1e3:.4g} mm)^-{params['exponent']:g}")
+
+
+EFFECT = register(Effect(
+    name="size_dependent_stiffness",
+    models="per-size-class Young's modulus E_i = E (d_i/d_ref)^-alpha (smaller grains stiffer)",
+    signature="for packs of several sizes: the load path shifts from the large to the small "
+              "grains, changing how stiffness grows with stress; none for one size",
+    parameters={
+        "exponent": Param("float", 0.5, 0.0, 3.0,
+                          doc="alpha in E_i = E (d_i/d_ref)^-alpha; d_ref = mass-weighted "
+                              "geometric mean diameter"),
+    },
+    materials=apply,
+    signature_features={},
+))
