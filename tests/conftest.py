@@ -7,7 +7,6 @@ and shared by every engine test.
 """
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
@@ -108,8 +107,3 @@ def engine_run(engine_store) -> EngineRun:
     pack_dir = pack(case, engine_store, Profile(), progress=False)
     test_dir = compress(case, engine_store, Profile(), progress=False, pack_dir=pack_dir)
     return EngineRun(engine_store, case, pack_dir, test_dir, analyse(case, test_dir, pack_dir))
-
-
-def copy_tree(src: Path, dst: Path) -> Path:
-    shutil.copytree(src, dst)
-    return dst

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Callable
 
 from .case import stable_hash
-from .errors import LiggghtsError
+from .errors import LiggghtsError, OedoError
 from .parse import LogInfo, parse_log
 
 INSTALL_HINT = ("install it with `sudo apt-get install -y liggghts` (Debian/Ubuntu), "
@@ -211,10 +211,21 @@ class RunStore:
                 (tmp / "done.json").write_text(json.dumps(facts, indent=1, default=float))
                 os.rename(tmp, final)
             except BaseException as exc:
-                failed = self.root / f"failed-{final.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-                with contextlib.suppress(OSError):
+                stamp = time.strftime('%Y%m%d-%H%M%S')
+                failed = self.root / f"failed-{final.name}-{stamp}"
+                k = 1
+                while failed.exists():          # two failures within one second
+                    failed = self.root / f"failed-{final.name}-{stamp}-{k}"
+                    k += 1
+                try:
                     os.rename(tmp, failed)
-                if isinstance(exc, LiggghtsError) and exc.run_dir is not None:
-                    exc.args = (str(exc.args[0]).replace(str(tmp), str(failed)),)
+                except OSError:
+                    failed = tmp
+                # the error names the directory that is kept, not the temporary one
+                if isinstance(exc, OedoError) and exc.args:
+                    exc.args = (str(exc.args[0]).replace(str(tmp), str(failed)),) + exc.args[1:]
+                if isinstance(exc, LiggghtsError) and exc.run_dir is not None \
+                        and Path(exc.run_dir) == tmp:
+                    exc.run_dir = failed
                 raise
             return final

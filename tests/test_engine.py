@@ -1,0 +1,349 @@
+"""The real LIGGGHTS on a small specimen (tests/data/small_case.toml, 500 spheres):
+weight on the bottom plate, top/bottom stress balance, stage targets, the strain
+origin, the run store (cache hits, failed runs kept, finished runs never
+overwritten), and the failure modes of a run.
+
+The packing and the compression are done once per session (conftest.engine_run);
+the other LIGGGHTS runs here reuse that packing.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import liggghts_oedo.simulation as simulation
+from conftest import SMALL_CASE
+from liggghts_oedo.case import Case
+from liggghts_oedo.decks import geometry, render_test
+from liggghts_oedo.decks import test_context as oedometer_context   # not a test
+from liggghts_oedo.errors import LiggghtsError
+from liggghts_oedo.parse import (PACK_COLUMNS, TEST_COLUMNS, parse_log, parse_marker_fields,
+                                 parse_table, read_data_file)
+from liggghts_oedo.runner import Profile, RunStore, execute
+from liggghts_oedo.simulation import check_test_table, compress, pack, run_case
+
+GRAVITY = 9.81
+liggghts = pytest.mark.liggghts
+
+
+def pack_weight(pack_dir: Path) -> float:
+    atoms = read_data_file(pack_dir / "packed.data")
+    return float(np.sum(4 / 3 * np.pi * atoms.radius ** 3 * atoms.extra["density"])) * GRAVITY
+
+
+def mtimes(*dirs) -> dict:
+    return {p: p.stat().st_mtime_ns for d in dirs for p in Path(d).rglob("*")}
+
+
+# ---- packing -------------------------------------------------------------------
+
+@liggghts
+def test_bottom_plate_carries_the_pack_weight(engine_run):
+    done = json.loads((engine_run.pack_dir / "done.json").read_text())
+    weight = pack_weight(engine_run.pack_dir)
+    assert done["particles"] == 500
+    assert done["bottom_force_N"] == pytest.approx(weight, rel=0.02)
+    # frictionless ring: it carries no vertical load
+    assert abs(done["ring_force_N"]) < 1e-3 * weight
+
+
+@liggghts
+def test_packing_table_and_settling(engine_run):
+    table = parse_table(engine_run.pack_dir / "pack_table.txt", PACK_COLUMNS)
+    info = parse_log(engine_run.pack_dir / "log.liggghts")
+    settled = parse_marker_fields(info.marker("OEDO_SETTLED")[-1])
+    assert settled["ke_ratio"] < engine_run.case["packing.settle_kinetic_ratio"]
+    assert (table["particles"] == 500).all()
+    # sign convention: the bottom force in our tables is positive (the weight)
+    assert table["bottom_force_N"].iloc[-1] > 0
+
+
+# ---- compression ------------------------------------------------------------------
+
+@liggghts
+def test_force_signs_in_the_test_table(engine_run):
+    t = parse_table(engine_run.test_dir / "test_table.txt", TEST_COLUMNS)
+    loaded = t["top_force_N"] / geometry(engine_run.case).area > 1e6
+    assert loaded.sum() > 10
+    assert (t.loc[loaded, "top_force_N"] > 0).all() and (t.loc[loaded, "bottom_force_N"] > 0).all()
+    assert (t["particles"] == 500).all()
+
+
+@liggghts
+def test_stage_targets_are_reached(engine_run):
+    """Each stage ends at the first output row past its target (the loop checks the
+    condition every output interval), so the stress at its end is past the target by
+    less than one row's increment, and within 10 % of it here."""
+    case = engine_run.case
+    t = parse_table(engine_run.test_dir / "test_table.txt", TEST_COLUMNS)
+    stress = t["top_force_N"].to_numpy() / geometry(case).area
+    info = parse_log(engine_run.test_dir / "log.liggghts")
+    done = [parse_marker_fields(m) | {"index": int(m.split()[0])}
+            for m in info.marker("OEDO_STAGE_DONE")]
+    assert [d["index"] for d in done] == [0, 1, 2, 3]
+    targets = [case["test.seating_stress"]] + [s.target for s in case.stages]
+    directions = ["load"] + [s.direction for s in case.stages]
+    for d, target, direction in zip(done, targets, directions):
+        k = d["index"]
+        rows = np.nonzero(t["stage"].to_numpy() == k)[0]
+        end = rows[-1]
+        past = (lambda s: s >= target) if direction == "load" else (lambda s: s <= target)
+        assert past(d["stress_Pa"]), (k, d["stress_Pa"], target)
+        assert past(stress[end]) and not past(stress[end - 1]), (k, stress[end - 1], stress[end])
+        if k > 0:
+            assert d["stress_Pa"] == pytest.approx(target, rel=0.10), (k, d["stress_Pa"], target)
+    assert t["stage"].is_monotonic_increasing
+
+
+@liggghts
+def test_strain_origin_is_the_seating_point(engine_run):
+    case, res = engine_run.case, engine_run.result
+    curve, seating = res.curve, res.summary["seating"]
+    seat = case["test.seating_stress"]
+    assert curve["axial_strain"].iloc[0] == 0.0
+    assert curve["axial_stress_MPa"].iloc[0] == pytest.approx(seat / 1e6)
+    H0 = seating["initial_height_m"]
+    assert curve["plate_z_m"].iloc[0] == pytest.approx(H0)
+    # strain is the plate travel from H0 over H0
+    assert curve["axial_strain"].to_numpy() == pytest.approx(
+        (H0 - curve["plate_z_m"].to_numpy()) / H0, rel=1e-12, abs=1e-15)
+    # on the first loading the stress stays at or above the seating stress from there on
+    load = curve[curve["branch"] == "load"]
+    assert (load["axial_stress_MPa"].iloc[1:] >= seat / 1e6).all()
+    # H0 is the plate height where the raw table crosses the seating stress
+    t = parse_table(engine_run.test_dir / "test_table.txt", TEST_COLUMNS)
+    s = t["top_force_N"].to_numpy() / geometry(case).area
+    z = t["plate_z_m"].to_numpy()
+    i = int(np.nonzero(z <= H0)[0][0])
+    assert s[i - 1] <= seat <= s[i] and z[i] <= H0 <= z[i - 1]
+    # and the initial porosity is taken there
+    atoms = read_data_file(engine_run.test_dir / "packed.data")
+    solid = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3))
+    n0 = 1 - solid / (geometry(case).area * H0)
+    assert res.summary["initial_porosity"] == pytest.approx(n0, rel=1e-12)
+    assert curve["porosity"].iloc[0] == pytest.approx(n0, rel=1e-12)
+
+
+@liggghts
+def test_curve_and_summary(engine_run):
+    res = engine_run.result
+    c = res.curve
+    for col in ("axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
+                "void_ratio", "permeability_m2", "stage", "branch"):
+        assert col in c, col
+    assert set(c["branch"]) == {"load", "unload", "reload"}
+    assert c["void_ratio"].to_numpy() == pytest.approx(
+        (c["porosity"] / (1 - c["porosity"])).to_numpy())
+    s = res.summary
+    assert s["particle_count"] == 500
+    assert 0.3 < s["initial_porosity"] < 0.5 and s["final_porosity"] < s["initial_porosity"]
+    assert 0 < s["permeability_reduction_percent"] < 100
+    assert s["constrained_modulus_MPa"] is not None and s["constrained_modulus_MPa"] > 0
+    assert s["max_axial_stress_MPa"] >= 10.0
+
+
+@pytest.fixture(scope="module")
+def slow_run(engine_run):
+    """The same packing loaded slowly (50 mm/s, about 8 /s on 5.8 mm) to 2 MPa."""
+    case = engine_run.case.with_values({"test.plate_speed": "50 mm/s",
+                                        "test.stages": ["load to 2 MPa"]})
+    d = compress(case, engine_run.store, Profile(), progress=False, pack_dir=engine_run.pack_dir)
+    return simulation.analyse(case, d, engine_run.pack_dir)
+
+
+@liggghts
+def test_top_and_bottom_stress_agree_at_a_slow_rate(slow_run):
+    """Frictionless walls: the ring carries nothing, so the bottom plate carries what
+    the top plate pushes (plus 60 Pa of weight). Measured: median 0.14 %, largest 2.0 %
+    at a collapse of the fabric near 0.75 MPa (at 200 mm/s the largest is 16 %)."""
+    c = slow_run.curve
+    above = c["axial_stress_MPa"] > 0.5
+    assert above.sum() >= 10
+    top, bottom = c.loc[above, "axial_stress_MPa"], c.loc[above, "bottom_stress_MPa"]
+    imbalance = ((top - bottom).abs() / top).to_numpy()
+    assert imbalance.max() < 0.05, imbalance.max()
+    assert np.median(imbalance) < 0.005
+    assert (c.loc[above, "ring_force_N"].abs() < 1e-6).all()
+
+
+# ---- the run store -------------------------------------------------------------------
+
+@liggghts
+def test_second_run_is_a_cache_hit(engine_run, monkeypatch):
+    before = mtimes(engine_run.pack_dir, engine_run.test_dir)
+    calls = []
+
+    def no_liggghts(*args, **kwargs):
+        calls.append(args)
+        raise AssertionError("LIGGGHTS was run again for a finished run")
+    monkeypatch.setattr(simulation, "execute", no_liggghts)
+    res = run_case(engine_run.case, engine_run.store, Profile(), progress=False)
+    assert res.run_dir == engine_run.test_dir and not calls
+    assert mtimes(engine_run.pack_dir, engine_run.test_dir) == before
+    # a change of test modulus or friction reuses the packing without running it
+    stiffer = engine_run.case.with_values({"youngs_modulus": "50 GPa", "friction": 0.3})
+    assert pack(stiffer, engine_run.store, Profile(), progress=False) == engine_run.pack_dir
+    assert simulation.test_definition(stiffer, engine_run.pack_dir) != \
+        simulation.test_definition(engine_run.case, engine_run.pack_dir)
+
+
+def test_finished_run_is_never_overwritten(tmp_path):
+    store = RunStore(tmp_path)
+
+    def first(d):
+        (d / "out.txt").write_text("first")
+        return {"n": 1}
+    final = store.run("x", {"a": 1}, first)
+    assert (final / "out.txt").read_text() == "first"
+    assert json.loads((final / "definition.json").read_text()) == {"a": 1}
+
+    def second(d):
+        raise AssertionError("a finished run was built again")
+    assert store.run("x", {"a": 1}, second) == final
+    assert (final / "out.txt").read_text() == "first"
+
+
+def test_failed_run_is_kept_and_never_becomes_the_result(tmp_path):
+    store = RunStore(tmp_path)
+
+    def fails(d):
+        (d / "log.txt").write_text("half a run")
+        raise LiggghtsError("it broke", d)
+    with pytest.raises(LiggghtsError) as exc:
+        store.run("x", {"a": 2}, fails)
+    final = store.path("x", {"a": 2})
+    assert not final.exists()
+    failed = [p for p in tmp_path.iterdir() if p.name.startswith(f"failed-{final.name}")]
+    assert len(failed) == 1 and (failed[0] / "log.txt").read_text() == "half a run"
+    # the error points at the directory that was kept, not the temporary one
+    assert Path(exc.value.run_dir) == failed[0] and str(failed[0]) in str(exc.value)
+    assert not any(p.name.startswith(".tmp-") for p in tmp_path.iterdir())
+    # asking again builds it afresh and keeps the failed one
+    with pytest.raises(LiggghtsError):
+        store.run("x", {"a": 2}, fails)
+    assert len([p for p in tmp_path.iterdir() if p.name.startswith("failed-")]) == 2
+    ok = store.run("x", {"a": 2}, lambda d: {"ok": True})
+    assert ok == final and store.is_done(final)
+
+
+def test_unfinished_directory_is_not_trusted(tmp_path):
+    store = RunStore(tmp_path)
+    final = store.path("x", {"a": 3})
+    final.mkdir()
+    (final / "junk.txt").write_text("no done.json here")
+    built = store.run("x", {"a": 3}, lambda d: {"ok": True})
+    assert built == final and not (final / "junk.txt").exists()
+    assert any(p.name.startswith(f"stale-{final.name}") for p in tmp_path.iterdir())
+
+
+# ---- failure modes -----------------------------------------------------------------
+
+@pytest.mark.parametrize("binary", ["/nonexistent", "no-such-liggghts-binary"])
+def test_missing_binary_says_how_to_install(tmp_path, binary):
+    case = Case.load(SMALL_CASE)
+    with pytest.raises(LiggghtsError) as exc:
+        pack(case, RunStore(tmp_path), Profile(binary=binary), progress=False)
+    assert "apt-get install" in str(exc.value) and "liggghts" in str(exc.value)
+    assert binary in str(exc.value)
+
+
+@liggghts
+def test_error_line_is_quoted_and_the_run_kept(engine_run, tmp_path):
+    """The test deck without `hard_particles yes`: LIGGGHTS refuses a 25 GPa modulus."""
+    store = RunStore(tmp_path)
+
+    def build(d):
+        render_test(engine_run.case).write(d)
+        shutil.copyfile(engine_run.pack_dir / "packed.data", d / "packed.data")
+        deck = (d / "oedometer.in").read_text()
+        (d / "oedometer.in").write_text(deck.replace("hard_particles  yes\n", ""))
+        execute(d, "oedometer.in", Profile())
+        return {}
+    with pytest.raises(LiggghtsError) as exc:
+        store.run("broken", {"deck": "no hard_particles"}, build)
+    msg = str(exc.value)
+    assert "ERROR: youngsModulus <= 1e9 required for SI units" in msg
+    kept = Path(exc.value.run_dir)
+    assert kept.name.startswith("failed-broken-") and (kept / "log.liggghts").exists()
+
+
+@liggghts
+def test_deck_that_stops_early_is_a_failure(tmp_path):
+    (tmp_path / "in.deck").write_text('print "hello"\n')
+    with pytest.raises(LiggghtsError, match="no OEDO_DONE"):
+        execute(tmp_path, "in.deck", Profile())
+    (tmp_path / "in.deck").write_text('print "OEDO_FAIL settle: not settled"\nprint "OEDO_DONE"\n')
+    with pytest.raises(LiggghtsError, match="run failed: settle: not settled"):
+        execute(tmp_path, "in.deck", Profile())
+
+
+@liggghts
+def test_unreachable_stage_names_the_stage_and_keeps_the_run(engine_run):
+    """5 MPa particles cannot carry 5 MPa within the plate travel a stage is allowed."""
+    case = engine_run.case.with_values({"youngs_modulus": "5 MPa",
+                                        "test.stages": ["load to 5 MPa"],
+                                        "test.output_strain_interval": 0.01})
+    finished = mtimes(engine_run.test_dir)
+    with pytest.raises(LiggghtsError) as exc:
+        compress(case, engine_run.store, Profile(), progress=False, pack_dir=engine_run.pack_dir)
+    msg = str(exc.value)
+    assert "stage 1 (load to 5 MPa) not reached" in msg
+    kept = Path(exc.value.run_dir)
+    assert kept.exists() and kept.name.startswith("failed-test-") and str(kept) in msg
+    assert (kept / "log.liggghts").exists() and (kept / "test_table.txt").exists()
+    final = engine_run.store.path("test", simulation.test_definition(case, engine_run.pack_dir))
+    assert not final.exists()
+    assert mtimes(engine_run.test_dir) == finished          # the finished run is untouched
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "decks.test_context gives every stage a plate travel of max_strain x H plus 3 largest "
+    "diameters (the seating toe), so with max_strain 0.001 a stage after seating may still "
+    "travel about 2.1 mm, 0.4 of the specimen height, before it fails"))
+def test_max_strain_bounds_the_plate_travel_of_a_stage():
+    """test.max_strain: "a stage not reached by this strain fails". The travel a stage
+    after seating is allowed, max_chunks x chunk x v x dt, should then be about
+    max_strain x H (here: at most twice that)."""
+    case = Case.load(SMALL_CASE).with_values({"test.max_strain": 1e-3})
+    ctx = oedometer_context(case)
+    v, dt = case.plate_speed, float(ctx["timestep"])
+    H = geometry(case).fill_height_estimate
+    stage1 = ctx["stages"][1]
+    travel = stage1["max_chunks"] * stage1["chunk"] * v * dt
+    assert travel <= 2 * case["test.max_strain"] * H, f"{travel * 1e3:.2f} mm allowed"
+
+
+# ---- checks on a finished table (no LIGGGHTS) -----------------------------------------
+
+def synthetic_table(n=20, particles=500, ke=1e-9, top=1.0):
+    return pd.DataFrame({
+        "step": np.arange(n) * 100, "time": np.arange(n) * 1e-5, "stage": np.ones(n, int),
+        "particles": np.full(n, particles), "plate_z_m": np.linspace(5e-3, 4.9e-3, n),
+        "top_force_N": np.full(n, top), "bottom_force_N": np.full(n, top),
+        "ring_force_N": np.zeros(n), "kinetic_energy_J": np.full(n, ke)})
+
+
+def test_lost_particles_fail_the_run(tmp_path):
+    case = Case.load(SMALL_CASE)
+    t = synthetic_table()
+    check_test_table(t, case, tmp_path)                       # a clean table passes
+    t.loc[12:, "particles"] = 498
+    with pytest.raises(LiggghtsError, match="particles were lost at step 1200: 498 of 500"):
+        check_test_table(t, case, tmp_path)
+
+
+def test_exploding_kinetic_energy_fails_the_run(tmp_path):
+    case = Case.load(SMALL_CASE)
+    t = synthetic_table()
+    t.loc[5, "kinetic_energy_J"] = 1e3
+    with pytest.raises(LiggghtsError, match="kinetic energy exploded"):
+        check_test_table(t, case, tmp_path)
+    t.loc[5, "kinetic_energy_J"] = math.nan
+    with pytest.raises(LiggghtsError, match="non-finite"):
+        check_test_table(t, case, tmp_path)
