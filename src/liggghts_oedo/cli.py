@@ -136,6 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import cli_lab
     cli_lab.add_commands(sub, _common)
+    from . import reproduce
+    reproduce.add_commands(sub, _common)
     return ap
 
 
