@@ -302,21 +302,19 @@ def test_unreachable_stage_names_the_stage_and_keeps_the_run(engine_run):
     assert mtimes(engine_run.test_dir) == finished          # the finished run is untouched
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "decks.test_context gives every stage a plate travel of max_strain x H plus 3 largest "
-    "diameters (the seating toe), so with max_strain 0.001 a stage after seating may still "
-    "travel about 2.1 mm, 0.4 of the specimen height, before it fails"))
-def test_max_strain_bounds_the_plate_travel_of_a_stage():
-    """test.max_strain: "a stage not reached by this strain fails". The travel a stage
-    after seating is allowed, max_chunks x chunk x v x dt, should then be about
-    max_strain x H (here: at most twice that)."""
-    case = Case.load(SMALL_CASE).with_values({"test.max_strain": 1e-3})
-    ctx = oedometer_context(case)
-    v, dt = case.plate_speed, float(ctx["timestep"])
-    H = geometry(case).fill_height_estimate
-    stage1 = ctx["stages"][1]
-    travel = stage1["max_chunks"] * stage1["chunk"] * v * dt
-    assert travel <= 2 * case["test.max_strain"] * H, f"{travel * 1e3:.2f} mm allowed"
+@pytest.mark.liggghts
+def test_a_stage_past_max_strain_fails(engine_run):
+    """test.max_strain: "a stage not reached by this strain fails" (strain from seating)."""
+    case = engine_run.case.with_values({"test.max_strain": 2e-3})
+    with pytest.raises(LiggghtsError) as exc:
+        compress(case, engine_run.store, Profile(), progress=False, pack_dir=engine_run.pack_dir)
+    msg = str(exc.value)
+    assert "stage 1 (load to 5 MPa) not reached by the strain limit test.max_strain" in msg
+    table = parse_table(Path(exc.value.run_dir) / "test_table.txt")
+    z = table["plate_z_m"].to_numpy()
+    seated = engine_run.result.summary["seating"]["initial_height_m"]
+    # it stopped within a few output rows past 0.2 % strain, far from the 5 MPa target
+    assert (seated - z.min()) / seated < 2e-3 + 5 * case["test.output_strain_interval"]
 
 
 # ---- checks on a finished table (no LIGGGHTS) -----------------------------------------

@@ -126,7 +126,7 @@ def ring_meshes(geo: Geometry, ring_height: float | None = None) -> dict:
     ang = 2 * np.pi * (np.arange(n) + 0.5) / n
     xy = np.c_[geo.vertex_radius * np.cos(ang), geo.vertex_radius * np.sin(ang)]
     out = {}
-    # side: quads split into two triangles, normals facing the axis
+    # side: quads split into two triangles (LIGGGHTS walls act on both faces)
     pts = np.vstack([np.c_[xy, np.zeros(n)], np.c_[xy, np.full(n, height)]])
     tris = []
     for i in range(n):
@@ -427,7 +427,8 @@ def test_context(case: Case, packing_file: str = "packed.data",
         travel += abs(eps - prev) * H
         prev = eps
         ctx_stages.append({
-            "index": i, "tag": str(i), "speed_factor": 1, "label": "seating: " + s.label() if i == 0 else s.label(),
+            "index": i, "tag": str(i), "speed_factor": 1,
+            "max_strain": None if i == 0 else _fmt(case["test.max_strain"]), "label": "seating: " + s.label() if i == 0 else s.label(),
             "direction": -1 if s.direction == "load" else 1,
             "condition": f"${{{var}}} {op} {_fmt(tgt)}", "chunk": chunk,
             "max_chunks": max_chunks_total,

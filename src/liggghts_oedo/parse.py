@@ -115,6 +115,40 @@ def parse_table(path, required=()) -> pd.DataFrame:
     if dup:
         raise ParseError(f"{path}: header repeats column(s) {dup}: {lines[0][:120]!r}")
     ncol = len(header)
+    df = _fast_table(text, header)
+    if df is None:
+        df = _strict_table(path, text, lines, header, ncol)
+    for c in ("step", "stage", "particles"):
+        if c in df:
+            if not np.all(np.isfinite(df[c])) or not np.all(df[c] == np.round(df[c])):
+                raise ParseError(f"{path}: column {c!r} must hold whole numbers")
+            df[c] = df[c].astype(np.int64)
+    if "step" in df and np.any(np.diff(df["step"].to_numpy()) < 0):
+        bad = int(np.argmax(np.diff(df["step"].to_numpy()) < 0)) + 3
+        raise ParseError(f"{path}: steps go backwards at line {bad}")
+    return df
+
+
+def _fast_table(text: str, header: list) -> pd.DataFrame | None:
+    """pandas' C reader for a well-formed table; None sends it to the strict reader,
+    which finds and names the fault (the two agree on every well-formed file)."""
+    import io
+    if not text.endswith("\n") or "\n\n" in text:
+        return None
+    try:
+        df = pd.read_csv(io.BytesIO(text.encode()), sep=r"\s+", header=0, names=header,
+                         dtype=float)
+    except (ValueError, pd.errors.ParserError):
+        return None
+    # a row with too few fields reads as NaN, one with too many on the first row as an
+    # index: both go to the strict reader, and so does any line pandas did not count
+    if (df.empty or df.shape[1] != len(header) or not isinstance(df.index, pd.RangeIndex)
+            or len(df) != text.count("\n") - 1 or not np.isfinite(df.to_numpy()).all()):
+        return None
+    return df
+
+
+def _strict_table(path, text, lines, header, ncol) -> pd.DataFrame:
     rows = []
     for i, line in enumerate(lines[1:], start=2):
         if not line.strip():
@@ -139,17 +173,7 @@ def parse_table(path, required=()) -> pd.DataFrame:
         rows.append(vals)
     if not rows:
         raise ParseError(f"{path}: header only, no data rows")
-    arr = np.asarray(rows, float)
-    df = pd.DataFrame(arr, columns=header)
-    for c in ("step", "stage", "particles"):
-        if c in df:
-            if not np.all(np.isfinite(df[c])) or not np.all(df[c] == np.round(df[c])):
-                raise ParseError(f"{path}: column {c!r} must hold whole numbers")
-            df[c] = df[c].astype(np.int64)
-    if "step" in df and np.any(np.diff(df["step"].to_numpy()) < 0):
-        bad = int(np.argmax(np.diff(df["step"].to_numpy()) < 0)) + 3
-        raise ParseError(f"{path}: steps go backwards at line {bad}")
-    return df
+    return pd.DataFrame(np.asarray(rows, float), columns=header)
 
 
 @dataclass
@@ -215,8 +239,10 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
             if any(not b.endswith(b"\n") for b in block):   # missing or cut-off lines
                 raise ParseError(f"{path}: snapshot at step {step} is truncated "
                                  f"(expected {n} atom lines from line {start})")
+            arr = _fast_block(block, cols) if n else np.zeros((0, len(cols)))
             try:
-                arr = np.array([b.split() for b in block], dtype=float) if n else np.zeros((0, len(cols)))
+                if arr is None:   # the strict path finds and names the fault
+                    arr = np.array([b.split() for b in block], dtype=float)
             except ValueError:
                 raise ParseError(f"{path}: snapshot at step {step} (lines {start}-{lineno}) "
                                  "has malformed atom lines") from None
@@ -232,6 +258,20 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
             yield Snapshot(step, c["id"].astype(np.int64), c["type"].astype(np.int64), r,
                            np.c_[c["x"], c["y"], c["z"]],
                            {k: v for k, v in c.items() if k not in required})
+
+
+def _fast_block(block: list, cols: list):
+    """Atom lines of one snapshot through pandas' C reader; None if anything is off."""
+    import io
+    try:
+        df = pd.read_csv(io.BytesIO(b"".join(block)), sep=r"\s+", header=None, names=cols,
+                         dtype=float)
+    except (ValueError, pd.errors.ParserError):
+        return None
+    if len(df) != len(block) or not isinstance(df.index, pd.RangeIndex):
+        return None
+    arr = df.to_numpy()
+    return arr if np.isfinite(arr).all() else None
 
 
 def read_data_file(path) -> Snapshot:
