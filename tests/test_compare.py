@@ -1,0 +1,140 @@
+"""Model against lab: the stated normalisation, branch matching, regions, the
+JSON keys, the picture, and assert_matches_lab's message. Curves are inline
+(no LIGGGHTS), except the last test which compares a real run."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from liggghts_oedo.compare import REGIONS, ComparisonError, compare, plot_comparison
+from liggghts_oedo.lab import LabTest, read_lab
+from liggghts_oedo.testing import assert_matches_lab
+
+from test_lab import META, protocol_curve, write_lab
+
+
+@pytest.fixture
+def lab(tmp_path):
+    return read_lab(write_lab(tmp_path / "lab"))
+
+
+def model_from(lab: LabTest, strain=None, stress=None, n0=0.45) -> pd.DataFrame:
+    c = lab.curve
+    return pd.DataFrame({"axial_strain": c["axial_strain"] if strain is None else strain,
+                         "axial_stress_MPa": c["axial_stress_MPa"] if stress is None else stress,
+                         "stage": c["stage"], "branch": c["branch"],
+                         "porosity": np.full(len(c), n0)})
+
+
+def test_identical_curves_have_no_error(lab):
+    cmp = compare(model_from(lab), lab)
+    assert cmp.error == pytest.approx(0, abs=1e-12)
+    assert all(v == pytest.approx(0, abs=1e-12) for v in cmp.regions.values() if v is not None)
+    assert cmp.constrained_modulus_MPa["model"] == pytest.approx(cmp.constrained_modulus_MPa["lab"])
+
+
+def test_headline_is_rms_stress_misfit_over_the_lab_range_along_strain(tmp_path):
+    # one virgin loading sigma = k eps^1.5 to 10 MPa, sampled unevenly in strain; the model
+    # 10 % stiffer: r(eps) = 0.1 sigma(eps) / R, so error^2 = int r^2 d eps / eps_max
+    k, e_max = 1.1e4, (10 / 1.1e4) ** (2 / 3)
+    e = np.sort(np.r_[np.linspace(0, e_max, 40), np.linspace(0.8 * e_max, e_max, 200)])
+    e = np.unique(e)
+    s = np.maximum(k * e ** 1.5, 0.05)
+    meta = dict(META, test=dict(META["test"], stages=[["load", 10]]))
+    lab = read_lab(write_lab(tmp_path / "one", strain=e, stress=s, meta=meta))
+    cmp = compare(model_from(lab, stress=1.1 * lab.curve["axial_stress_MPa"]), lab)
+    R = s.max() - s.min()
+    fine = np.linspace(0, e_max, 20001)
+    sig = np.maximum(k * fine ** 1.5, 0.05)
+    expected = math.sqrt(np.trapezoid((0.1 * sig / R) ** 2, fine) / e_max)
+    assert cmp.error == pytest.approx(expected, rel=2e-3)   # sampling density does not matter
+    assert cmp.normalisation["stress_range_MPa"] == pytest.approx(R)
+    assert cmp.bias["high"] > 0 and "stiffer" in cmp.describe()
+
+
+def test_strain_misfit_at_matched_stress(lab):
+    c = lab.curve
+    shift = 0.0004
+    cmp = compare(model_from(lab, strain=c["axial_strain"] + shift), lab)
+    R_e = c["axial_strain"].max() - c["axial_strain"].min()
+    assert cmp.strain_error == pytest.approx(shift / R_e, rel=0.02)
+    assert cmp.error > 0.01        # a strain offset is a stress misfit at matched strain too
+
+
+def test_a_stiff_model_that_stops_short_is_extended_along_its_end_tangent(lab):
+    c = lab.curve
+    # 30 % less strain everywhere: the model's branches end before the lab's strains
+    cmp = compare(model_from(lab, strain=0.7 * c["axial_strain"]), lab)
+    assert np.isfinite(cmp.points["stress_model_MPa"]).all()
+    cmp2 = compare(model_from(lab, strain=0.85 * c["axial_strain"]), lab)
+    assert cmp.error > cmp2.error > 0.02
+
+
+def test_regions_locate_the_misfit(lab):
+    c = lab.curve
+    s = c["axial_stress_MPa"].to_numpy().copy()
+    br = lab.branches()
+    unload = slice(br[1][0], br[1][1])
+    s[unload] = s[unload] * 1.1                       # only the unloading branch is off
+    cmp = compare(model_from(lab, stress=s), lab)
+    for name in REGIONS:
+        if name == "unloading":
+            assert cmp.regions[name] > 0.005
+        else:
+            assert cmp.regions[name] < 0.003, name
+    # above 65 % of the peak: only the virgin part of the reload (past 5 MPa) is 'high'
+    pts = cmp.points
+    high = pts[pts["region"] == "high"]
+    assert (high["axial_stress_MPa"] >= 6.5).all() and (high["branch"] == "reload").all()
+    rel = pts[pts["region"] == "reloading"]
+    assert (rel["axial_stress_MPa"] <= 5.0 + 1e-9).all()
+
+
+def test_json_keys_exactly(lab, tmp_path):
+    cmp = compare(model_from(lab, n0=0.44), lab)
+    doc = cmp.to_json()
+    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa"}
+    assert set(doc["regions"]) == set(REGIONS)
+    assert doc["initial_porosity"] == {"model": 0.44, "lab": 0.45}
+    assert set(doc["constrained_modulus_MPa"]) == {"model", "lab"}
+    json.dumps(doc)
+    path = plot_comparison(cmp, tmp_path / "cmp.png")
+    assert path.stat().st_size > 10_000
+
+
+def test_protocol_mismatch(lab):
+    first = lab.branches()[0]
+    c = lab.curve.iloc[: first[1]]
+    model = pd.DataFrame({"axial_strain": c["axial_strain"], "axial_stress_MPa": c["axial_stress_MPa"],
+                          "stage": c["stage"], "branch": c["branch"]})
+    with pytest.raises(ComparisonError, match=r"1 branch\(es\) and the lab curve 3"):
+        compare(model, lab)
+
+
+def test_assert_matches_lab_passes_and_fails_with_where_and_how_much(lab):
+    assert_matches_lab(model_from(lab).pipe(lambda m: compare(m, lab)), lab, rtol=0.001)
+    s = lab.curve["axial_stress_MPa"] * 1.2
+    cmp = compare(model_from(lab, stress=s), lab)
+    with pytest.raises(AssertionError) as info:
+        assert_matches_lab(cmp, lab, rtol=0.02, region_rtol=0.05, porosity_atol=0.001)
+    msg = str(info.value)
+    assert "headline error" in msg and "exceeds rtol 2.00%" in msg
+    assert "region 'high'" in msg
+    assert "largest misfit: reload branch (high)" in msg and "MPa" in msg
+
+
+@pytest.mark.liggghts
+def test_a_run_against_itself_as_lab(engine_run, tmp_path):
+    """A real curve written as a lab folder (no noise) compares to ~0 with itself."""
+    from liggghts_oedo.synth import synth
+    res = engine_run.result
+    folder = synth(engine_run.case, tmp_path / "self", noise=0.0, store=engine_run.store,
+                   progress=False)
+    lab = read_lab(folder)
+    cmp = compare(res, lab)
+    assert cmp.error < 1e-5
+    assert cmp.initial_porosity["model"] == pytest.approx(cmp.initial_porosity["lab"], abs=1e-4)
