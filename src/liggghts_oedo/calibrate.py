@@ -1,0 +1,907 @@
+"""Calibration against a lab curve: searches apart from the solver call.
+
+The *objective* (:class:`LabObjective`) is the only part that runs LIGGGHTS:
+given parameter values it compresses ``case.with_values(values)`` on one fixed
+packing (through an executor, so several at once), compares the curve with
+the lab test and returns an :class:`Evaluation` (the error, the comparison,
+the run). The *searches* only propose values and read errors:
+
+- :func:`search_modulus`: the particle Young's modulus (or the linear model's
+  effective modulus E*) with the contact physics. At a fixed fabric, a Hertz
+  packing's strain at a given stress scales as E^(-2/3) (linear contacts:
+  E*^(-1)), so every finished run predicts the whole curve at any other
+  modulus, and with it the error: a smooth *fixed-fabric surrogate* of the
+  error. The search brackets the minimum of that surrogate on a grid in
+  log E, refines it with Brent's method, runs the proposal, and repeats with
+  every run so far in the surrogate (each weighted by its closeness in log E).
+  It stops when a proposal falls within ``rel_tol`` of a modulus already run.
+  The surrogate is re-anchored on real runs each time, so its fixed-fabric
+  assumption only has to hold over the last step.
+- :func:`search_packing_friction`: the packing friction (the study's mu_CA) to
+  the lab's initial porosity, by secant steps on porosity(mu) bracketed once
+  its direction is known (measured: porosity rises with packing friction).
+  Each trial is one packing plus a short probe compression to the seating
+  point (the initial porosity is taken there).
+- :func:`nelder_mead`: any numeric case keys and effect parameters
+  ("effects.<name>.<param>") together, in coordinates scaled to [0, 1]
+  between bounds (log-scaled for moduli and log-scale effect parameters).
+
+:func:`calibrate` combines them: error before, packing friction first (if
+asked), then the modulus, then the other parameters; it reports error before
+and after, the values, the sensitivity of the error around the optimum and the
+number of compressions and packings.
+
+A note on small specimens, measured on tests/data/small_case.toml (500
+spheres, 8.6 diameters across): the curve is chaotic in E. Moduli 0.03 %
+apart give curves that differ by up to 6 % of the stress range, 1 % apart by
+up to 26 %, through different rearrangement events on the same packing. No
+search can find a meaningful minimum of such an error to within 1 %; the
+surrogate averages over the runs it has and is the robust estimate. With 2,000
+spheres (14 diameters across) the estimate from a single run at another
+modulus fell within 1-3 % of the truth.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .case import ALIASES, PACKING_KEYS, Case, flat_defaults
+from .compare import Comparison, compare, same_stress_path
+from .errors import OedoError
+
+MODULUS_EXPONENTS = {   # strain at a given stress ~ modulus ** exponent (fixed fabric)
+    ("particle.youngs_modulus", "hertz"): -2.0 / 3.0,
+    ("contact.effective_modulus", "linear"): -1.0,
+}
+LOG_KEYS = ("particle.youngs_modulus", "wall.youngs_modulus", "contact.effective_modulus",
+            "packing.youngs_modulus", "test.plate_speed")
+DEFAULT_SPAN = {"particle.youngs_modulus": (0.2, 5.0), "contact.effective_modulus": (0.2, 5.0)}
+SIGNIFICANT = 4          # proposed values are rounded to 4 significant digits
+
+
+class CalibrationError(OedoError, ValueError):
+    pass
+
+
+def tidy(value: float) -> float:
+    """Round to SIGNIFICANT digits: repeatable proposals hit the run store."""
+    if value == 0 or not math.isfinite(value):
+        return value
+    return float(f"{value:.{SIGNIFICANT}g}")
+
+
+# ---------------------------------------------------------------------------
+# parameters
+
+@dataclass(frozen=True)
+class Parameter:
+    """A parameter to calibrate: a resolved case key with SI bounds."""
+    key: str
+    lo: float
+    hi: float
+    log: bool = False
+
+    def to_unit(self, x: float) -> float:
+        if self.log:
+            return (math.log(x) - math.log(self.lo)) / (math.log(self.hi) - math.log(self.lo))
+        return (x - self.lo) / (self.hi - self.lo)
+
+    def from_unit(self, u: float) -> float:
+        u = min(1.0, max(0.0, u))
+        if self.log:
+            return math.exp(math.log(self.lo) + u * (math.log(self.hi) - math.log(self.lo)))
+        return self.lo + u * (self.hi - self.lo)
+
+
+def make_parameter(case: Case, name: str, lo: float | None = None,
+                   hi: float | None = None) -> Parameter:
+    """Resolve ``name`` (alias, dotted key or effects.<name>.<param>) with bounds.
+
+    Default bounds: an effect parameter's own; a modulus 0.2-5 x its value;
+    any other key 0.25-4 x its value (0-1 for a value of 0), inside the
+    schema's bounds.
+    """
+    key = case.resolve_key(name)
+    value = case.get(key)
+    log = key in LOG_KEYS
+    if key.startswith("effects."):
+        from .effects import CATALOGUE
+        _, eff, par = key.split(".")
+        spec = CATALOGUE[eff].parameters[par]
+        d_lo, d_hi, log = spec.lo, spec.hi, spec.log_scale
+        if value is None:
+            value = spec.default
+    else:
+        f = flat_defaults()[key]
+        if f.kind in ("str", "choice", "stages", "length_list", "float_list", "pressure_pair"):
+            raise CalibrationError(f"{case.source}: [{key}] is not a number and cannot be "
+                                   "calibrated")
+        if value is None:
+            raise CalibrationError(f"{case.source}: [{key}] has no value in the case; set a "
+                                   "starting value first")
+        a, b = DEFAULT_SPAN.get(key, (0.25, 4.0))
+        d_lo, d_hi = (value * a, value * b) if value > 0 else (0.0, 1.0)
+        s_lo, s_hi = f.bounds
+        if s_lo is not None:
+            d_lo = max(d_lo, s_lo)
+        if s_hi is not None:
+            d_hi = min(d_hi, s_hi)
+    lo = d_lo if lo is None else lo
+    hi = d_hi if hi is None else hi
+    if not lo < hi:
+        raise CalibrationError(f"[{key}] bounds {lo:g}..{hi:g} are empty")
+    if log and lo <= 0:
+        log = False
+    return Parameter(key, float(lo), float(hi), log)
+
+
+def is_packing_key(case: Case, key: str) -> bool:
+    if key.startswith("effects."):
+        from .effects import CATALOGUE
+        return CATALOGUE[key.split(".")[1]].affects_packing
+    return key.startswith(PACKING_KEYS)
+
+
+# ---------------------------------------------------------------------------
+# the objective: the only part that runs LIGGGHTS
+
+@dataclass
+class Evaluation:
+    values: dict                  # key -> SI value (as run)
+    error: float
+    comparison: Comparison
+    result: object                # simulation Result
+    run_dir: Path
+    pack_dir: Path
+    executed: bool                # LIGGGHTS ran (False: found in the run store)
+    liggghts_wall_s: float
+    kind: str = "compression"     # or "probe" (short run to the seating point)
+
+
+class LabObjective:
+    """Runs compressions of ``case.with_values(values)`` and measures them against ``lab``.
+
+    One packing serves every evaluation (``pack_dir``; packed on first use)
+    unless a value changes the packing, in which case that evaluation packs
+    its own (found again by hash next time). ``evaluate_many`` runs its
+    batch through the executor, in parallel.
+    """
+
+    def __init__(self, case: Case, lab, store=None, profile=None, executor=None,
+                 pack_dir: Path | None = None, modulus_range=None):
+        from .executors import SerialExecutor
+        from .runner import RunStore
+        self.case, self.lab = case, lab
+        self.store = store or RunStore()
+        self.profile = profile
+        self.executor = executor or SerialExecutor()
+        self.pack_dir = Path(pack_dir) if pack_dir else None
+        self.modulus_range = modulus_range
+        self.history: list[Evaluation] = []
+        self.packings: dict[str, bool] = {}      # pack dir -> LIGGGHTS ran it here
+        self.liggghts_wall_s = 0.0
+        self._memo: dict = {}
+
+    # packing -------------------------------------------------------------
+    def ensure_packing(self, case: Case | None = None) -> Path:
+        from .executors import PackJob
+        res = self.executor.run([PackJob(case or self.case, str(self.store.root),
+                                         self.profile)])[0]
+        self.packings.setdefault(res.pack_dir, res.pack_executed)
+        self.liggghts_wall_s += res.liggghts_wall_s
+        if case is None:
+            self.pack_dir = Path(res.pack_dir)
+        return Path(res.pack_dir)
+
+    def rebase(self, case: Case, pack_dir: Path | None = None):
+        """Use another base case (e.g. the calibrated packing friction) from now on."""
+        self.case = case
+        self.pack_dir = Path(pack_dir) if pack_dir else None
+        self._memo = {}
+
+    # evaluations ---------------------------------------------------------
+    def case_for(self, values: dict) -> Case:
+        return self.case.with_values({k: v for k, v in values.items()}) if values else self.case
+
+    def evaluate(self, values: dict | None = None) -> Evaluation:
+        return self.evaluate_many([values or {}])[0]
+
+    def evaluate_many(self, batch: list[dict], kind: str = "compression") -> list[Evaluation]:
+        from .executors import CompressJob
+        from .simulation import analyse
+        if self.pack_dir is None:
+            self.ensure_packing()
+        batch = [{k: (v if isinstance(v, int) else tidy(float(v)))   # seeds stay whole
+                  for k, v in (vals or {}).items()} for vals in batch]
+        todo, jobs, cases = [], [], []
+        for vals in batch:
+            memo_key = (kind, tuple(sorted(vals.items())))
+            if memo_key in self._memo:
+                continue
+            case = self.case_for(vals)
+            if kind == "probe":
+                case = probe_case(case)
+            own_pack = any(is_packing_key(self.case, k) for k in vals)
+            jobs.append(CompressJob(case, str(self.store.root), self.profile,
+                                    None if own_pack else str(self.pack_dir)))
+            todo.append(memo_key)
+            cases.append((vals, case))
+        results = self.executor.run(jobs) if jobs else []
+        for memo_key, (vals, case), res in zip(todo, cases, results):
+            self.packings.setdefault(res.pack_dir, res.pack_executed)
+            self.liggghts_wall_s += res.liggghts_wall_s
+            result = analyse(case, Path(res.run_dir), Path(res.pack_dir))
+            cmp = (compare(result, self.lab, modulus_range=self.modulus_range)
+                   if kind == "compression" else None)
+            ev = Evaluation(vals, cmp.error if cmp else float("nan"), cmp, result,
+                            Path(res.run_dir), Path(res.pack_dir), res.executed,
+                            res.liggghts_wall_s, kind)
+            self._memo[memo_key] = ev
+            self.history.append(ev)
+        return [self._memo[(kind, tuple(sorted(v.items())))] for v in batch]
+
+    # counts --------------------------------------------------------------
+    @property
+    def compressions(self) -> int:
+        return len(self.history)
+
+    @property
+    def executed(self) -> int:
+        return sum(1 for e in self.history if e.executed)
+
+    def __call__(self, values: dict) -> float:
+        """f(values) -> error: the plain callback a generic optimiser wants."""
+        return self.evaluate(values).error
+
+
+def probe_case(case: Case) -> Case:
+    """The same test stopped shortly after seating: its initial porosity equals
+    the full test's (the trajectory up to seating does not depend on later stages)."""
+    seat = case["test.seating_stress"]
+    first = case.stages[0]
+    target = max(4 * seat, 0.2e6)
+    if first.kind == "stress":
+        target = min(target, 0.5 * (seat + first.target))
+    return case.with_values({"test.stages": [f"load to {target / 1e6:.6g} MPa"]})
+
+
+# ---------------------------------------------------------------------------
+# the modulus: physics surrogate, bracket, Brent
+
+def modulus_exponent(case: Case, key: str) -> float | None:
+    return MODULUS_EXPONENTS.get((key, case["contact.model"]))
+
+
+def scaled_curve(curve, factor: float, exponent: float):
+    """The curve at modulus x factor, fabric fixed: strain x factor**exponent."""
+    out = curve.copy()
+    out["axial_strain"] = out["axial_strain"].to_numpy() * factor ** exponent
+    return out
+
+
+@dataclass
+class Surrogate:
+    """Fixed-fabric prediction of the error at any modulus from finished runs."""
+    runs: list            # Evaluations
+    key: str
+    exponent: float
+    lab: object
+    modulus_range: tuple | None = None
+    width: float = 0.10   # closeness scale in log modulus of the run weights
+
+    def run_error(self, ev: Evaluation, value: float) -> float:
+        f = value / ev.values[self.key]
+        c = compare(scaled_curve(ev.result.curve, f, self.exponent), self.lab,
+                    modulus_range=self.modulus_range)
+        return c.error
+
+    def __call__(self, value: float) -> float:
+        num = den = 0.0
+        for ev in self.runs:
+            w = 1.0 / (1.0 + (math.log(value / ev.values[self.key]) / self.width) ** 2)
+            num += w * self.run_error(ev, value) ** 2
+            den += w
+        return math.sqrt(num / den)
+
+    def minimum(self, lo: float, hi: float, points: int = 41) -> tuple[float, float]:
+        """Bracket on a log grid, then Brent inside the best bracket."""
+        from scipy.optimize import minimize_scalar
+        xs = np.exp(np.linspace(math.log(lo), math.log(hi), points))
+        fs = np.array([self(x) for x in xs])
+        i = int(np.argmin(fs))
+        a, b = xs[max(0, i - 1)], xs[min(points - 1, i + 1)]
+        if b <= a:
+            return float(xs[i]), float(fs[i])
+        res = minimize_scalar(lambda t: self(math.exp(t)), bounds=(math.log(a), math.log(b)),
+                              method="bounded", options={"xatol": 1e-4})
+        if res.fun <= fs[i]:
+            return float(math.exp(res.x)), float(res.fun)
+        return float(xs[i]), float(fs[i])
+
+    def single_estimates(self, lo, hi) -> list[float]:
+        """Each run's own best modulus (the scatter is the realisation uncertainty)."""
+        out = []
+        for ev in self.runs:
+            s = Surrogate([ev], self.key, self.exponent, self.lab, self.modulus_range, self.width)
+            out.append(s.minimum(lo, hi, points=25)[0])
+        return out
+
+
+@dataclass
+class SearchResult:
+    key: str
+    value: float
+    error: float
+    evaluations: list
+    surrogate_value: float | None = None
+    surrogate_error: float | None = None
+    estimates: list = field(default_factory=list)
+    steps: list = field(default_factory=list)      # (proposed value, why)
+    converged: bool = False
+
+
+def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus",
+                   start: float | None = None, bounds: tuple | None = None,
+                   max_runs: int = 5, rel_tol: float = 0.01, first: Evaluation | None = None,
+                   log=print) -> SearchResult:
+    """Find the modulus that minimises the error against the lab (see module doc).
+
+    first: an evaluation already made at the start value (it is reused).
+    """
+    case = objective.case
+    key = case.resolve_key(key)
+    exponent = modulus_exponent(case, key)
+    if exponent is None:
+        raise CalibrationError(f"[{key}] is not the modulus of the {case['contact.model']!r} "
+                               "contact model; use the general search (nelder_mead)")
+    par = make_parameter(case, key, *(bounds or (None, None)))
+    start = tidy(start if start is not None else case.get(key))
+    evs = [first] if first is not None and math.isclose(first.values.get(key, case.get(key)),
+                                                        start, rel_tol=1e-9) else []
+    if evs and key not in evs[0].values:
+        evs[0] = _with_value(evs[0], key, start)
+    if not evs:
+        evs = [objective.evaluate({key: start})]
+    steps = [(start, "start")]
+    log(f"  {key} = {start:.4g}: error {evs[0].error:.2%}")
+    sur = Surrogate(list(evs), key, exponent, objective.lab, objective.modulus_range)
+    converged = False
+    while True:
+        sur.runs = list(evs)
+        x, fx = sur.minimum(par.lo, par.hi)
+        x = tidy(x)
+        near = min(evs, key=lambda e: abs(math.log(x / e.values[key])))
+        if abs(math.log(x / near.values[key])) <= rel_tol:
+            converged = True
+            steps.append((x, f"converged: within {rel_tol:.0%} of a run"))
+            break
+        if len(evs) >= max_runs:
+            steps.append((x, "run budget spent"))
+            break
+        ev = objective.evaluate({key: x})
+        evs.append(ev)
+        steps.append((x, f"surrogate minimum (predicted error {fx:.2%})"))
+        log(f"  {key} = {x:.4g}: error {ev.error:.2%} (predicted {fx:.2%})")
+    sur.runs = list(evs)
+    xs, fs = sur.minimum(par.lo, par.hi)
+    # the answer is a run: the one nearest the surrogate minimum (converged), or the best
+    if converged:
+        best = min(evs, key=lambda e: abs(math.log(xs / e.values[key])))
+    else:
+        best = min(evs, key=lambda e: e.error)
+    return SearchResult(key, best.values[key], best.error, evs, xs, fs,
+                        sur.single_estimates(par.lo, par.hi), steps, converged)
+
+
+def _with_value(ev: Evaluation, key, value) -> Evaluation:
+    vals = dict(ev.values)
+    vals[key] = value
+    return Evaluation(vals, ev.error, ev.comparison, ev.result, ev.run_dir, ev.pack_dir,
+                      ev.executed, ev.liggghts_wall_s, ev.kind)
+
+
+# ---------------------------------------------------------------------------
+# packing friction to the initial porosity
+
+@dataclass
+class PackingSearch:
+    value: float
+    porosity: float
+    target: float
+    trials: list          # (packing friction, initial porosity, pack_dir)
+    case: Case
+    pack_dir: Path
+
+
+def search_packing_friction(objective: LabObjective, target: float, tol: float = 0.003,
+                            max_packings: int = 4, first_porosity: float | None = None,
+                            bounds=(0.0, 1.5), log=print) -> PackingSearch:
+    """Packing friction whose specimen has the lab's initial porosity ``target``.
+
+    Porosity at seating rises with packing friction (measured on the small
+    specimen: 0.0 -> 0.20 -> 0.50 -> 0.80 gave a monotone rise); secant steps,
+    kept inside the bracket once the target is bracketed. The first slope
+    guess is 0.06 porosity per unit friction. Each trial is a packing plus a
+    probe compression to just past seating.
+    """
+    key = "packing.friction"
+    base = objective.case
+    mu0 = base[key]
+    trials = []
+
+    def porosity_at(mu):
+        case = base.with_values({key: tidy(mu)})
+        ev = objective.evaluate_many([{key: tidy(mu)}], kind="probe")[0]
+        n = float(ev.result.summary["initial_porosity"])
+        trials.append((tidy(mu), n, ev.pack_dir))
+        log(f"  packing friction {tidy(mu):.4g}: initial porosity {n:.4f} (lab {target:.4f})")
+        return n, case, ev.pack_dir
+
+    if first_porosity is not None:
+        n0 = first_porosity
+        trials.append((mu0, n0, objective.pack_dir))
+        case0, pack0 = base, objective.pack_dir
+        log(f"  packing friction {mu0:.4g}: initial porosity {n0:.4f} (lab {target:.4f})")
+    else:
+        n0, case0, pack0 = porosity_at(mu0)
+    best = (abs(n0 - target), mu0, n0, case0, pack0)
+    lo_pt = hi_pt = None           # (mu, n) with n below / above target
+    if n0 < target:
+        lo_pt = (mu0, n0)
+    else:
+        hi_pt = (mu0, n0)
+    slope = 0.06
+    mu, n = mu0, n0
+    packs = 1
+    while best[0] > tol and packs < max_packings:
+        if lo_pt and hi_pt:       # bracketed: secant inside it
+            (m1, n1), (m2, n2) = lo_pt, hi_pt
+            nxt = m1 + (target - n1) * (m2 - m1) / (n2 - n1) if n2 != n1 else 0.5 * (m1 + m2)
+            lo_m, hi_m = sorted((m1, m2))
+            nxt = min(max(nxt, lo_m + 0.1 * (hi_m - lo_m)), hi_m - 0.1 * (hi_m - lo_m))
+        else:
+            nxt = mu + (target - n) / slope
+        nxt = min(max(nxt, bounds[0]), bounds[1])
+        if math.isclose(nxt, mu, abs_tol=1e-4):
+            break
+        n_new, case_new, pack_new = porosity_at(nxt)
+        packs += 1
+        if not math.isclose(nxt, mu):
+            s = (n_new - n) / (nxt - mu)
+            if s > 0:
+                slope = s
+        mu, n = nxt, n_new
+        if n < target:
+            lo_pt = (mu, n)
+        else:
+            hi_pt = (mu, n)
+        if abs(n - target) < best[0]:
+            best = (abs(n - target), tidy(mu), n, case_new, pack_new)
+    _, mu_b, n_b, case_b, pack_b = best
+    return PackingSearch(mu_b, n_b, target, trials, case_b, Path(pack_b))
+
+
+# ---------------------------------------------------------------------------
+# general: Nelder-Mead in scaled coordinates
+
+@dataclass
+class NMResult:
+    values: dict
+    error: float
+    evaluations: list
+    iterations: int
+
+
+def nelder_mead(objective: LabObjective, params: list[Parameter], start: dict,
+                max_runs: int = 30, xtol: float = 0.01, ftol: float = 0.002,
+                step: float = 0.1, log=print) -> NMResult:
+    """Nelder-Mead on u in [0, 1]^n (u = scaled log or linear coordinate).
+
+    The first simplex (n + 1 points) is evaluated as one parallel batch; after
+    that each iteration proposes one or two points. Stops when the simplex is
+    smaller than xtol in u, the errors differ by less than ftol (absolute), or
+    after max_runs compressions.
+    """
+    n = len(params)
+    u0 = np.array([p.to_unit(start[p.key]) for p in params])
+
+    def vals(u):
+        return {p.key: tidy(p.from_unit(float(x))) for p, x in zip(params, u)}
+
+    simplex = [u0]
+    for i in range(n):
+        u = u0.copy()
+        u[i] = u[i] + step if u[i] + step <= 1 else u[i] - step
+        simplex.append(u)
+    evs = objective.evaluate_many([vals(u) for u in simplex])
+    runs = len({tuple(sorted(e.values.items())) for e in evs})
+    f = [e.error for e in evs]
+    seen = {tuple(sorted(e.values.items())): e for e in evs}
+
+    def F(u):
+        nonlocal runs
+        v = vals(np.clip(u, 0, 1))
+        k = tuple(sorted(v.items()))
+        if k not in seen:
+            seen[k] = objective.evaluate(v)
+            runs += 1
+            log("  " + ", ".join(f"{a} = {b:.4g}" for a, b in v.items()) +
+                f": error {seen[k].error:.2%}")
+        return seen[k].error
+
+    it = 0
+    while runs < max_runs:
+        it += 1
+        order = np.argsort(f)
+        simplex = [simplex[i] for i in order]
+        f = [f[i] for i in order]
+        size = max(np.max(np.abs(s - simplex[0])) for s in simplex[1:])
+        if size < xtol or f[-1] - f[0] < ftol:
+            break
+        centroid = np.mean(simplex[:-1], axis=0)
+        xr = np.clip(centroid + (centroid - simplex[-1]), 0, 1)
+        fr = F(xr)
+        if fr < f[0]:
+            xe = np.clip(centroid + 2 * (centroid - simplex[-1]), 0, 1)
+            fe = F(xe) if runs < max_runs else np.inf
+            simplex[-1], f[-1] = (xe, fe) if fe < fr else (xr, fr)
+        elif fr < f[-2]:
+            simplex[-1], f[-1] = xr, fr
+        else:
+            xc = np.clip(centroid + 0.5 * (simplex[-1] - centroid), 0, 1)
+            fc = F(xc) if runs < max_runs else np.inf
+            if fc < f[-1]:
+                simplex[-1], f[-1] = xc, fc
+            else:   # shrink towards the best
+                for i in range(1, len(simplex)):
+                    if runs >= max_runs:
+                        break
+                    simplex[i] = simplex[0] + 0.5 * (simplex[i] - simplex[0])
+                    f[i] = F(simplex[i])
+    i = int(np.argmin(f))
+    best = seen[tuple(sorted(vals(np.clip(simplex[i], 0, 1)).items()))]
+    return NMResult(dict(best.values), best.error, list(seen.values()), it)
+
+
+# ---------------------------------------------------------------------------
+# the whole calibration
+
+@dataclass
+class Calibration:
+    case: Case                       # calibrated case
+    parameters: dict                 # key -> SI value (calibrated)
+    error_before: float
+    error_after: float
+    before: Evaluation
+    after: Evaluation
+    runs: int                        # compressions (probes included)
+    packings: int
+    executed: int                    # of which LIGGGHTS actually ran (rest: run store)
+    liggghts_wall_s: float
+    wall_s: float
+    sensitivity: dict = field(default_factory=dict)   # key -> {"-5%": err, "+5%": err, how}
+    modulus: SearchResult | None = None
+    packing: PackingSearch | None = None
+    general: NMResult | None = None
+    notes: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        """The --json document: parameters (SI), error_before, error_after, runs, packings."""
+        return {"parameters": {k: float(v) for k, v in self.parameters.items()},
+                "error_before": float(self.error_before), "error_after": float(self.error_after),
+                "runs": int(self.runs), "packings": int(self.packings)}
+
+    def report(self) -> dict:
+        d = self.to_json()
+        d.update({
+            "compressions_executed": self.executed, "liggghts_wall_s": self.liggghts_wall_s,
+            "wall_s": self.wall_s, "sensitivity": self.sensitivity, "notes": self.notes,
+            "before": {"values": self.before.values, "run_dir": str(self.before.run_dir),
+                       "comparison": self.before.comparison.to_json()},
+            "after": {"values": self.after.values, "run_dir": str(self.after.run_dir),
+                      "comparison": self.after.comparison.to_json()},
+        })
+        if self.modulus:
+            m = self.modulus
+            d["modulus_search"] = {
+                "key": m.key, "value": m.value, "converged": m.converged,
+                "surrogate_minimum": m.surrogate_value, "surrogate_error": m.surrogate_error,
+                "per_run_estimates": m.estimates,
+                "per_run_estimate_scatter": (float(np.std(m.estimates, ddof=1) / np.mean(m.estimates))
+                                             if len(m.estimates) > 1 else None),
+                "runs": [{"value": e.values[m.key], "error": e.error, "executed": e.executed}
+                         for e in m.evaluations],
+                "steps": [{"value": v, "why": w} for v, w in m.steps]}
+        if self.packing:
+            p = self.packing
+            d["packing_friction_search"] = {"value": p.value, "porosity": p.porosity,
+                                            "target": p.target,
+                                            "trials": [{"packing_friction": a, "porosity": b}
+                                                       for a, b, _ in p.trials]}
+        return d
+
+    def describe(self) -> str:
+        lines = [f"error before {self.error_before:.2%}, after {self.error_after:.2%} "
+                 f"(fraction of the lab stress range; see compare)"]
+        for k, v in self.parameters.items():
+            s = self.sensitivity.get(k, {})
+            sens = ""
+            if s:
+                sens = (f"; error at -5 %: {s['-5%']:.2%}, at +5 %: {s['+5%']:.2%} "
+                        f"({s['how']})")
+            lines.append(f"  {k} = {_display(k, v)}" + sens)
+        if self.modulus and len(self.modulus.estimates) > 1:
+            est = np.array(self.modulus.estimates)
+            lines.append(f"  per-run estimates of {self.modulus.key}: "
+                         + ", ".join(_display(self.modulus.key, x) for x in est) +
+                         f" (scatter {np.std(est, ddof=1) / est.mean():.1%}: the model's "
+                         "run-to-run uncertainty)")
+        if self.packing:
+            p = self.packing
+            lines.append(f"  initial porosity {p.porosity:.4f} (lab {p.target:.4f}) with packing "
+                         f"friction {p.value:.4g} after {len(p.trials)} trial(s)")
+        lines.append(f"  {self.runs} compressions ({self.executed} run by LIGGGHTS, the rest found "
+                     f"in the run store), {self.packings} packing(s); LIGGGHTS wall time "
+                     f"{self.liggghts_wall_s:.0f} s, total {self.wall_s:.0f} s")
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def _display(key: str, v: float) -> str:
+    from .units import fmt
+    if key.endswith(("youngs_modulus", "effective_modulus")):
+        return fmt(v, "GPa" if v >= 1e9 else "MPa", 5)
+    return f"{v:.5g}"
+
+
+def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profile=None,
+              executor=None, packing_friction: bool = False, porosity_tol: float = 0.003,
+              max_runs: int = 5, max_packings: int = 4, bounds: dict | None = None,
+              rel_tol: float = 0.01, sensitivity_runs: bool = False, log=print) -> Calibration:
+    """Calibrate ``params`` of ``case`` against ``lab`` (see the module docstring).
+
+    params: names (aliases, dotted keys, effects.<name>.<param>). A single
+    modulus uses the physics search; anything else Nelder-Mead (after the
+    modulus search when a modulus is among them). packing_friction: first
+    match the lab's initial porosity within porosity_tol by the packing
+    friction. max_runs: compression budget of the modulus search (the general
+    search gets 10 per parameter more). sensitivity_runs: measure the error at
+    +-5 % of each value with real runs (otherwise the modulus's comes from the
+    fixed-fabric surrogate and the others are not given).
+    """
+    t0 = time.time()
+    if not same_stress_path(case, lab):
+        raise CalibrationError(
+            f"{case.source}: the case's stages ({', '.join(s.label() for s in case.stages)}) "
+            f"are not the lab's ({', '.join(lab.stage_labels())}); set test.stages to the lab's")
+    bounds = bounds or {}
+    keys = [case.resolve_key(p) for p in params]
+    if "packing.friction" in keys:
+        keys.remove("packing.friction")
+        packing_friction = True
+    objective = LabObjective(case, lab, store, profile, executor)
+    notes = []
+    before = objective.evaluate({})
+    log(f"before: error {before.error:.2%}")
+    packing = None
+    first = before
+    if packing_friction:
+        target = lab.initial_porosity
+        if target is None:
+            notes.append("the lab gives no initial porosity: packing friction not calibrated")
+        else:
+            packing = search_packing_friction(
+                objective, target, tol=porosity_tol, max_packings=max_packings,
+                first_porosity=float(before.result.summary["initial_porosity"]), log=log)
+            if packing.value != case["packing.friction"]:
+                objective.rebase(packing.case, packing.pack_dir)
+                first = None
+            if abs(packing.porosity - target) > porosity_tol:
+                notes.append(f"initial porosity {packing.porosity:.4f} still misses the lab's "
+                             f"{target:.4f} by more than {porosity_tol:g} after "
+                             f"{len(packing.trials)} packings")
+    current = objective.case
+    values: dict = {}
+    modulus = general = None
+    after = first or before
+    mod_keys = [k for k in keys if modulus_exponent(current, k) is not None]
+    if mod_keys:
+        k = mod_keys[0]
+        modulus = search_modulus(objective, k, bounds=bounds.get(k), max_runs=max_runs,
+                                 rel_tol=rel_tol, first=first, log=log)
+        values[k] = modulus.value
+        after = next(e for e in modulus.evaluations if e.values[k] == modulus.value)
+        if not modulus.converged:
+            notes.append(f"the {k} search spent its {max_runs} runs before converging; the "
+                         "best run is reported")
+    rest = [k for k in keys if k not in values]
+    if rest:
+        objective.rebase(current.with_values(values) if values else current, objective.pack_dir)
+        ps = [make_parameter(objective.case, k, *(bounds.get(k) or (None, None)))
+              for k in keys]
+        start = {p.key: objective.case.get(p.key) for p in ps}
+        general = nelder_mead(objective, ps, start, max_runs=max_runs + 10 * len(ps), log=log)
+        values.update(general.values)
+        if general.error < after.error:
+            after = next(e for e in general.evaluations if e.values == general.values)
+    if packing is not None:
+        values = {"packing.friction": packing.value, **values}
+    calibrated = case.with_values(values) if values else case
+    sensitivity = _sensitivity(objective, after, values, modulus, sensitivity_runs)
+    packings = len({str(e.pack_dir) for e in objective.history})
+    return Calibration(
+        case=calibrated, parameters=values, error_before=before.error, error_after=after.error,
+        before=before, after=after, runs=objective.compressions, packings=packings,
+        executed=objective.executed, liggghts_wall_s=objective.liggghts_wall_s,
+        wall_s=time.time() - t0, sensitivity=sensitivity, modulus=modulus, packing=packing,
+        general=general, notes=notes)
+
+
+def _sensitivity(objective, after, values, modulus, real_runs) -> dict:
+    out = {}
+    for k, v in values.items():
+        if k == "packing.friction":
+            continue
+        if real_runs:
+            base = {kk: vv for kk, vv in after.values.items()}
+            evs = objective.evaluate_many([{**base, k: v * 0.95}, {**base, k: v * 1.05}])
+            out[k] = {"-5%": evs[0].error, "+5%": evs[1].error, "how": "measured by two runs"}
+        elif modulus is not None and k == modulus.key:
+            sur = Surrogate([after], k, modulus_exponent(objective.case, k), objective.lab,
+                            objective.modulus_range)
+            out[k] = {"-5%": sur(v * 0.95), "+5%": sur(v * 1.05),
+                      "how": "predicted from the calibrated run at fixed fabric"}
+    return out
+
+
+# ---------------------------------------------------------------------------
+# sweeps
+
+def parse_grid(case: Case, text: str) -> tuple[str, list[float]]:
+    """"youngs_modulus=10GPa:40GPa:7[:log]", "friction=0.3,0.5,0.7" or "key=value"
+    -> (resolved key, SI values)."""
+    if "=" not in text:
+        raise CalibrationError(f"--set {text!r}: write key=value, key=lo:hi:n or key=a,b,c")
+    name, spec = text.split("=", 1)
+    key = case.resolve_key(name.strip())
+
+    def si(v: str) -> float:
+        v = v.strip()
+        try:
+            value = float(v) if _plain_kind(key) else v
+            return float(case.with_values({key: value}).get(key))
+        except (OedoError, ValueError) as exc:
+            raise CalibrationError(f"--set {text!r}: {exc}") from None
+
+    parts = spec.split(":")
+    if len(parts) in (3, 4):
+        lo, hi = si(parts[0]), si(parts[1])
+        try:
+            n = int(parts[2])
+        except ValueError:
+            raise CalibrationError(f"--set {text!r}: the point count {parts[2]!r} must be "
+                                   "a whole number") from None
+        if n < 1:
+            raise CalibrationError(f"--set {text!r}: at least one point")
+        if len(parts) == 4 and parts[3] != "log":
+            raise CalibrationError(f"--set {text!r}: the 4th field can only be 'log'")
+        if n == 1:
+            vals = [lo]
+        elif len(parts) == 4:
+            vals = list(np.exp(np.linspace(math.log(lo), math.log(hi), n)))
+        else:
+            vals = list(np.linspace(lo, hi, n))
+        return key, [tidy(float(v)) for v in vals]
+    return key, [si(v) for v in spec.split(",")]
+
+
+def _plain_kind(key: str) -> bool:
+    """True when the key takes a plain number (no unit)."""
+    if key.startswith("effects."):
+        from .effects import CATALOGUE
+        _, eff, par = key.split(".")
+        return CATALOGUE[eff].parameters[par].kind == "float"
+    return flat_defaults()[key].kind in ("float", "fraction", "int")
+
+
+def sweep(case: Case, grid: dict, lab=None, *, store=None, profile=None, executor=None,
+          log=print):
+    """Every combination of the grid values (key -> list of SI values): one
+    compression each, packings shared where the packing keys agree, in
+    parallel through the executor. Returns a DataFrame (one row per point)."""
+    import itertools
+
+    import pandas as pd
+
+    from .executors import CompressJob, PackJob, SerialExecutor
+    from .runner import RunStore
+    from .simulation import analyse, pack_definition
+    store = store or RunStore()
+    executor = executor or SerialExecutor()
+    if lab is not None and not same_stress_path(case, lab):
+        raise CalibrationError(
+            f"{case.source}: the case's stages are not the lab's "
+            f"({', '.join(lab.stage_labels())}); set test.stages to the lab's")
+    keys = list(grid)
+    points = [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+    cases = [case.with_values(p) for p in points]
+    # one packing per distinct packing definition, made first (in parallel)
+    by_pack: dict = {}
+    for c in cases:
+        by_pack.setdefault(store.path("pack", pack_definition(c)).name, c)
+    t0 = time.time()
+    packs = executor.run([PackJob(c, str(store.root), profile) for c in by_pack.values()])
+    pack_of = {store.path("pack", pack_definition(c)).name: r for c, r in
+               zip(by_pack.values(), packs)}
+    jobs = [CompressJob(c, str(store.root), profile,
+                        pack_of[store.path("pack", pack_definition(c)).name].pack_dir)
+            for c in cases]
+    log(f"sweep: {len(jobs)} compressions on {len(packs)} packing(s), {executor.describe()}")
+    results = executor.run(jobs)
+    rows = []
+    for p, c, r in zip(points, cases, results):
+        res = analyse(c, Path(r.run_dir), Path(r.pack_dir))
+        s = res.summary
+        row = {**p, "initial_porosity": s["initial_porosity"],
+               "constrained_modulus_MPa": s["constrained_modulus_MPa"],
+               "max_axial_strain": s["max_axial_strain"]}
+        if lab is not None:
+            cm = compare(res, lab)
+            row.update({"error": cm.error, "strain_error": cm.strain_error,
+                        **{f"error_{k}": v for k, v in cm.regions.items()}})
+        row.update({"executed": r.executed, "liggghts_wall_s": r.liggghts_wall_s,
+                    "run_dir": r.run_dir})
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    table.attrs["packings"] = len(packs)
+    table.attrs["packings_executed"] = sum(1 for r in packs if r.pack_executed)
+    table.attrs["wall_s"] = time.time() - t0
+    return table
+
+
+def plot_sweep(table, keys: list[str], path, lab_name: str | None = None):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    y = "error" if "error" in table else "constrained_modulus_MPa"
+    x = keys[0]
+    scale, unit = _axis_unit(x, table[x].to_numpy())
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    groups = [((), table)] if len(keys) == 1 else list(table.groupby(keys[1:]))
+    for g, sub in groups:
+        sub = sub.sort_values(x)
+        label = None if not g else ", ".join(f"{k}={_display(k, v)}" for k, v in
+                                             zip(keys[1:], np.atleast_1d(g)))
+        yy = sub[y] * (100 if y == "error" else 1)
+        ax.plot(sub[x] / scale, yy, "o-", label=label)
+        if y == "error" and len(keys) == 1:
+            i = int(np.argmin(sub[y].to_numpy()))
+            ax.annotate(f"min {sub[y].iloc[i]:.2%}", (sub[x].iloc[i] / scale, yy.iloc[i]),
+                        textcoords="offset points", xytext=(5, 8), fontsize=8)
+    ax.set_xlabel(f"{x} ({unit})" if unit else x)
+    ax.set_ylabel("error against the lab (% of lab stress range)" if y == "error"
+                  else "constrained modulus (MPa)")
+    if lab_name:
+        ax.set_title(f"sweep against lab {lab_name}", fontsize=10)
+    ax.grid(alpha=0.3)
+    if len(keys) > 1:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _axis_unit(key, values):
+    if key.endswith(("youngs_modulus", "effective_modulus")):
+        return (1e9, "GPa") if np.nanmax(values) >= 1e9 else (1e6, "MPa")
+    if key.endswith(("plate_speed",)):
+        return 1e-3, "mm/s"
+    return 1.0, ""
+
+
+ALIASES_DOC = ", ".join(sorted(ALIASES))
