@@ -5,6 +5,7 @@ contact_plasticity, particle_crushing, wall_friction, rolling_resistance,
 apparatus_compliance, size_dependent_stiffness (one module each).
 """
 from .catalogue import CATALOGUE, Effect, Param, packing_relevant, register  # noqa: F401
-from . import (apparatus_compliance, contact_plasticity, rolling_resistance,  # noqa: F401
+from . import (apparatus_compliance, contact_plasticity, particle_crushing,  # noqa: F401
+               rolling_resistance,
                size_dependent_stiffness, wall_friction)
 from .signatures import FEATURES, curve_features, residual_features  # noqa: F401

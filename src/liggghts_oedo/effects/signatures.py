@@ -19,9 +19,11 @@ Features (all dimensionless):
   (plastic or crushing packs unload much stiffer than they load).
 - ``loop_width``: mean strain gap between the first unload and the following
   reload at equal stress, over the strain recovered in the unload.
-- ``stiffness_growth``: d ln M / d ln sigma of the virgin loading, from the
-  secant constrained moduli over [0.1, 0.3] and [0.5, 1.0] x its peak stress
-  (about 1/3 for an elastic Hertzian pack; lower when something yields).
+- ``stiffness_growth``: d ln M / d ln sigma along the loading envelope (the
+  rows where the stress exceeds every earlier stress: virgin loading and
+  reloading beyond the previous peak), from the secant constrained moduli over
+  [0.1, 0.3] and [0.5, 1.0] x the peak stress of the test (positive for an
+  elastic Hertzian pack; lower when something yields or breaks).
 - ``bottom_top_ratio``: median bottom/top plate stress on virgin loading
   above 0.2 x its peak stress (below 1 when the ring carries load).
 - ``initial_porosity``: porosity at the seating point.
@@ -96,6 +98,15 @@ def _blocks(labels, name):
     return out
 
 
+def envelope(strain, stress, labels) -> np.ndarray:
+    """Mask of the loading envelope: loading rows whose stress exceeds every
+    earlier stress of the test (virgin loading and reloading past the old peak)."""
+    stress = np.asarray(stress, float)
+    prev_max = np.concatenate([[-np.inf], np.maximum.accumulate(stress)[:-1]])
+    loading = np.asarray([b in ("load", "reload") for b in labels])
+    return loading & (stress >= prev_max)
+
+
 def _strain_at_stress(strain, stress, level):
     """Strain where a loading branch first reaches ``level`` (on its running maximum)."""
     env = np.maximum.accumulate(stress)
@@ -124,12 +135,16 @@ def curve_features(curve: pd.DataFrame) -> dict:
     if "porosity" in curve and len(curve):
         out["initial_porosity"] = float(curve["porosity"].iloc[0])
 
-    # stiffness growth on virgin loading
+    # stiffness growth along the loading envelope
+    env = envelope(eps, sig, labels)
+    e_env, s_env = eps[env], sig[env]
+    speak = float(np.max(s_env))
+
     def secant(lo, hi):
-        e1, e2 = _strain_at_stress(e_load, s_load, lo), _strain_at_stress(e_load, s_load, hi)
+        e1, e2 = _strain_at_stress(e_env, s_env, lo), _strain_at_stress(e_env, s_env, hi)
         return None if e1 is None or e2 is None or e2 <= e1 else (hi - lo) / (e2 - e1)
-    lo_w = (max(0.1 * smax, float(s_load[0])), 0.3 * smax)
-    hi_w = (0.5 * smax, 1.0 * smax)
+    lo_w = (max(0.1 * speak, float(s_env[0])), 0.3 * speak)
+    hi_w = (0.5 * speak, 1.0 * speak)
     m1, m2 = (secant(*lo_w) if lo_w[1] > lo_w[0] else None), secant(*hi_w)
     if m1 and m2:
         mid1, mid2 = math.sqrt(lo_w[0] * lo_w[1]), math.sqrt(hi_w[0] * hi_w[1])
