@@ -180,8 +180,10 @@ def test_linear_fragment(linear_case):
     test = render_test(linear_case).files["oedometer.in"]
     args = "model hooke/stiffness tangential history limitForce on"
     assert deck_lines(test, "pair_style") == [f"pair_style gran {args}"]
+    # wall/gran takes the model keywords after the mesh list (LIGGGHTS 3.8 refuses them before)
     assert deck_lines(test, "fix walls") == [
-        f"fix walls all wall/gran {args} mesh n_meshes 3 meshes ring bottom top"]
+        "fix walls all wall/gran model hooke/stiffness tangential history mesh n_meshes 3 meshes "
+        "ring bottom top limitForce on"]
     # the packing is always Hertz with the soft packing modulus
     pack = render_pack(linear_case).files["pack.in"]
     assert deck_lines(pack, "pair_style") == ["pair_style gran model hertz tangential history"]

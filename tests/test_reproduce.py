@@ -307,6 +307,21 @@ def test_overlap_forces_of_a_real_packing_carry_its_weight(engine_run):
     assert 3.5 < net.coordination_number() < 7
 
 
+@pytest.mark.liggghts
+def test_the_study_linear_model_compresses_a_packing(engine_run):
+    """Table 1's linear model (hooke/stiffness, E* = 1.9 GPa, kappa* = 2) on the session's
+    packing: the deck runs with mesh walls (wall/gran takes limitForce after its meshes)
+    and the plate reaches its target."""
+    from liggghts_oedo.simulation import analyse, compress
+    case = engine_run.case.with_values({"contact.model": "linear", "contact.effective_modulus": 1.9e9,
+                                        "contact.stiffness_ratio": 2.0,
+                                        "test.stages": ["load to 2 MPa"]})
+    tdir = compress(case, engine_run.store, progress=False, pack_dir=engine_run.pack_dir)
+    res = analyse(case, tdir, engine_run.pack_dir)
+    assert res.summary["max_axial_stress_MPa"] >= 2.0
+    assert res.summary["constrained_modulus_MPa"] > 0
+
+
 # ---------------------------------------------------------------------------
 # command line and the whole pipeline
 

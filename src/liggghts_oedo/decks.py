@@ -298,11 +298,14 @@ def _apply_effects(case: Case, phase: str, mat: dict, c: dict, lines: list, loop
                        "loop_lines": loop_lines, "geometry": geo}, case, params)
 
 
-def _pair_args(c: dict) -> str:
+def _pair_args(c: dict, keywords: bool = True) -> str:
+    """Model arguments of pair_style gran; ``keywords=False`` for fix wall/gran, which
+    takes the model keywords (limitForce ...) only after its mesh list (LIGGGHTS 3.8:
+    "Unknown argument or wrong keyword order: 'mesh'" otherwise)."""
     s = f"model {c['normal']} tangential {c['tangential']}"
     if c["rolling"]:
         s += f" rolling_friction {c['rolling']}"
-    if c["keywords"]:
+    if c["keywords"] and keywords:
         s += f" {c['keywords']}"
     return s
 
@@ -347,7 +350,7 @@ def pack_context(case: Case) -> dict:
             ylo=-1.05 * geo.vertex_radius, yhi=1.05 * geo.vertex_radius,
             zlo=-dmax, zhi=top).items()},
         "materials": {**mat, "properties": property_lines(mat)},
-        "contact": {**c, "pair_args": _pair_args(c)},
+        "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
         "timestep": _fmt(dt),
         "walls": _walls(geo, mat, None),
         "templates": [{"type": i + 1, "seed": seeds[i], "density": _fmt(rho),
@@ -446,7 +449,7 @@ def test_context(case: Case, packing_file: str = "packed.data",
     return {
         "case_name": case.name, "engine": eng, "packing_file": packing_file,
         "materials": {**mat, "properties": property_lines(mat)},
-        "contact": {**c, "pair_args": _pair_args(c)},
+        "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
         "timestep": _fmt(dt),
         "dt_check": {"rayleigh": 0.5, "hertz": 0.5},
         "effect_lines": effect_lines,
