@@ -351,6 +351,19 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
                    log=print) -> SearchResult:
     """Find the modulus that minimises the error against the lab (see module doc).
 
+    Each run k predicts, at fixed fabric, the modulus E_k^ that would fit the
+    lab best (bracket on a log grid + Brent on its surrogate error). If the
+    fixed-fabric law held exactly every run would predict the same E^; where
+    rearrangement adds strain that does not scale with E, a run predicts a
+    step g_k = ln(E_k^ / E_k) that is too short but still points the right way.
+    The search is a secant on g(ln E) = 0: with one run it takes the full
+    predicted step (slope -1, the fixed-fabric law); with more, the slope is
+    fitted by weighted least squares over the runs (weights fall with the
+    distance in log E from the latest estimate) and kept in [-1.5, -0.2].
+    It stops when the next modulus is within ``rel_tol`` of one already run
+    (converged) or after ``max_runs`` compressions. The answer is the run
+    nearest the final root (within ``rel_tol`` of it when converged).
+
     first: an evaluation already made at the start value (it is reused).
     """
     case = objective.case
@@ -361,20 +374,27 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
                                "contact model; use the general search (nelder_mead)")
     par = make_parameter(case, key, *(bounds or (None, None)))
     start = tidy(start if start is not None else case.get(key))
-    evs = [first] if first is not None and math.isclose(first.values.get(key, case.get(key)),
-                                                        start, rel_tol=1e-9) else []
-    if evs and key not in evs[0].values:
-        evs[0] = _with_value(evs[0], key, start)
-    if not evs:
+    evs = []
+    if first is not None and math.isclose(first.values.get(key, case.get(key)), start,
+                                          rel_tol=1e-9):
+        evs = [_with_value(first, key, start)]
+    else:
         evs = [objective.evaluate({key: start})]
     steps = [(start, "start")]
-    log(f"  {key} = {start:.4g}: error {evs[0].error:.2%}")
-    sur = Surrogate(list(evs), key, exponent, objective.lab, objective.modulus_range)
+    sur = Surrogate([], key, exponent, objective.lab, objective.modulus_range)
+
+    def predict(ev):
+        sur.runs = [ev]
+        return sur.minimum(par.lo, par.hi, points=25)
+
+    preds = [predict(evs[0])]
+    log(f"  {key} = {start:.4g}: error {evs[0].error:.2%}; at fixed fabric it would fit best at "
+        f"{preds[0][0]:.4g} ({preds[0][1]:.2%})")
     converged = False
+    root = preds[0][0]
     while True:
-        sur.runs = list(evs)
-        x, fx = sur.minimum(par.lo, par.hi)
-        x = tidy(x)
+        root, slope = _secant_root(evs, preds, key, par, root)
+        x = tidy(root)
         near = min(evs, key=lambda e: abs(math.log(x / e.values[key])))
         if abs(math.log(x / near.values[key])) <= rel_tol:
             converged = True
@@ -385,17 +405,37 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
             break
         ev = objective.evaluate({key: x})
         evs.append(ev)
-        steps.append((x, f"surrogate minimum (predicted error {fx:.2%})"))
-        log(f"  {key} = {x:.4g}: error {ev.error:.2%} (predicted {fx:.2%})")
-    sur.runs = list(evs)
-    xs, fs = sur.minimum(par.lo, par.hi)
-    # the answer is a run: the one nearest the surrogate minimum (converged), or the best
-    if converged:
-        best = min(evs, key=lambda e: abs(math.log(xs / e.values[key])))
+        preds.append(predict(ev))
+        steps.append((x, f"secant on the predicted steps (slope {slope:.2f})"))
+        log(f"  {key} = {x:.4g}: error {ev.error:.2%}; at fixed fabric it would fit best at "
+            f"{preds[-1][0]:.4g} ({preds[-1][1]:.2%})")
+    best = min(evs, key=lambda e: abs(math.log(root / e.values[key])))
+    return SearchResult(key, best.values[key], best.error, evs, float(root),
+                        float(min(p[1] for p in preds)), [float(p[0]) for p in preds], steps,
+                        converged)
+
+
+SLOPE_RANGE = (-1.5, -0.2)    # d ln(E^/E) / d ln E; -1 = the fixed-fabric law exactly
+SECANT_WIDTH = 0.15           # weight scale in log E of the secant's least squares
+
+
+def _secant_root(evs, preds, key, par, current) -> tuple[float, float]:
+    """Root of the weighted straight line through (ln E_k, ln(E_k^/E_k))."""
+    x = np.array([math.log(e.values[key]) for e in evs])
+    g = np.array([math.log(p[0] / e.values[key]) for e, p in zip(evs, preds)])
+    if len(x) == 1 or np.ptp(x) < 1e-6:
+        slope = -1.0
+        x0, g0 = x[-1], g[-1]
     else:
-        best = min(evs, key=lambda e: e.error)
-    return SearchResult(key, best.values[key], best.error, evs, xs, fs,
-                        sur.single_estimates(par.lo, par.hi), steps, converged)
+        w = 1.0 / (1.0 + ((x - math.log(current)) / SECANT_WIDTH) ** 2)
+        xm, gm = np.average(x, weights=w), np.average(g, weights=w)
+        var = np.average((x - xm) ** 2, weights=w)
+        slope = float(np.average((x - xm) * (g - gm), weights=w) / var) if var > 0 else -1.0
+        slope = min(max(slope, SLOPE_RANGE[0]), SLOPE_RANGE[1])
+        x0, g0 = xm, gm
+    root = x0 - g0 / slope
+    root = min(max(root, math.log(par.lo)), math.log(par.hi))
+    return float(math.exp(root)), slope
 
 
 def _with_value(ev: Evaluation, key, value) -> Evaluation:

@@ -203,6 +203,8 @@ def _convert(f: Field, raw, file, key):
                      _closest(str(raw), f.choices).split(" Valid")[0])
             return raw
         if f.kind == "int":
+            if isinstance(raw, float) and raw.is_integer():   # 20011.0 from a command line
+                raw = int(raw)
             if isinstance(raw, bool) or not isinstance(raw, int):
                 fail(f"must be a whole number, got {raw!r}")
             value = int(raw)

@@ -134,8 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.set_defaults(func=cmd_rate_check)
 
-    from . import cli_lab
+    from . import cli_lab, diagnose
     cli_lab.add_commands(sub, _common)
+    diagnose.add_commands(sub, _common)
     from . import reproduce
     reproduce.add_commands(sub, _common)
     return ap

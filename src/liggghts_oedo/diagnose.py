@@ -1,0 +1,472 @@
+"""Diagnose the missing physics: which effect of the catalogue the model lacks.
+
+1. **Baseline.** The case (or the one built from the lab folder) is calibrated
+   without effects: packing friction to the lab's initial porosity, then the
+   particle modulus (``calibrate.search_modulus``). Where it still fails is put
+   in plain words from the comparison's regions and the curve features.
+2. **Noise.** Two sources, both in the units of the headline error (RMS stress
+   misfit at matched strain over the lab stress range):
+   - lab measurement noise ``sigma_lab``: the lab curve against its own smoothed
+     self (Savitzky-Golay per branch), the error a perfect model would leave;
+   - packing scatter ``sigma_pack``: the calibrated baseline on other packings
+     (other seeds, as the study's Fig. 8); the misfit between two packings'
+     curves is sqrt(2) sigma_pack.
+   The noise floor is ``sqrt(sigma_lab^2 + sigma_pack^2)``.
+3. **Candidates.** For each effect, its strength parameter (the first of its
+   parameters) is calibrated together with the modulus: a few strengths spread
+   over the parameter's bounds (log-spaced for log-scale parameters) are run
+   at the baseline modulus, each run's error is minimised over the modulus at
+   fixed fabric (strain ~ E^(-2/3), no extra run), the best bracket is refined
+   once, and the best pair is run. The candidate's error is the best *run*.
+   Effects that need no DEM run (apparatus compliance) are fitted on the
+   baseline runs alone.
+4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k, k the parameters the effect
+   adds, n_eff the number of lab points reduced for the correlation of the lab
+   noise (AR(1): n (1 - rho)/(1 + rho)). Each candidate is checked against its
+   signature (the lab-minus-baseline curve features must go the way the
+   effect moves them: ``Effect.signature_score``).
+5. **Verdict.** The best-ranked candidate counts when the baseline error is
+   above twice the noise floor, the candidate's error is at most 3/4 of the
+   baseline's, the improvement exceeds twice the noise floor, and its
+   signature does not contradict the lab. Otherwise: "none".
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .calibrate import (LabObjective, Surrogate, make_parameter, modulus_exponent,
+                        scaled_curve, search_modulus, search_packing_friction, tidy)
+from .case import Case
+from .compare import Comparison, compare, plot_comparison
+from .effects import CATALOGUE
+from .effects.signatures import FEATURE_SCALES, curve_features
+from .errors import OedoError
+from .lab import STRAIN, STRESS, LabTest
+
+E_KEY = "particle.youngs_modulus"
+GRID = (0.125, 0.375, 0.625, 0.875)      # strengths tried, in [0, 1] scaled coordinates
+E_SPAN = 3.0                             # the modulus profile looks within E/3 .. 3E
+
+
+class DiagnosisError(OedoError, ValueError):
+    pass
+
+
+@dataclass
+class Candidate:
+    effect: str
+    error_before: float
+    error_after: float
+    parameters: dict                    # SI values, the modulus included
+    added_parameters: int
+    aic: float = float("nan")
+    signature_score: float = 0.0
+    significant: bool = False
+    runs: int = 0
+    why: str = ""
+    comparison: Comparison | None = None
+
+    def to_json(self) -> dict:
+        return {"effect": self.effect, "error_before": self.error_before,
+                "error_after": self.error_after, "parameters": self.parameters,
+                "added_parameters": self.added_parameters, "aic": self.aic,
+                "signature_score": self.signature_score, "significant": self.significant,
+                "runs": self.runs, "why": self.why}
+
+
+@dataclass
+class Diagnosis:
+    verdict: str                       # effect name or "none"
+    baseline: dict                     # error, parameters
+    ranking: list                      # Candidates, best first
+    noise: dict
+    failures: list                     # plain-words statements about the baseline
+    runs: int
+    packings: int
+    wall_s: float
+    baseline_comparison: Comparison | None = None
+    notes: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {"verdict": self.verdict, "baseline": self.baseline,
+                "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
+                "failures": self.failures, "runs": self.runs, "packings": self.packings,
+                "minutes": self.wall_s / 60, "notes": self.notes}
+
+    def describe(self) -> str:
+        b = self.baseline
+        lines = [f"baseline (no effect): error {b['error']:.2%} with "
+                 + ", ".join(f"{k} = {_show(k, v)}" for k, v in b["parameters"].items())]
+        lines += [f"  - {f}" for f in self.failures]
+        n = self.noise
+        lines.append(f"noise floor {n['floor']:.2%} (lab noise {n['lab']:.2%}, packing scatter "
+                     f"{n['packing']:.2%} from {n['seeds']} other packings)")
+        lines.append(f"{'effect':<26}{'error':>9}{'AIC':>10}{'signature':>11}  parameters")
+        for c in self.ranking:
+            mark = "*" if c.significant else " "
+            lines.append(f"{mark}{c.effect:<25}{c.error_after:>9.2%}{c.aic:>10.1f}"
+                         f"{c.signature_score:>+11.2f}  "
+                         + ", ".join(f"{k.split('.')[-1]} = {_show(k, v)}"
+                                     for k, v in c.parameters.items()))
+        if self.verdict == "none":
+            lines.append("verdict: none - no candidate explains the residual beyond the noise"
+                         + (f" ({self.notes[-1]})" if self.notes else ""))
+        else:
+            best = self.ranking[0]
+            lines.append(f"verdict: {self.verdict} - the error falls from {b['error']:.2%} to "
+                         f"{best.error_after:.2%} ({b['error'] / best.error_after:.1f}-fold)")
+        lines.append(f"{self.runs} compressions, {self.packings} packings, "
+                     f"{self.wall_s / 60:.1f} min")
+        return "\n".join(lines)
+
+
+def _show(key: str, v: float) -> str:
+    from .units import fmt
+    if key.endswith(("youngs_modulus", "modulus", "strength")) and abs(v) >= 1e5:
+        return fmt(v, "GPa" if abs(v) >= 1e9 else "MPa", 4)
+    return f"{v:.4g}"
+
+
+# ---------------------------------------------------------------------------
+# noise
+
+def lab_as_model(lab: LabTest, smooth: bool = True) -> pd.DataFrame:
+    """The lab curve in the model's columns, smoothed per branch (Savitzky-Golay)."""
+    from scipy.signal import savgol_filter
+    c = lab.curve.copy()
+    if smooth:
+        for a, b, _ in lab.branches():
+            n = b - a
+            w = min(n - (1 - n % 2), max(7, (n // 8) | 1))
+            if w >= 5:
+                for col in (STRAIN, STRESS):
+                    c.loc[c.index[a:b], col] = savgol_filter(c[col].to_numpy()[a:b], w, 2)
+    return c
+
+
+def lab_noise(lab: LabTest) -> tuple[float, float]:
+    """(error of the smoothed lab against the lab, lag-1 autocorrelation of its residual)."""
+    smooth = lab_as_model(lab)
+    cmp = compare(smooth, lab)
+    r = (lab.curve[STRESS] - smooth[STRESS]).to_numpy()
+    rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if len(r) > 3 and np.std(r) > 0 else 0.0
+    return float(cmp.error), (0.0 if not math.isfinite(rho) else rho)
+
+
+def curve_as_lab(curve: pd.DataFrame, like: LabTest, name: str) -> LabTest:
+    """A model curve posing as a lab test (to measure one packing against another)."""
+    cols = [c for c in (STRAIN, STRESS, "bottom_stress_MPa", "porosity", "stage", "branch")
+            if c in curve]
+    c = curve[cols].reset_index(drop=True)
+    # the lab's stage numbering: one number per branch, in order
+    b = c["branch"].to_numpy()
+    starts = np.r_[0, np.nonzero(b[1:] != b[:-1])[0] + 1]
+    stage = np.zeros(len(c), int)
+    for k, s in enumerate(starts):
+        stage[s:] = k + 1
+    c["stage"] = stage
+    return LabTest(name=name, curve=c, stages=list(like.stages), specimen=dict(like.specimen),
+                   particles=dict(like.particles), test=dict(like.test))
+
+
+# ---------------------------------------------------------------------------
+# the fits
+
+def _profile(ev, lab, exponent, E_ref, postprocess=None) -> tuple[float, float]:
+    """Best modulus and error of one run, the modulus varied at fixed fabric."""
+    if postprocess is None:
+        sur = Surrogate([ev], E_KEY, exponent, lab)
+        return sur.minimum(E_ref / E_SPAN, E_ref * E_SPAN, points=25)
+    from scipy.optimize import minimize_scalar
+    E_run = ev.values.get(E_KEY, E_ref)
+
+    def err(logE):
+        c = scaled_curve(ev.result.curve, math.exp(logE) / E_run, exponent)
+        return compare(postprocess(c), lab).error
+    res = minimize_scalar(err, bounds=(math.log(E_ref / E_SPAN), math.log(E_ref * E_SPAN)),
+                          method="bounded", options={"xatol": 1e-3})
+    return float(math.exp(res.x)), float(res.fun)
+
+
+def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
+               store, profile, executor, pack_dir: Path, log=print) -> Candidate:
+    """Calibrate the effect's strength together with the modulus (module doc, step 3)."""
+    eff = CATALOGUE[name]
+    pname = next(iter(eff.parameters))
+    key = f"effects.{name}.{pname}"
+    case = base_case.with_effect(name)
+    par = make_parameter(case, key)
+    E0 = base_case[E_KEY]
+    exponent = modulus_exponent(base_case, E_KEY)
+    baseline_error = min(e.error for e in baseline_evs)
+    if not eff.needs_dem:
+        # post-processing only: the baseline runs carry the whole fit
+        best = (float("inf"), None, None, None)
+        for ev in baseline_evs:
+            for u in np.linspace(0.02, 0.98, 25):
+                theta = tidy(par.from_unit(float(u)))
+                pp = lambda c, th=theta: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
+                E, err = _profile(ev, lab, exponent, E0, pp)
+                if err < best[0]:
+                    best = (err, theta, E, ev)
+        err, theta, E, ev = best
+        # refine the strength around the best grid point
+        from scipy.optimize import minimize_scalar
+        u0 = par.to_unit(theta)
+
+        def f(u):
+            th = par.from_unit(float(np.clip(u, 0, 1)))
+            pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
+            return _profile(ev, lab, exponent, E0, pp)[1]
+        res = minimize_scalar(f, bounds=(max(0.0, u0 - 0.04), min(1.0, u0 + 0.04)),
+                              method="bounded", options={"xatol": 1e-3})
+        if res.fun < err:
+            theta = tidy(par.from_unit(float(res.x)))
+            pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})  # noqa: E731
+            E, err = _profile(ev, lab, exponent, E0, pp)
+        E = tidy(E)
+        # the candidate's error is measured, not predicted: one run at the fitted modulus
+        obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
+                           pack_dir=pack_dir)
+        final = obj.evaluate({E_KEY: E})
+        c = Candidate(name, baseline_error, final.error, {E_KEY: E, key: theta}, 1,
+                      runs=obj.compressions, comparison=final.comparison)
+        log(f"  {name}: {pname} = {theta:.4g}, E = {E:.4g}: error {final.error:.2%} "
+            f"(predicted {err:.2%})")
+        return c
+    obj = LabObjective(case, lab, store, profile, executor,
+                       pack_dir=None if eff.affects_packing else pack_dir)
+    us = list(GRID)
+    evs = obj.evaluate_many([{E_KEY: E0, key: tidy(par.from_unit(u))} for u in us])
+    prof = [_profile(ev, lab, exponent, E0) for ev in evs]
+    i = int(np.argmin([p[1] for p in prof]))
+    step = (GRID[1] - GRID[0]) / 2
+    more = [u for u in (us[i] - step, us[i] + step) if 0.0 <= u <= 1.0]
+    evs2 = obj.evaluate_many([{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more])
+    evs += evs2
+    prof += [_profile(ev, lab, exponent, E0) for ev in evs2]
+    j = int(np.argmin([p[1] for p in prof]))
+    theta = evs[j].values[key]
+    E_best = tidy(prof[j][0])
+    final = obj.evaluate({E_KEY: E_best, key: theta})
+    pool = evs + [final]
+    best = min(pool, key=lambda e: e.error)
+    log(f"  {name}: {pname} = {best.values[key]:.4g}, E = {best.values[E_KEY]:.4g}: error "
+        f"{best.error:.2%} ({obj.compressions} runs)")
+    return Candidate(name, baseline_error, best.error,
+                     {E_KEY: best.values[E_KEY], key: best.values[key]}, 1,
+                     runs=obj.compressions, comparison=best.comparison)
+
+
+# ---------------------------------------------------------------------------
+# plain words
+
+def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
+                      floor: float) -> list[str]:
+    out = []
+    top = float(lab.curve[STRESS].max())
+    from .compare import LEVELS
+    for region in ("seating", "low", "mid", "high", "unloading", "reloading"):
+        e, b = cmp.regions.get(region), cmp.bias.get(region)
+        if e is None or b is None or abs(b) < max(2 * floor, 0.01):
+            continue
+        word = "too stiff" if b > 0 else "too soft"
+        if region in LEVELS:
+            lo, hi = LEVELS[region]
+            span = f"{lo * top:.3g}-{min(hi, 1.0) * top:.3g} MPa"
+            out.append(f"{word} on loading at {span} by {abs(b):.1%} of the stress range "
+                       f"(RMS {e:.1%})")
+        else:
+            out.append(f"{word} on {region} by {abs(b):.1%} of the stress range (RMS {e:.1%})")
+    fl, fm = curve_features(lab.curve), curve_features(model_curve)
+    ps_l, ps_m = fl.get("permanent_strain_ratio"), fm.get("permanent_strain_ratio")
+    if ps_l is not None and ps_m is not None:
+        out.append(f"unloading keeps {ps_m:.0%} of the strain reached, lab {ps_l:.0%}")
+    bt_l, bt_m = fl.get("bottom_top_ratio"), fm.get("bottom_top_ratio")
+    if bt_l is not None and bt_m is not None and abs(bt_l - bt_m) > 0.02:
+        out.append(f"bottom/top stress ratio {bt_m:.3f}, lab {bt_l:.3f}")
+    M = cmp.constrained_modulus_MPa
+    if M.get("model") and M.get("lab"):
+        out.append(f"constrained modulus {M['model']:.0f} MPa, lab {M['lab']:.0f} MPa")
+    return out
+
+
+# ---------------------------------------------------------------------------
+
+def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None, profile=None,
+             executor=None, seeds: int = 2, packing_friction: bool = True,
+             max_runs: int = 5, log=print) -> Diagnosis:
+    from .lab import case_from_lab
+    from .runner import RunStore
+    t0 = time.time()
+    store = store or RunStore()
+    case = case or case_from_lab(lab)
+    names = list(effects) if effects else list(CATALOGUE)
+    unknown = [n for n in names if n not in CATALOGUE]
+    if unknown:
+        import difflib
+        hints = {n: difflib.get_close_matches(n, list(CATALOGUE), 1) for n in unknown}
+        raise DiagnosisError("unknown effect(s) " + ", ".join(
+            f"{n!r}" + (f" (did you mean {h[0]!r}?)" if h else "") for n, h in hints.items())
+            + f"; the catalogue has: {', '.join(CATALOGUE)}")
+    case = Case(values=dict(case.values), source=case.source, effects={})   # baseline: none
+    notes: list[str] = []
+    runs = 0
+    packs: set = set()
+
+    # 1. baseline
+    log("baseline: packing friction and modulus")
+    obj = LabObjective(case, lab, store, profile, executor)
+    first = obj.evaluate({})
+    if packing_friction and lab.initial_porosity is not None:
+        ps = search_packing_friction(obj, lab.initial_porosity, first_porosity=float(
+            first.result.summary["initial_porosity"]), log=log)
+        if ps.value != case["packing.friction"]:
+            obj.rebase(ps.case, ps.pack_dir)
+            first = None
+    mod = search_modulus(obj, E_KEY, max_runs=max_runs, first=first, log=log)
+    base_case = obj.case.with_values({E_KEY: mod.value})
+    base_evs = [e for e in mod.evaluations]
+    best_base = min(base_evs, key=lambda e: e.error)
+    base_case = obj.case.with_values({E_KEY: best_base.values[E_KEY]})
+    pack_dir = best_base.pack_dir
+    runs += obj.compressions
+    packs |= {str(e.pack_dir) for e in obj.history}
+    e0 = best_base.error
+
+    # 2. noise: lab, and packing scatter from other seeds at the baseline parameters
+    sigma_lab, rho = lab_noise(lab)
+    seed0 = base_case["packing.seed"]
+    seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
+    seed_evs = obj.evaluate_many([{E_KEY: base_case[E_KEY], **s} for s in seed_vals]) if seeds else []
+    runs += len(seed_evs)
+    packs |= {str(e.pack_dir) for e in seed_evs}
+    ref_lab = curve_as_lab(best_base.result.curve, lab, "baseline packing")
+    d = [compare(e.result, ref_lab).error for e in seed_evs]
+    sigma_pack = float(np.sqrt(np.mean(np.square(d))) / math.sqrt(2)) if d else 0.0
+    floor = math.hypot(sigma_lab, sigma_pack)
+    # feature scatter between packings sets the scale of a clear signature residual
+    feats = [curve_features(e.result.curve) for e in [best_base] + list(seed_evs)]
+    scales = dict(FEATURE_SCALES)
+    for f in FEATURE_SCALES:
+        vals = [x.get(f) for x in feats if x.get(f) is not None]
+        if len(vals) >= 2:
+            scales[f] = max(scales[f], 2 * float(np.std(vals, ddof=1)))
+    n = len(lab.curve)
+    n_eff = max(10.0, n * (1 - max(rho, 0.0)) / (1 + max(rho, 0.0)))
+    noise = {"lab": sigma_lab, "packing": sigma_pack, "floor": floor, "seeds": len(seed_evs),
+             "seed_errors": [float(e.error) for e in seed_evs], "n_eff": n_eff,
+             "lab_noise_autocorrelation": rho}
+    failures = failures_in_words(best_base.comparison, lab, best_base.result.curve, floor)
+    log(f"baseline error {e0:.2%}; noise floor {floor:.2%} (lab {sigma_lab:.2%}, packing "
+        f"{sigma_pack:.2%})")
+    for f in failures:
+        log(f"  - {f}")
+
+    # 3. candidates
+    lab_feats = curve_features(lab.curve)
+    base_feats = curve_features(best_base.result.curve)
+    residual = {k: (None if lab_feats.get(k) is None or base_feats.get(k) is None
+                    else lab_feats[k] - base_feats[k]) for k in lab_feats}
+    cands = []
+    for name in names:
+        log(f"candidate {name}")
+        c = fit_effect(name, base_case, lab, base_evs if not CATALOGUE[name].needs_dem
+                       else [best_base], store=store, profile=profile, executor=executor,
+                       pack_dir=pack_dir, log=log)
+        c.error_before = e0
+        c.signature_score = float(CATALOGUE[name].signature_score(residual, scales))
+        runs += c.runs
+        cands.append(c)
+
+    # 4. ranking and 5. verdict
+    aic0 = n_eff * math.log(max(e0, 1e-12) ** 2)
+    for c in cands:
+        c.aic = n_eff * math.log(max(c.error_after, 1e-12) ** 2) + 2 * c.added_parameters - aic0
+        reasons = []
+        if e0 <= 2 * floor:
+            reasons.append(f"baseline already within twice the noise floor ({e0:.2%} <= "
+                           f"2 x {floor:.2%})")
+        if c.error_after > 0.75 * e0:
+            reasons.append(f"error falls only to {c.error_after / e0:.0%} of the baseline's")
+        if e0 - c.error_after <= 2 * floor:
+            reasons.append(f"improvement {e0 - c.error_after:.2%} not beyond twice the noise "
+                           f"floor ({2 * floor:.2%})")
+        if c.signature_score < -0.2:
+            reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
+        c.significant = not reasons
+        c.why = "; ".join(reasons) if reasons else "significant"
+    cands.sort(key=lambda c: (not c.significant, c.aic))
+    verdict = cands[0].effect if cands and cands[0].significant else "none"
+    if verdict == "none" and cands:
+        notes.append(cands[0].why)
+    packs |= {str(p) for p in []}
+    return Diagnosis(verdict, {"error": e0, "parameters": {
+        **({"packing.friction": base_case["packing.friction"]} if packing_friction else {}),
+        E_KEY: base_case[E_KEY]}}, cands, noise, failures, runs,
+        len(packs), time.time() - t0, best_base.comparison, notes)
+
+
+def plot_diagnosis(diag: Diagnosis, path, title: str = ""):
+    """Baseline and best candidate against the lab, residuals before and after."""
+    cmps = [diag.baseline_comparison]
+    if diag.ranking and diag.ranking[0].comparison is not None:
+        best = diag.ranking[0]
+        best.comparison.label = f"with {best.effect}"
+        cmps.append(best.comparison)
+    cmps[0].label = "baseline"
+    plot_comparison(cmps, path, title or f"diagnosis: {diag.verdict}")
+
+
+# ---------------------------------------------------------------------------
+# command line
+
+def add_commands(sub, common):
+    p = sub.add_parser("diagnose", help="which physical effect the calibrated model lacks")
+    p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json)")
+    p.add_argument("--case", help="case file (default: built from the lab folder)")
+    p.add_argument("--effects", help="comma-separated candidates (default: the whole catalogue)")
+    p.add_argument("--seeds", type=int, default=2,
+                   help="other packings for the packing scatter (default 2)")
+    p.add_argument("--no-packing-friction", action="store_true",
+                   help="do not fit the packing friction to the lab's initial porosity")
+    p.add_argument("--jobs", type=int, default=2, help="compressions at once (default 2)")
+    p.add_argument("--scheduler", help="Dask scheduler address (distributed runs)")
+    p.add_argument("--json", help="write the diagnosis as JSON to this file")
+    p.add_argument("-o", "--output", help="folder for diagnosis.json, ranking.csv, diagnosis.png")
+    common(p)
+    p.set_defaults(func=cmd_diagnose)
+
+
+def cmd_diagnose(args):
+    from .executors import make_executor
+    from .lab import read_lab
+    from .results import ResultFolder, write_json
+    lab = read_lab(args.lab)
+    case = Case.load(args.case) if args.case else None
+    effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
+    executor = make_executor(args.jobs, args.scheduler)
+    try:
+        diag = diagnose(lab, case, effects, store=args._store(args), profile=args._profile(args),
+                        executor=executor, seeds=args.seeds,
+                        packing_friction=not args.no_packing_friction)
+    finally:
+        executor.close()
+    print(diag.describe())
+    doc = diag.to_json()
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        write_json(args.json, doc)
+    if args.output:
+        with ResultFolder(args.output) as d:
+            write_json(d / "diagnosis.json", doc)
+            pd.DataFrame([c.to_json() for c in diag.ranking]).to_csv(d / "ranking.csv",
+                                                                      index=False)
+            plot_diagnosis(diag, d / "diagnosis.png")
+            (d / "diagnosis.txt").write_text(diag.describe() + "\n")
