@@ -9,8 +9,9 @@
    - lab measurement noise ``sigma_lab``: the lab curve against its own smoothed
      self (Savitzky-Golay per branch), the error a perfect model would leave;
    - packing scatter ``sigma_pack``: the calibrated baseline on other packings
-     (other seeds, as the study's Fig. 8); the misfit between two packings'
-     curves is sqrt(2) sigma_pack.
+     (other seeds, as the study's Fig. 8), each given its own best modulus at
+     fixed fabric (the calibration absorbs a stiffer or softer packing); the
+     misfit left between two packings' curves is sqrt(2) sigma_pack.
    The noise floor is ``sqrt(sigma_lab^2 + sigma_pack^2)``.
 3. **Candidates.** For each effect, its strength parameter (the first of its
    parameters) is calibrated together with the modulus: a few strengths spread
@@ -52,6 +53,7 @@ from .lab import STRAIN, STRESS, LabTest
 E_KEY = "particle.youngs_modulus"
 GRID = (0.125, 0.375, 0.625, 0.875)      # strengths tried, in [0, 1] scaled coordinates
 E_SPAN = 3.0                             # the modulus profile looks within E/3 .. 3E
+FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
 
 
 class DiagnosisError(OedoError, ValueError):
@@ -70,6 +72,8 @@ class Candidate:
     significant: bool = False
     runs: int = 0
     why: str = ""
+    feature_evidence: float = 0.0
+    feature_note: str = ""
     comparison: Comparison | None = None
 
     def to_json(self) -> dict:
@@ -77,6 +81,7 @@ class Candidate:
                 "error_after": self.error_after, "parameters": self.parameters,
                 "added_parameters": self.added_parameters, "aic": self.aic,
                 "signature_score": self.signature_score, "significant": self.significant,
+                "feature_evidence": self.feature_evidence, "feature_note": self.feature_note,
                 "runs": self.runs, "why": self.why}
 
 
@@ -264,6 +269,23 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                      runs=obj.compressions, comparison=best.comparison)
 
 
+def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict):
+    """Largest z = direction x (lab - baseline) / packing scatter over the effect's
+    declared features, counted only where the fitted candidate moved the feature at
+    least half-way to the lab. (z, a note saying which feature)."""
+    best, note = 0.0, ""
+    for f, direction in eff.signature_features.items():
+        r = residual.get(f)
+        if r is None or not math.isfinite(r) or f not in scales:
+            continue
+        z = direction * r / scales[f]
+        moved = (fitted.get(f) is not None and base.get(f) is not None
+                 and (fitted[f] - base[f]) * r >= 0.5 * r * r)
+        if z > best and moved:
+            best, note = z, f"{f}: lab - baseline = {r:+.3g}, {z:.1f} x the packing scatter"
+    return float(best), note
+
+
 # ---------------------------------------------------------------------------
 # plain words
 
@@ -348,16 +370,19 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     runs += len(seed_evs)
     packs |= {str(e.pack_dir) for e in seed_evs}
     ref_lab = curve_as_lab(best_base.result.curve, lab, "baseline packing")
-    d = [compare(e.result, ref_lab).error for e in seed_evs]
+    # each other packing gets its own modulus (at fixed fabric, no extra run), as the
+    # calibration would give it: the scatter that calibration cannot absorb is the noise
+    exponent = modulus_exponent(base_case, E_KEY)
+    d = [_profile(e, ref_lab, exponent, base_case[E_KEY])[1] for e in seed_evs]
     sigma_pack = float(np.sqrt(np.mean(np.square(d))) / math.sqrt(2)) if d else 0.0
     floor = math.hypot(sigma_lab, sigma_pack)
-    # feature scatter between packings sets the scale of a clear signature residual
+    # feature scatter between packings: the scale of a clear signature residual
     feats = [curve_features(e.result.curve) for e in [best_base] + list(seed_evs)]
-    scales = dict(FEATURE_SCALES)
-    for f in FEATURE_SCALES:
+    scales = {}
+    for f, default in FEATURE_SCALES.items():
         vals = [x.get(f) for x in feats if x.get(f) is not None]
-        if len(vals) >= 2:
-            scales[f] = max(scales[f], 2 * float(np.std(vals, ddof=1)))
+        spread = float(np.std(vals, ddof=1)) if len(vals) >= 2 else default
+        scales[f] = max(spread, 0.5 * default)
     n = len(lab.curve)
     n_eff = max(10.0, n * (1 - max(rho, 0.0)) / (1 + max(rho, 0.0)))
     noise = {"lab": sigma_lab, "packing": sigma_pack, "floor": floor, "seeds": len(seed_evs),
@@ -382,6 +407,10 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
                        pack_dir=pack_dir, log=log)
         c.error_before = e0
         c.signature_score = float(CATALOGUE[name].signature_score(residual, scales))
+        c.feature_evidence, c.feature_note = feature_evidence(
+            CATALOGUE[name], residual, scales, base_feats,
+            curve_features(c.comparison.model_curve) if c.comparison is not None
+            and c.comparison.model_curve is not None else {})
         runs += c.runs
         cands.append(c)
 
@@ -390,14 +419,19 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     for c in cands:
         c.aic = n_eff * math.log(max(c.error_after, 1e-12) ** 2) + 2 * c.added_parameters - aic0
         reasons = []
-        if e0 <= 2 * floor:
-            reasons.append(f"baseline already within twice the noise floor ({e0:.2%} <= "
-                           f"2 x {floor:.2%})")
+        by_curve = e0 > 2 * floor and e0 - c.error_after > 2 * floor
+        by_features = c.feature_evidence >= FEATURE_Z
         if c.error_after > 0.75 * e0:
             reasons.append(f"error falls only to {c.error_after / e0:.0%} of the baseline's")
-        if e0 - c.error_after <= 2 * floor:
-            reasons.append(f"improvement {e0 - c.error_after:.2%} not beyond twice the noise "
-                           f"floor ({2 * floor:.2%})")
+        if not (by_curve or by_features):
+            if e0 <= 2 * floor:
+                reasons.append(f"baseline already within twice the noise floor ({e0:.2%} <= "
+                               f"2 x {floor:.2%})")
+            else:
+                reasons.append(f"improvement {e0 - c.error_after:.2%} not beyond twice the "
+                               f"noise floor ({2 * floor:.2%})")
+            reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing scatter"
+                           + (f" ({c.feature_note})" if c.feature_note else ""))
         if c.signature_score < -0.2:
             reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
         c.significant = not reasons
