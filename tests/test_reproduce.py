@@ -99,9 +99,16 @@ def test_planned_cost_counts_a_shared_packing_once(paper_cases, tmp_path):
     assert rows.loc["main/hertz/0p7mm_E32", "pack_s"] == 0      # the 25 GPa packing serves it
     assert rows.loc["main/hertz/0p7mm_E32", "test_s"] > 0
     assert rows.loc["seeds/hertz/10007", "pack_s"] == rows.loc["seeds/hertz/10007", "test_s"] == 0
-    assert cost.packings == 20 and cost.compressions == 31
+    # 31 study compressions on 20 packings, and the lab-format curve's truth run on its own
+    assert cost.packings == 21 and cost.compressions == 32
     assert cost.core_hours == pytest.approx((rows["pack_s"] + rows["test_s"]).sum() / 3600)
-    assert "31 compressions on 20 packings" in cost.describe()
+    assert "32 compressions on 21 packings" in cost.describe()
+    # the modulus searches: at most 4 more compressions per model, on the main packings
+    full = rp.add_calibration_estimate(cost, rp.FULL, paper_cases, RunStore(tmp_path))
+    assert full.compressions == 40 and full.packings == 21
+    extra = full.rows[full.rows["key"].str.startswith("calibration/hertz")].iloc[0]
+    assert extra["pack_s"] == 0 and extra["test_s"] == pytest.approx(
+        4 * rows.loc["main/hertz/0p7mm", "test_s"], rel=0.01)
 
 
 def test_quick_settings_shrink_cells_and_protocols(paper_cases):
@@ -121,8 +128,15 @@ def synthetic_states():
     n = {"0p5mm": (0.43, 0.40), "0p7mm": (0.435, 0.405), "2mm": (0.44, 0.41),
          "gap_graded": (0.33, 0.28)}
     return {p: rp.PackState(rp.PACK_LABELS[p], S0[p], n[p],
-                            (n[p][0] - 0.04, n[p][1] - 0.04) if p != "2mm" else None, 32.0, 31.0)
+                            (n[p][0] - 0.04, n[p][1] - 0.04) if p != "2mm" else None, 32.0,
+                            (31.0, n[p][1] - 0.039) if p != "2mm" else None)
             for p in rp.PACKS}
+
+
+def test_window_porosity_is_carried_to_the_peak_affinely():
+    # 2 % more axial strain from the last snapshot: the solid fraction grows by 1/0.98
+    assert rp.window_at_peak(0.40, 1.0, 0.98) == pytest.approx(1 - 0.6 / 0.98)
+    assert rp.window_at_peak(0.40, 1.0, 1.0) == 0.40
 
 
 def test_table3_sets_ours_beside_the_study_and_its_recomputed_K():
@@ -244,6 +258,11 @@ def test_figure_functions_write_the_figures(tmp_path):
     table = pd.DataFrame({"plate_speed_mm_s": [1.0, 200.0, 1000.0],
                           "inertial_number_10pct": [1e-6, 2e-4, 1e-3]})
     assert is_png(rp.figure_rate(speeds, table, tmp_path / "rate.png", "rate"))
+    from types import SimpleNamespace
+    lab = SimpleNamespace(curve=synthetic_curve(3200))
+    trials = [(25e9, 0.08, synthetic_curve(3000)), (31e9, 0.01, synthetic_curve(3200))]
+    assert is_png(rp.figure_calibration(lab, trials, tmp_path / "cal.png", "cal",
+                                        "particle.youngs_modulus"))
 
 
 def test_scatter_of_seed_values():
@@ -329,7 +348,7 @@ def test_reproduce_estimate_prints_the_plan_without_running(tmp_path, capsys):
     from liggghts_oedo.cli import main
     main(["reproduce", "paper", "--estimate", "--decks", str(DECKS), "--runs", str(tmp_path)])
     out = capsys.readouterr().out
-    assert "31 compressions on 20 packings" in out and "main/hertz/gap_graded" in out
+    assert "40 compressions on 21 packings" in out and "main/hertz/gap_graded" in out
     assert not any(tmp_path.glob("pack-*"))
 
 

@@ -197,7 +197,7 @@ def render_force_network(net: ContactNetwork, path, title: str = "",
     """Contact force network: one tube per particle-particle contact from centre to
     centre, radius and colour scaled by the normal force (contacts below
     ``min_fraction`` of the largest force are left out, to keep the picture legible).
-    Left: the whole specimen; right: a slab |y| < 2 largest diameters."""
+    Left: the whole specimen; right: a slab |y| < one largest diameter."""
     pv = _pyvista()
     f = net.force
     if len(f) == 0:
@@ -207,7 +207,7 @@ def render_force_network(net: ContactNetwork, path, title: str = "",
     xyz = net.xyz * 1e3
     a, b = xyz[pairs[:, 0]], xyz[pairs[:, 1]]
     r_tube = 0.12 * 2 * net.radius.min() * 1e3  # thickest tube ~ a quarter of the smallest diameter
-    slab = 2 * 2 * net.radius.max() * 1e3
+    slab = 2 * net.radius.max() * 1e3        # half-width: one largest diameter
     p = _plotter(pv)
     for col, sel in ((0, np.ones(len(f), bool)),
                      (1, (np.abs(a[:, 1]) < slab) & (np.abs(b[:, 1]) < slab))):

@@ -90,6 +90,7 @@ class Settings:
     rate_stages: tuple = ("load to 5 MPa",)
     rate_tolerance: float = 0.01
     calibration: bool = True
+    calibration_models: tuple = ("hertz", "linear")
     calibration_truth_seed: int = 50021          # the lab-format curve's own packing
     calibration_noise: float = 0.004
     renders: bool = True
@@ -103,11 +104,11 @@ class Settings:
 
 
 FULL = Settings()
-QUICK = Settings(name="quick", size_ratios=(5, 7), gap_size_ratios=(), seeds=(10007, 20011),
+QUICK = Settings(name="quick", size_ratios=(6, 8), gap_size_ratios=(), seeds=(10007, 20011),
                  seed_models=("hertz",), rate_speeds_mm_s=(100, 200, 1000),
-                 rate_models=("hertz",), rate_cell=(5, 4), rate_stages=("load to 2 MPa",),
+                 rate_models=("hertz",), rate_cell=(6, 4), rate_stages=("load to 2 MPa",),
                  uniform_cell=(6, 5), gap_cell=(4, 2.5), stages=("load to 5 MPa",),
-                 plate_speed=0.2, window_margin=1.0, snapshots=8)
+                 plate_speed=0.2, window_margin=1.0, snapshots=8, calibration_models=("hertz",))
 
 
 @dataclass
@@ -213,6 +214,11 @@ def plan(settings: Settings, cases: dict) -> list[RunSpec]:
         for s in settings.seeds:
             specs.append(RunSpec(f"seeds/{model}/{s}", "seeds", b.with_values({"packing.seed": s}),
                                  f"seed {s}"))
+    if settings.calibration:
+        specs.append(RunSpec("calibration/lab_truth", "calibration",
+                             calibration_lab_case(main[("hertz", "0p7mm")], settings),
+                             f"lab-format truth: E = {STUDY_HERTZ_BEST_E/1e9:g} GPa, seed "
+                             f"{settings.calibration_truth_seed}"))
     for model in settings.rate_models:
         b = rate_base_case(main[(model, "0p7mm")], settings)
         for v in settings.rate_speeds_mm_s:
@@ -264,6 +270,27 @@ def planned_cost(specs: list[RunSpec], store, profile=None) -> PlannedCost:
                        len(seen_packs), len(seen_tests))
 
 
+def add_calibration_estimate(cost: PlannedCost, settings: Settings, cases: dict, store,
+                             profile=None, max_runs: int = 5) -> PlannedCost:
+    """The modulus searches: up to ``max_runs`` compressions each on the case's packing,
+    the first of which is the main run (counted already). An upper bound: the search
+    stops when it converges, and repeated values are found in the run store."""
+    from .estimate import THROUGHPUT_TEST, cost_estimate
+    if not settings.calibration:
+        return cost
+    rows = []
+    for model in settings.calibration_models:
+        c = apply_settings(cases[(model, "0p7mm")], "0p7mm", settings)
+        est = cost_estimate(c, profile)
+        rows.append({"key": f"calibration/{model} (<= {max_runs - 1} more)", "study": "calibration",
+                     "particles": est.particles, "pack_s": 0.0,
+                     "test_s": (max_runs - 1) * est.particles * est.test_steps / THROUGHPUT_TEST,
+                     "cached": False})
+    df = pd.concat([cost.rows, pd.DataFrame(rows)], ignore_index=True)
+    return PlannedCost(df, float((df["pack_s"] + df["test_s"]).sum() / 3600), cost.packings,
+                       cost.compressions + (max_runs - 1) * len(rows))
+
+
 # ---------------------------------------------------------------------------
 # Running
 
@@ -298,7 +325,7 @@ def run_all(specs: list[RunSpec], store, profile, cost: PlannedCost, jobs: int =
         done_est += est[rec.spec.key]
         elapsed = time.time() - t0
         left = max(0.0, total - done_est)
-        if done_est > 60:       # rescale once enough estimated work has been measured
+        if done_est > min(30.0, 0.05 * total):   # rescale by how the runs so far compare
             left *= elapsed / done_est
         s = rec.result.summary
         M = s.get("constrained_modulus_MPa")
@@ -331,23 +358,31 @@ class PackState:
     label: str
     specific_surface: float                    # S0, 1/m
     porosity: tuple                            # specimen (initial, final)
-    porosity_window: tuple | None = None       # central window (initial, final)
+    porosity_window: tuple | None = None       # central window (initial, final at the peak)
     final_stress_MPa: float | None = None
-    window_final_stress_MPa: float | None = None
+    window_last_snapshot: tuple | None = None  # (stress MPa, window porosity) of the last dump
+
+
+def window_at_peak(n_last: float, z_last: float, z_peak: float) -> float:
+    """Window porosity carried from the last particle snapshot (plate at z_last) to the
+    peak (plate at z_peak) at the specimen's strain: an affine uniaxial compression scales
+    the solid fraction everywhere by z_last / z_peak."""
+    return 1.0 - (1.0 - n_last) * z_last / z_peak
 
 
 def pack_state(result, label: str) -> PackState:
     s, c = result.summary, result.curve
-    win = None
-    wstress = None
-    if "window" in s:
-        win = (s["window"]["initial_porosity"], s["window"]["final_porosity"])
+    win = last = None
+    if "window" in s and len(result.snapshots):
         snaps = result.snapshots
-        if len(snaps):
-            wstress = float(np.interp(snaps["step"].iloc[-1], c["step"], c["axial_stress_MPa"]))
+        n0w, n_last = s["window"]["initial_porosity"], s["window"]["final_porosity"]
+        z_last = float(snaps["plate_z_m"].iloc[-1])
+        stress_last = float(np.interp(snaps["step"].iloc[-1], c["step"], c["axial_stress_MPa"]))
+        win = (n0w, window_at_peak(n_last, z_last, float(c["plate_z_m"].iloc[-1])))
+        last = (stress_last, n_last)
     return PackState(label, result.case.psd.specific_surface(),
                      (s["initial_porosity"], s["final_porosity"]), win,
-                     float(c["axial_stress_MPa"].iloc[-1]), wstress)
+                     float(c["axial_stress_MPa"].iloc[-1]), last)
 
 
 def _kc_mm2(n, S0, C):
@@ -393,7 +428,7 @@ def table3(states: dict, kc_constant: float = 5.0) -> pd.DataFrame:
                          st.specific_surface, kc_constant, st.final_stress_MPa))
         if st.porosity_window is not None:
             rows.append(_row(pack, "ours: central window", *st.porosity_window,
-                             st.specific_surface, kc_constant, st.window_final_stress_MPa))
+                             st.specific_surface, kc_constant, st.final_stress_MPa))
     return pd.DataFrame(rows)
 
 
@@ -646,17 +681,59 @@ def calibration_lab_case(case: Case, settings: Settings) -> Case:
                              "packing.seed": settings.calibration_truth_seed})
 
 
-def calibration_study(case: Case, lab_dir: Path, store, profile, param="youngs_modulus") -> dict:
-    """Calibrate ``param`` of ``case`` against the lab folder ``lab_dir``.
+CALIBRATION_PARAMS = {"hertz": "youngs_modulus", "linear": "effective_modulus"}
 
-    HOOK: needs ``liggghts_oedo.calibrate`` (written for issue 3). Until that module
-    exists this returns {"status": "not run", ...} and the README says so.
-    """
+
+def calibration_study(case: Case, lab_dir: Path, store, profile, param="youngs_modulus",
+                      max_runs: int = 5, log=print) -> dict:
+    """Calibrate ``param`` of ``case`` against the lab folder ``lab_dir`` with
+    :func:`liggghts_oedo.calibrate.calibrate` (one packing, the physics search on the
+    modulus). Keys starting with "_" hold the objects behind the figures."""
     try:
-        from . import calibrate  # noqa: F401
+        from .calibrate import calibrate
     except ImportError as exc:
         return {"status": "not run", "reason": f"liggghts_oedo.calibrate is not available ({exc})"}
-    raise NotImplementedError("calibration_study: wire liggghts_oedo.calibrate here")
+    from .lab import read_lab
+    lab = read_lab(lab_dir)
+    key = case.resolve_key(param)
+    cal = calibrate(case, lab, (param,), store=store, profile=profile, max_runs=max_runs,
+                    log=lambda *a, **k: log("  calibrate: " + " ".join(map(str, a)), flush=True))
+    trials = [(float(e.values.get(key, case.get(key))), float(e.error), e.result.curve)
+              for e in (cal.modulus.evaluations if cal.modulus else [cal.before, cal.after])]
+    return {"status": "done", "key": key, "start": float(case.get(key)),
+            "value": float(cal.parameters.get(key, case.get(key))),
+            "error_before": float(cal.error_before), "error_after": float(cal.error_after),
+            "runs": int(cal.runs), "executed": int(cal.executed), "packings": int(cal.packings),
+            "converged": bool(cal.modulus.converged) if cal.modulus else None,
+            "describe": cal.describe(), "trials": [(v, e) for v, e, _ in trials],
+            "_trials": trials, "_before": cal.before.comparison, "_after": cal.after.comparison,
+            "_lab": lab, "_run_dirs": [(Path(e.pack_dir), Path(e.run_dir))
+                                       for e in cal.modulus.evaluations] if cal.modulus else []}
+
+
+def figure_calibration(lab, trials: list, path, title: str, key: str):
+    """Figs. 10 and 13: the lab-format curve and the model at every modulus the search
+    tried (label: value and error), the calibrated one bold."""
+    plt = _mpl()
+    fig, ax = plt.subplots(figsize=(6.8, 4.8))
+    lc = lab.curve
+    ax.plot(lc["axial_strain"] * 100, lc["axial_stress_MPa"], "k.", ms=2.5, label="lab-format curve")
+    best = min(trials, key=lambda t: t[1])
+    unit = 1e9
+    for i, (v, err, c) in enumerate(sorted(trials, key=lambda t: t[0])):
+        load = c[c["branch"] == "load"]
+        ax.plot(load["axial_strain"] * 100, load["axial_stress_MPa"], color=f"C{i}",
+                lw=2.4 if v == best[0] else 1.1,
+                label=f"{key.split('.')[-1]} = {v / unit:.4g} GPa: error {err:.1%}")
+    ax.set_xlabel("axial strain (%)")
+    ax.set_ylabel("axial stress (MPa)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7.5)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
 
 
 # ---------------------------------------------------------------------------
@@ -747,7 +824,8 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
                                f"results/paper-{settings.name}"))
     cases = load_paper_cases(decks_dir)
     specs = plan(settings, cases)
-    cost = planned_cost(specs, store, profile)
+    cost = add_calibration_estimate(planned_cost(specs, store, profile), settings, cases, store,
+                                    profile)
     log(cost.describe(), flush=True)
     if budget_hours is not None and cost.core_hours > budget_hours:
         raise OedoError(f"the reproduction is estimated at {cost.core_hours:.1f} core-hours, over "
@@ -786,6 +864,7 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
         found = findings(runs)
         write_json(d / "findings.json", found)
         figs = make_figures(records, runs, rates, settings, d)
+        figs.update(calibration_figures(calib, d))
         for model, r in rates.items():
             r["table"].to_csv(d / f"rate_{model}.csv", index=False, float_format="%.6g")
         renders = []
@@ -801,7 +880,8 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
             path = Path(decks_dir) / f"paper_full_hertz_{pack}" / "case.toml"
             if path.exists():
                 full_cells[pack] = cost_estimate(Case.load(path), profile).describe()
-        compute = compute_time(records)
+        compute = compute_time(records, [x for m in MODELS for x in
+                                         (calib.get(m) or {}).get("_run_dirs", [])])
         facts = {"settings": settings.name, "jobs": jobs, "np": profile.np,
                  "wall_time_s": time.time() - t_start, "compute": compute,
                  "planned_core_hours": cost.core_hours, "calibration": _jsonable(calib),
@@ -810,40 +890,84 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
         write_json(d / "summary.json", facts)
         (d / "table3.md").write_text(table3_markdown(t3))
         (d / "README.md").write_text(readme(settings, runs, t3, found, rates, calib, figs, renders,
-                                            full_cells, facts))
+                                            full_cells, facts, states))
     log(f"results in {out_dir}/ ({(time.time() - t_start)/60:.1f} min)", flush=True)
     return out_dir
 
 
 def _jsonable(obj):
-    return json.loads(json.dumps(obj, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+    """JSON-ready copy; keys starting with "_" (objects behind figures) are left out."""
+    def strip(o):
+        if isinstance(o, dict):
+            return {k: strip(v) for k, v in o.items() if not str(k).startswith("_")}
+        if isinstance(o, (list, tuple)):
+            return [strip(v) for v in o]
+        return o
+    return json.loads(json.dumps(strip(obj), default=lambda o: o.item() if hasattr(o, "item") else str(o)))
 
 
-def compute_time(records: dict) -> dict:
-    """LIGGGHTS loop time of every distinct packing and compression used (s)."""
+def compute_time(records: dict, extra_dirs=()) -> dict:
+    """LIGGGHTS loop time of every distinct packing and compression used (s);
+    ``extra_dirs``: (pack dir, test dir) pairs of runs outside the plan (calibration)."""
     packs, tests = {}, {}
-    for rec in records.values():
-        packs[rec.pack_dir.name] = json.loads((rec.pack_dir / "done.json").read_text()).get("loop_time_s", 0.0)
-        tests[rec.test_dir.name] = json.loads((rec.test_dir / "done.json").read_text()).get("loop_time_s", 0.0)
+    pairs = [(rec.pack_dir, rec.test_dir) for rec in records.values()] + list(extra_dirs)
+    for pdir, tdir in pairs:
+        for d, into in ((Path(pdir), packs), (Path(tdir), tests)):
+            if d.name not in into and (d / "done.json").exists():
+                into[d.name] = json.loads((d / "done.json").read_text()).get("loop_time_s") or 0.0
     return {"packings": len(packs), "compressions": len(tests),
             "packing_loop_s": float(sum(packs.values())), "test_loop_s": float(sum(tests.values())),
             "total_loop_s": float(sum(packs.values()) + sum(tests.values()))}
 
 
 def run_calibration(settings: Settings, cases: dict, store, profile, lab_dir, log) -> dict:
-    """Make the lab-format curve (unless one is given) and calibrate E against it."""
-    base = apply_settings(cases[("hertz", "0p7mm")], "0p7mm", settings)
+    """Make the lab-format curve (unless one is given) and calibrate each model's
+    modulus against it (E for Hertz, E* for linear), starting from the case files."""
+    base = {m: apply_settings(cases[(m, "0p7mm")], "0p7mm", settings) for m in MODELS}
     if lab_dir is None:
         from .synth import synth
         lab_dir = Path(store.root) / f"paper-lab-{settings.name}"
-        truth = calibration_lab_case(base, settings)
+        truth = calibration_lab_case(base["hertz"], settings)
         synth(truth, lab_dir, noise=settings.calibration_noise, seed=1, store=store,
               profile=profile, progress=False)
-        log(f"lab-format curve: {lab_dir} (truth E = {STUDY_HERTZ_BEST_E/1e9:g} GPa, seed "
+        log(f"lab-format curve: {lab_dir} (truth: Hertz, E = {STUDY_HERTZ_BEST_E/1e9:g} GPa, seed "
             f"{settings.calibration_truth_seed}, noise {settings.calibration_noise:.1%})", flush=True)
-    out = calibration_study(base, Path(lab_dir), store, profile)
-    out["lab"] = str(lab_dir)
+    out = {"lab": str(lab_dir), "made_here": lab_dir == Path(store.root) / f"paper-lab-{settings.name}"}
+    for model in settings.calibration_models:
+        t0 = time.time()
+        out[model] = calibration_study(base[model], Path(lab_dir), store, profile,
+                                       CALIBRATION_PARAMS[model], log=log)
+        r = out[model]
+        if r["status"] == "done":
+            log(f"calibration {model}: {r['key']} {r['start']/1e9:.4g} -> {r['value']/1e9:.4g} GPa, "
+                f"error {r['error_before']:.1%} -> {r['error_after']:.1%}, {r['runs']} compressions "
+                f"({time.time() - t0:.0f} s)", flush=True)
+    out["status"] = ("done" if all(out[m]["status"] == "done" for m in settings.calibration_models)
+                     else "not run")
+    if out["status"] != "done":
+        out["reason"] = "; ".join(out[m].get("reason", "") for m in settings.calibration_models
+                                  if out[m]["status"] != "done")
     return out
+
+
+def calibration_figures(calib: dict, d: Path) -> dict:
+    figs = {}
+    for model, fig in (("hertz", "fig13"), ("linear", "fig10")):
+        r = calib.get(model)
+        if not r or r.get("status") != "done":
+            continue
+        name = f"{fig}_calibration_{model}.png"
+        figure_calibration(r["_lab"], r["_trials"], d / name,
+                           f"{MODEL_LABELS[model]}, 0.7 mm: {r['key'].split('.')[-1]} against the "
+                           f"lab-format curve (like Fig. {fig[3:]})", r["key"])
+        figs[f"calibration_{model}"] = name
+        from .compare import plot_comparison
+        name = f"{fig}_calibration_{model}_before_after.png"
+        r["_before"].label, r["_after"].label = "before (case file)", "calibrated"
+        plot_comparison([r["_before"], r["_after"]], d / name,
+                        f"{MODEL_LABELS[model]}: before and after calibration")
+        figs[f"calibration_{model}_ba"] = name
+    return figs
 
 
 def make_figures(records: dict, runs: pd.DataFrame, rates: dict, settings: Settings, d: Path) -> dict:
@@ -932,7 +1056,8 @@ def _runs_table(df: pd.DataFrame, cols: list) -> str:
     return "\n".join(out) + "\n"
 
 
-def readme(settings, runs, t3, found, rates, calib, figs, renders, full_cells, facts) -> str:
+def readme(settings, runs, t3, found, rates, calib, figs, renders, full_cells, facts,
+           states: dict | None = None) -> str:
     main = runs[runs["study"] == "main"].set_index("key")
     L = []
     cmd = "liggghts-oedo reproduce paper" + (" --quick" if settings.name == "quick" else "")
@@ -980,9 +1105,14 @@ def readme(settings, runs, t3, found, rates, calib, figs, renders, full_cells, f
     # ---- Table 3
     L.append("## Table 3, ours beside theirs (Hertz, E = 25 GPa)\n")
     L.append(table3_markdown(t3))
+    snaps = ", ".join(f"{PACK_LABELS[p]}: {st.window_last_snapshot[0]:.3g} MPa, porosity "
+                      f"{st.window_last_snapshot[1]:.3f}" for p, st in (states or {}).items()
+                      if st.window_last_snapshot is not None)
     L.append("Initial = at the seating stress (50 kPa, the strain origin); final = at the peak "
-             "of the test (ours: the last row, stress in the last column; the window's final "
-             "porosity is the last particle snapshot, at the stress given). K from "
+             "of the test (ours: the last row, stress in the last column). The window's final "
+             "porosity is its last particle snapshot carried to the peak at the specimen's "
+             "strain (an affine uniaxial compression scales the solid fraction by the plate "
+             f"heights' ratio); the last snapshots: {snaps or 'none'}. K from "
              "Kozeny-Carman with C = 5 and S0 = sum w_i 6/d_i (`liggghts_oedo.analysis."
              "permeability`). Our code reproduces the study's K from its own porosities to its "
              "rounding except the 0.5 mm initial value: K-C gives 2.66e-4 mm² at porosity 0.407, "
@@ -1098,7 +1228,33 @@ def readme(settings, runs, t3, found, rates, calib, figs, renders, full_cells, f
     # ---- calibration
     L.append("## Calibration of E (like Figs. 10 and 13)\n")
     if calib.get("status") == "done":
-        L.append(calib.get("markdown", ""))
+        L.append(f"The study's lab curve exists only as its Fig. 6, so the target here is a "
+                 f"lab-format curve (`{Path(calib['lab']).name}`: curve.csv + meta.json) made by "
+                 f"`liggghts_oedo.synth` from the 0.7 mm Hertz case at E = "
+                 f"{STUDY_HERTZ_BEST_E/1e9:g} GPa (the study's best match) on a packing of its own "
+                 f"(seed {settings.calibration_truth_seed}) with {settings.calibration_noise:.1%} "
+                 "noise. `liggghts_oedo.calibrate.calibrate` varies the modulus only, as the study "
+                 "did, on one packing of the case (seed of the case file), starting from the "
+                 "case file's value. Error: RMS stress misfit at matched strain over the lab "
+                 "stress range (`liggghts_oedo.compare`).\n")
+        L.append("| model | parameter | start | calibrated | truth | error before | error after | "
+                 "compressions |\n|---|---|---|---|---|---|---|---|")
+        for model in settings.calibration_models:
+            r = calib.get(model, {})
+            if r.get("status") != "done":
+                continue
+            truth = f"{STUDY_HERTZ_BEST_E/1e9:g} GPa" if model == "hertz" else "(Hertz curve)"
+            L.append(f"| {MODEL_LABELS[model]} | {r['key']} | {r['start']/1e9:.4g} GPa | "
+                     f"{r['value']/1e9:.4g} GPa | {truth} | {r['error_before']:.2%} | "
+                     f"{r['error_after']:.2%} | {r['runs']} |")
+        L.append("")
+        for model in settings.calibration_models:
+            for k in (f"calibration_{model}", f"calibration_{model}_ba"):
+                if k in figs:
+                    L.append(f"![{k}]({figs[k]})\n")
+            r = calib.get(model, {})
+            if r.get("describe"):
+                L.append(f"```\n{r['describe']}\n```\n")
     else:
         L.append(f"Not run: {calib.get('reason', calib.get('status'))}. The lab-format curve "
                  f"({calib.get('lab', 'not made')}) is made by `liggghts_oedo.synth` from the "
@@ -1202,7 +1358,8 @@ def cmd_reproduce(args):
     if args.estimate:
         cases = load_paper_cases(args.decks)
         specs = plan(settings, cases)
-        cost = planned_cost(specs, store, profile)
+        cost = add_calibration_estimate(planned_cost(specs, store, profile), settings, cases,
+                                        store, profile)
         print(cost.describe())
         for _, r in cost.rows.iterrows():
             print(f"  {r['key']:<32} {int(r['particles']):>7} particles  pack {r['pack_s']:6.0f} s"
