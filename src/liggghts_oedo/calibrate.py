@@ -277,26 +277,85 @@ def modulus_exponent(case: Case, key: str) -> float | None:
     return MODULUS_EXPONENTS.get((key, case["contact.model"]))
 
 
-def scaled_curve(curve, factor: float, exponent: float):
-    """The curve at modulus x factor, fabric fixed: strain x factor**exponent."""
+TOE_FRACTION = 0.2        # toe reference: 20 % of the lab's peak stress ...
+TOE_FIRST_FRACTION = 0.5  # ... and at most half the first loading's peak
+
+
+@dataclass(frozen=True)
+class Toe:
+    """Where the toe ends: the reference stress (MPa) and the lab's strain there."""
+    stress_MPa: float
+    lab_strain: float
+
+
+def toe_reference(lab) -> Toe:
+    """The toe reference of a lab curve: stress 20 % of the peak (at most half the
+    first loading's peak), and the lab's strain there from a straight-line fit of
+    strain against stress over the first-loading points within 0.6-1.5 x that
+    stress (measurement noise averaged out)."""
+    from .lab import STRAIN, STRESS
+    a, b, _ = lab.branches()[0]
+    s = lab.curve[STRESS].to_numpy()[a:b]
+    e = lab.curve[STRAIN].to_numpy()[a:b]
+    ref = min(TOE_FRACTION * float(lab.curve[STRESS].max()), TOE_FIRST_FRACTION * float(s.max()))
+    m = (s > 0.6 * ref) & (s < 1.5 * ref)
+    if m.sum() >= 3:
+        eps = float(np.polyval(np.polyfit(s[m], e[m], 1), ref))
+    else:
+        eps = float(np.interp(ref, np.maximum.accumulate(s), e))
+    return Toe(ref, eps)
+
+
+def scaled_curve(curve, factor: float, exponent: float, toe: Toe | None = None):
+    """The curve at modulus x factor, fabric fixed.
+
+    Without ``toe``: every strain x factor**exponent. With ``toe``: the toe
+    (first loading up to toe.stress_MPa) is rearrangement and seating, which do
+    not scale with the modulus: it is stretched to end at the lab's toe strain,
+    and the strain gained after it is scaled by factor**exponent.
+    """
     out = curve.copy()
-    out["axial_strain"] = out["axial_strain"].to_numpy() * factor ** exponent
+    e = out["axial_strain"].to_numpy(float)
+    if toe is None:
+        out["axial_strain"] = e * factor ** exponent
+        return out
+    first = out["stage"].to_numpy() <= 1
+    s = np.maximum.accumulate(out["axial_stress_MPa"].to_numpy(float)[first])
+    above = np.nonzero(s >= toe.stress_MPa)[0]
+    if above.size == 0:     # the model never leaves the toe: plain scaling
+        out["axial_strain"] = e * factor ** exponent
+        return out
+    i = int(above[0])
+    em = float(np.interp(toe.stress_MPa, s[max(0, i - 1):i + 1], e[max(0, i - 1):i + 1])) \
+        if i > 0 else float(e[0])
+    new = np.empty_like(e)
+    new[:i] = e[:i] * (toe.lab_strain / em if em > 0 else 1.0)
+    new[i:] = toe.lab_strain + (e[i:] - em) * factor ** exponent
+    out["axial_strain"] = new
     return out
 
 
 @dataclass
 class Surrogate:
-    """Fixed-fabric prediction of the error at any modulus from finished runs."""
+    """Fixed-fabric prediction of the error at any modulus from finished runs.
+
+    toe=True (default): the toe is mapped onto the lab's (see scaled_curve) and
+    only the strain beyond it scales with the modulus; False: all strain scales.
+    """
     runs: list            # Evaluations
     key: str
     exponent: float
     lab: object
     modulus_range: tuple | None = None
     width: float = 0.10   # closeness scale in log modulus of the run weights
+    toe: bool = True
+
+    def __post_init__(self):
+        self._toe = toe_reference(self.lab) if self.toe else None
 
     def run_error(self, ev: Evaluation, value: float) -> float:
         f = value / ev.values[self.key]
-        c = compare(scaled_curve(ev.result.curve, f, self.exponent), self.lab,
+        c = compare(scaled_curve(ev.result.curve, f, self.exponent, self._toe), self.lab,
                     modulus_range=self.modulus_range)
         return c.error
 
@@ -327,7 +386,8 @@ class Surrogate:
         """Each run's own best modulus (the scatter is the realisation uncertainty)."""
         out = []
         for ev in self.runs:
-            s = Surrogate([ev], self.key, self.exponent, self.lab, self.modulus_range, self.width)
+            s = Surrogate([ev], self.key, self.exponent, self.lab, self.modulus_range,
+                          self.width, self.toe)
             out.append(s.minimum(lo, hi, points=25)[0])
         return out
 
@@ -335,34 +395,47 @@ class Surrogate:
 @dataclass
 class SearchResult:
     key: str
-    value: float
-    error: float
+    value: float                  # the modulus of the answer run
+    error: float                  # its (headline) error
     evaluations: list
-    surrogate_value: float | None = None
-    surrogate_error: float | None = None
-    estimates: list = field(default_factory=list)
+    surrogate_value: float | None = None     # the combined estimate
+    surrogate_error: float | None = None     # best toe-corrected fixed-fabric error
+    estimates: list = field(default_factory=list)         # per run: its best modulus
+    estimate_errors: list = field(default_factory=list)   # per run: the error there
     steps: list = field(default_factory=list)      # (proposed value, why)
     converged: bool = False
 
 
+LOCAL_RANGE = 0.05       # within 5 % of the global estimate the search turns local
+SLOPE_RANGE = (-1.5, -0.5)   # d ln(E^/E) / d ln E in the local secant; -1: fixed fabric
+MAX_LOCAL_STEP = 0.10     # a local step moves the modulus by at most 10 %
+
+
 def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus",
                    start: float | None = None, bounds: tuple | None = None,
-                   max_runs: int = 5, rel_tol: float = 0.01, first: Evaluation | None = None,
+                   max_runs: int = 5, rel_tol: float = 0.003, first: Evaluation | None = None,
                    log=print) -> SearchResult:
-    """Find the modulus that minimises the error against the lab (see module doc).
+    """Find the modulus that brings the model closest to the lab (see module doc).
 
-    Each run k predicts, at fixed fabric, the modulus E_k^ that would fit the
-    lab best (bracket on a log grid + Brent on its surrogate error). If the
-    fixed-fabric law held exactly every run would predict the same E^; where
-    rearrangement adds strain that does not scale with E, a run predicts a
-    step g_k = ln(E_k^ / E_k) that is too short but still points the right way.
-    The search is a secant on g(ln E) = 0: with one run it takes the full
-    predicted step (slope -1, the fixed-fabric law); with more, the slope is
-    fitted by weighted least squares over the runs (weights fall with the
-    distance in log E from the latest estimate) and kept in [-1.5, -0.2].
-    It stops when the next modulus is within ``rel_tol`` of one already run
-    (converged) or after ``max_runs`` compressions. The answer is the run
-    nearest the final root (within ``rel_tol`` of it when converged).
+    Every run k gives two fixed-fabric predictions, each a bracket on a log
+    grid refined by Brent's method on the predicted error:
+
+    - global: the toe-corrected prediction (the toe mapped onto the lab's, only
+      the strain beyond it scaled): its best modulus E_k^ and error r_k. The
+      global estimate combines the runs, exp(sum w_k ln E_k^ / sum w_k) with
+      w_k = 1/r_k^2, so a run whose rearrangement events the lab does not share
+      (it fits badly even rescaled) counts little;
+    - local: all strain scaled (exact for a small step): its best modulus L_k.
+
+    Far from the global estimate (more than LOCAL_RANGE from every run) the
+    next run is at the global estimate. Near it, the search is a secant on
+    the local predictions, g(ln E) = ln(L/E) = 0, over the runs near the best:
+    with one such run the full predicted step (slope -1, the fixed-fabric law);
+    with more, a fitted slope kept in SLOPE_RANGE (strain that does not scale
+    with E, e.g. sliding, shortens the predicted steps), the step capped at
+    MAX_LOCAL_STEP. It stops when the next modulus is within ``rel_tol`` of one
+    already run, or after ``max_runs`` compressions. The answer is the run with
+    the lowest error.
 
     first: an evaluation already made at the start value (it is reused).
     """
@@ -374,68 +447,76 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
                                "contact model; use the general search (nelder_mead)")
     par = make_parameter(case, key, *(bounds or (None, None)))
     start = tidy(start if start is not None else case.get(key))
-    evs = []
     if first is not None and math.isclose(first.values.get(key, case.get(key)), start,
                                           rel_tol=1e-9):
         evs = [_with_value(first, key, start)]
     else:
         evs = [objective.evaluate({key: start})]
     steps = [(start, "start")]
-    sur = Surrogate([], key, exponent, objective.lab, objective.modulus_range)
+    toe_sur = Surrogate([], key, exponent, objective.lab, objective.modulus_range, toe=True)
+    loc_sur = Surrogate([], key, exponent, objective.lab, objective.modulus_range, toe=False)
 
     def predict(ev):
-        sur.runs = [ev]
-        return sur.minimum(par.lo, par.hi, points=25)
+        E = ev.values[key]
+        toe_sur.runs = [ev]
+        g_hat, r = toe_sur.minimum(par.lo, par.hi, points=25)
+        loc_sur.runs = [ev]
+        lo, hi = max(par.lo, E / 1.5), min(par.hi, E * 1.5)
+        l_hat, lr = loc_sur.minimum(lo, hi, points=17)
+        log(f"  {key} = {E:.4g}: error {ev.error:.2%}; fixed fabric: toe-corrected best "
+            f"{g_hat:.4g} ({r:.2%}), local best {l_hat:.4g} ({lr:.2%})")
+        return g_hat, r, l_hat, lr
 
     preds = [predict(evs[0])]
-    log(f"  {key} = {start:.4g}: error {evs[0].error:.2%}; at fixed fabric it would fit best at "
-        f"{preds[0][0]:.4g} ({preds[0][1]:.2%})")
     converged = False
-    root = preds[0][0]
     while True:
-        root, slope = _secant_root(evs, preds, key, par, root)
-        x = tidy(root)
+        w = np.array([1.0 / max(p[1], 1e-6) ** 2 for p in preds])
+        est = float(np.exp(np.sum(w * np.log([p[0] for p in preds])) / w.sum()))
+        near_est = [i for i, e in enumerate(evs)
+                    if abs(math.log(est / e.values[key])) <= LOCAL_RANGE]
+        if near_est:
+            x, why = _local_step(evs, preds, key, near_est)
+        else:
+            x, why = est, "global: combined toe-corrected estimate"
+        x = tidy(min(max(x, par.lo), par.hi))
         near = min(evs, key=lambda e: abs(math.log(x / e.values[key])))
         if abs(math.log(x / near.values[key])) <= rel_tol:
             converged = True
-            steps.append((x, f"converged: within {rel_tol:.0%} of a run"))
+            steps.append((x, f"converged: within {rel_tol:.1%} of a run"))
             break
         if len(evs) >= max_runs:
             steps.append((x, "run budget spent"))
             break
-        ev = objective.evaluate({key: x})
-        evs.append(ev)
-        preds.append(predict(ev))
-        steps.append((x, f"secant on the predicted steps (slope {slope:.2f})"))
-        log(f"  {key} = {x:.4g}: error {ev.error:.2%}; at fixed fabric it would fit best at "
-            f"{preds[-1][0]:.4g} ({preds[-1][1]:.2%})")
-    best = min(evs, key=lambda e: abs(math.log(root / e.values[key])))
-    return SearchResult(key, best.values[key], best.error, evs, float(root),
-                        float(min(p[1] for p in preds)), [float(p[0]) for p in preds], steps,
-                        converged)
+        evs.append(objective.evaluate({key: x}))
+        steps.append((x, why))
+        preds.append(predict(evs[-1]))
+    best = min(evs, key=lambda e: e.error)
+    return SearchResult(key, best.values[key], best.error, evs, est,
+                        float(min(p[1] for p in preds)), [float(p[0]) for p in preds],
+                        [float(p[1]) for p in preds], steps, converged)
 
 
-SLOPE_RANGE = (-1.5, -0.2)    # d ln(E^/E) / d ln E; -1 = the fixed-fabric law exactly
-SECANT_WIDTH = 0.15           # weight scale in log E of the secant's least squares
-
-
-def _secant_root(evs, preds, key, par, current) -> tuple[float, float]:
-    """Root of the weighted straight line through (ln E_k, ln(E_k^/E_k))."""
-    x = np.array([math.log(e.values[key]) for e in evs])
-    g = np.array([math.log(p[0] / e.values[key]) for e, p in zip(evs, preds)])
-    if len(x) == 1 or np.ptp(x) < 1e-6:
-        slope = -1.0
-        x0, g0 = x[-1], g[-1]
-    else:
-        w = 1.0 / (1.0 + ((x - math.log(current)) / SECANT_WIDTH) ** 2)
+def _local_step(evs, preds, key, candidates) -> tuple[float, str]:
+    """Secant on g = ln(L_k/E_k) over the runs near the best of the candidates."""
+    best = min(candidates, key=lambda i: evs[i].error)
+    xb = math.log(evs[best].values[key])
+    idx = [i for i in range(len(evs))
+           if abs(math.log(evs[i].values[key]) - xb) <= 2 * LOCAL_RANGE]
+    x = np.array([math.log(evs[i].values[key]) for i in idx])
+    g = np.array([math.log(preds[i][2] / evs[i].values[key]) for i in idx])
+    slope = -1.0
+    if len(idx) >= 2 and np.ptp(x) > 1e-3:
+        w = np.array([1.0 / max(preds[i][3], 1e-6) ** 2 for i in idx])
         xm, gm = np.average(x, weights=w), np.average(g, weights=w)
         var = np.average((x - xm) ** 2, weights=w)
-        slope = float(np.average((x - xm) * (g - gm), weights=w) / var) if var > 0 else -1.0
+        if var > 0:
+            slope = float(np.average((x - xm) * (g - gm), weights=w) / var)
         slope = min(max(slope, SLOPE_RANGE[0]), SLOPE_RANGE[1])
-        x0, g0 = xm, gm
-    root = x0 - g0 / slope
-    root = min(max(root, math.log(par.lo)), math.log(par.hi))
-    return float(math.exp(root)), slope
+        root = xm - gm / slope
+    else:
+        root = xb + g[idx.index(best)] / -slope
+    root = min(max(root, xb - MAX_LOCAL_STEP), xb + MAX_LOCAL_STEP)
+    return math.exp(root), f"local secant (slope {slope:.2f})"
 
 
 def _with_value(ev: Evaluation, key, value) -> Evaluation:
@@ -652,6 +733,7 @@ class Calibration:
                 "key": m.key, "value": m.value, "converged": m.converged,
                 "surrogate_minimum": m.surrogate_value, "surrogate_error": m.surrogate_error,
                 "per_run_estimates": m.estimates,
+                "per_run_estimate_errors": m.estimate_errors,
                 "per_run_estimate_scatter": (float(np.std(m.estimates, ddof=1) / np.mean(m.estimates))
                                              if len(m.estimates) > 1 else None),
                 "runs": [{"value": e.values[m.key], "error": e.error, "executed": e.executed}
@@ -672,8 +754,9 @@ class Calibration:
             s = self.sensitivity.get(k, {})
             sens = ""
             if s:
-                sens = (f"; error at -5 %: {s['-5%']:.2%}, at +5 %: {s['+5%']:.2%} "
-                        f"({s['how']})")
+                sens = (f"; error at -5 %: {s['-5%']:.2%}, at +5 %: {s['+5%']:.2%}" +
+                        (f" (at the value {s['0%']:.2%})" if "0%" in s else "") +
+                        f" ({s['how']})")
             lines.append(f"  {k} = {_display(k, v)}" + sens)
         if self.modulus and len(self.modulus.estimates) > 1:
             est = np.array(self.modulus.estimates)
@@ -702,7 +785,7 @@ def _display(key: str, v: float) -> str:
 def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profile=None,
               executor=None, packing_friction: bool = False, porosity_tol: float = 0.003,
               max_runs: int = 5, max_packings: int = 4, bounds: dict | None = None,
-              rel_tol: float = 0.01, sensitivity_runs: bool = False, log=print) -> Calibration:
+              rel_tol: float = 0.003, sensitivity_runs: bool = False, log=print) -> Calibration:
     """Calibrate ``params`` of ``case`` against ``lab`` (see the module docstring).
 
     params: names (aliases, dotted keys, effects.<name>.<param>). A single
@@ -794,8 +877,9 @@ def _sensitivity(objective, after, values, modulus, real_runs) -> dict:
         elif modulus is not None and k == modulus.key:
             sur = Surrogate([after], k, modulus_exponent(objective.case, k), objective.lab,
                             objective.modulus_range)
-            out[k] = {"-5%": sur(v * 0.95), "+5%": sur(v * 1.05),
-                      "how": "predicted from the calibrated run at fixed fabric"}
+            out[k] = {"-5%": sur(v * 0.95), "0%": sur(v), "+5%": sur(v * 1.05),
+                      "how": "toe-corrected error predicted at fixed fabric from the "
+                             "calibrated run"}
     return out
 
 

@@ -1,0 +1,230 @@
+"""Calibration: the searches on stand-in objectives (no LIGGGHTS: the search loop is apart
+from the solver call), then the real thing on the shipped lab set, the CLI and its JSON.
+
+Stand-in model (exact where the search's physics holds): a toe of rearrangement that does
+not depend on the modulus, then Hertz-like strain gained beyond it that scales as
+E^(-2/3), plus optionally a plastic part that does not scale (the search's fixed-fabric
+prediction is then too short and it must iterate).
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from liggghts_oedo.calibrate import (Evaluation, Parameter, make_parameter, nelder_mead,
+                                     parse_grid, search_modulus, search_packing_friction,
+                                     toe_reference, tidy)
+from liggghts_oedo.case import Case
+from liggghts_oedo.compare import compare
+from liggghts_oedo.lab import read_lab
+
+from conftest import ROOT, SMALL_CASE
+from test_lab import META, write_lab
+
+KEY = "particle.youngs_modulus"
+SHIPPED = ROOT / "lab" / "small_e32_noise0p4"
+
+
+def stand_in_curve(E, plastic=0.0, toe=0.004, E_ref=25e9):
+    """Load to 5, unload to 1, reload to 10 MPa: strain = toe (no E) + plastic part
+    (no E) + elastic part ~ (sigma/E)^(2/3) on loading, elastic recovery on unloading."""
+    k = (E / E_ref) ** (-2 / 3)
+    rows = []
+    s_load = np.linspace(0.05, 5, 80)
+
+    def virgin(s):
+        el = 0.012 * (s / 5) ** (2 / 3) * k
+        pl = plastic * 0.012 * (s / 5)
+        t = toe * (1 - np.exp(-s / 0.15))
+        return t + el + pl
+
+    def elastic(s_from, s):     # recovered strain from s_from to s
+        return 0.012 * k * 0.6 * ((s_from / 5) ** (2 / 3) - (s / 5) ** (2 / 3))
+
+    e1 = virgin(s_load)
+    rows += [(e, s, 1, "load") for e, s in zip(e1, s_load)]
+    s_un = np.linspace(5, 1, 40)[1:]
+    e2 = e1[-1] - elastic(5, s_un)
+    rows += [(e, s, 2, "unload") for e, s in zip(e2, s_un)]
+    s_re = np.linspace(1, 10, 90)[1:]
+    e3 = np.where(s_re <= 5, e2[-1] + elastic(5, 1) - elastic(5, s_re),
+                  e1[-1] + virgin(s_re) - virgin(np.full_like(s_re, 5.0)))
+    rows += [(e, s, 3, "reload") for e, s in zip(e3, s_re)]
+    df = pd.DataFrame(rows, columns=["axial_strain", "axial_stress_MPa", "stage", "branch"])
+    df["axial_strain"] -= df["axial_strain"].iloc[0]       # strain from the seating point
+    df["porosity"] = 0.45
+    return df
+
+
+@dataclass
+class FakeResult:
+    curve: pd.DataFrame
+    summary: dict = field(default_factory=lambda: {"initial_porosity": 0.45})
+
+
+class StandInObjective:
+    """The objective's interface (case, lab, modulus_range, evaluate) on the stand-in model."""
+
+    def __init__(self, lab, plastic=0.0):
+        self.case = Case.load(SMALL_CASE)
+        self.lab, self.plastic, self.modulus_range = lab, plastic, None
+        self.history = []
+
+    def evaluate(self, values):
+        E = values.get(KEY, self.case[KEY])
+        curve = stand_in_curve(E, self.plastic)
+        cmp = compare(curve, self.lab)
+        ev = Evaluation({KEY: E}, cmp.error, cmp, FakeResult(curve), Path("."), Path("."),
+                        True, 0.0)
+        self.history.append(ev)
+        return ev
+
+
+def stand_in_lab(tmp_path, E_true=32e9, plastic=0.0, noise=0.0, seed=0):
+    c = stand_in_curve(E_true, plastic)
+    rng = np.random.default_rng(seed)
+    e = c["axial_strain"] + rng.normal(0, noise * c["axial_strain"].max(), len(c))
+    s = c["axial_stress_MPa"] + rng.normal(0, noise * c["axial_stress_MPa"].max(), len(c))
+    return read_lab(write_lab(tmp_path / "lab", strain=e - e.iloc[0], stress=s, meta=META))
+
+
+def grid_minimum(obj, lo=30e9, hi=34e9, n=81):
+    """The fine grid: 0.05 GPa steps around the truth."""
+    errs = [(E, obj.evaluate({KEY: E}).error) for E in np.linspace(lo, hi, n)]
+    return min(errs, key=lambda t: t[1])
+
+
+@pytest.mark.parametrize("plastic", [0.0, 0.3, 0.5])
+def test_modulus_search_reaches_the_fine_grid_minimum_in_at_most_5_runs(tmp_path, plastic):
+    lab = stand_in_lab(tmp_path, plastic=plastic, noise=0.004, seed=2)
+    obj = StandInObjective(lab, plastic)
+    res = search_modulus(obj, KEY, start=25e9, max_runs=5, log=lambda *a: None)
+    runs = len(obj.history)
+    E_grid, err_grid = grid_minimum(StandInObjective(lab, plastic))
+    assert runs <= 5
+    assert res.converged
+    assert res.error <= 1.01 * err_grid
+    assert res.value == pytest.approx(E_grid, rel=0.01)
+    if plastic == 0.0:      # the fixed-fabric law holds: the first prediction is nearly there
+        assert runs <= 3 and res.estimates[0] == pytest.approx(32e9, rel=0.01)
+
+
+def test_toe_reference_is_the_lab_strain_at_a_fifth_of_the_peak(tmp_path):
+    lab = stand_in_lab(tmp_path)
+    toe = toe_reference(lab)
+    assert toe.stress_MPa == pytest.approx(2.0, rel=0.01)
+    c = stand_in_curve(32e9)
+    first = c[c["stage"] == 1]
+    assert toe.lab_strain == pytest.approx(np.interp(2.0, first["axial_stress_MPa"],
+                                                     first["axial_strain"]), rel=0.01)
+
+
+def test_packing_friction_search_on_a_monotone_porosity(tmp_path):
+    """porosity(mu) rising like the measured one (0.441 at 0, 0.465 at 0.5): the secant
+    finds mu for porosity 0.458 within the tolerance in a few packings."""
+    measured = [(0.0, 0.4413), (0.1, 0.4502), (0.2, 0.4534), (0.35, 0.4561), (0.5, 0.4648)]
+
+    def porosity(mu):
+        return float(np.interp(mu, *zip(*measured)))
+
+    class PorosityObjective:
+        case = Case.load(SMALL_CASE)
+        pack_dir = Path("pack-0")
+        history = []
+
+        def evaluate_many(self, batch, kind="compression"):
+            mu = batch[0]["packing.friction"]
+            ev = Evaluation(batch[0], float("nan"), None,
+                            FakeResult(None, {"initial_porosity": porosity(mu)}), Path("."),
+                            Path(f"pack-{mu}"), True, 0.0, kind)
+            self.history.append(ev)
+            return [ev]
+
+    obj = PorosityObjective()
+    ps = search_packing_friction(obj, 0.4600, tol=0.002, first_porosity=porosity(0.2),
+                                 log=lambda *a: None)
+    assert abs(ps.porosity - 0.46) <= 0.002
+    assert len(obj.history) <= 3
+    assert ps.case["packing.friction"] == ps.value
+
+
+def test_nelder_mead_on_two_scaled_parameters():
+    target = {"particle.friction": 0.42, KEY: 31e9}
+    params = [Parameter("particle.friction", 0.1, 1.0), Parameter(KEY, 10e9, 80e9, log=True)]
+
+    class Quadratic:
+        calls = 0
+
+        def evaluate_many(self, batch):
+            return [self.evaluate(v) for v in batch]
+
+        def evaluate(self, v):
+            Quadratic.calls += 1
+            err = math.hypot(v["particle.friction"] - 0.42, math.log(v[KEY] / 31e9))
+            return Evaluation(dict(v), err, None, None, Path("."), Path("."), True, 0.0)
+
+    res = nelder_mead(Quadratic(), params, {"particle.friction": 0.6, KEY: 25e9},
+                      max_runs=60, xtol=0.002, ftol=1e-5, log=lambda *a: None)
+    assert res.values["particle.friction"] == pytest.approx(target["particle.friction"], abs=0.01)
+    assert res.values[KEY] == pytest.approx(target[KEY], rel=0.02)
+    assert Quadratic.calls <= 60
+
+
+def test_parameters_and_grids():
+    case = Case.load(SMALL_CASE)
+    p = make_parameter(case, "youngs_modulus")
+    assert p.key == KEY and p.log and p.lo == pytest.approx(5e9) and p.hi == pytest.approx(125e9)
+    assert p.from_unit(p.to_unit(32e9)) == pytest.approx(32e9)
+    key, vals = parse_grid(case, "youngs_modulus=10GPa:40GPa:7")
+    assert key == KEY and vals == pytest.approx([10e9, 15e9, 20e9, 25e9, 30e9, 35e9, 40e9])
+    assert parse_grid(case, "friction=0.3,0.5")[1] == [0.3, 0.5]
+    assert parse_grid(case, "youngs_modulus=10GPa:40GPa:3:log")[1] == pytest.approx(
+        [10e9, 20e9, 40e9], rel=1e-3)
+    with pytest.raises(ValueError, match="has no unit"):
+        parse_grid(case, "youngs_modulus=30")
+    with pytest.raises(ValueError, match="not a case key"):
+        make_parameter(case, "youngs_modulous")
+    assert tidy(3.14159e10) == 3.142e10
+
+
+# ---------------------------------------------------------------------------
+# with LIGGGHTS
+
+def test_shipped_lab_set_has_no_trace_of_its_truth():
+    files = sorted(p.name for p in SHIPPED.iterdir())
+    assert {"curve.csv", "meta.json"} <= set(files)
+    meta = json.loads((SHIPPED / "meta.json").read_text())
+    text = json.dumps(meta).lower()
+    assert "modulus" not in text and "effect" not in text and "gpa" not in text
+    assert "small_0p7mm" not in text
+    header = (SHIPPED / "curve.csv").read_text().splitlines()[0]
+    assert header == "axial_strain,axial_stress_MPa,bottom_stress_MPa,porosity"
+    lab = read_lab(SHIPPED)
+    assert [s.label() for s in lab.stages] == [s.label() for s in Case.load(SMALL_CASE).stages]
+
+
+@pytest.mark.liggghts
+def test_calibrate_recovers_the_shipped_modulus(engine_run, tmp_path):
+    """The small case at 25 GPa against lab/small_e32_noise0p4 (made by synth from the same
+    case at 32 GPa, 0.4 % noise): the modulus comes back near 32 GPa, one packing, at most
+    5 compressions; the --json file has exactly the documented keys."""
+    from liggghts_oedo.cli import main
+    out = tmp_path / "cal.json"
+    main(["calibrate", str(SMALL_CASE), "--lab", str(SHIPPED), "--param", "youngs_modulus",
+          "--runs", str(engine_run.store.root), "--json", str(out), "-o", str(tmp_path / "res"),
+          "--no-progress"])
+    doc = json.loads(out.read_text())
+    assert set(doc) == {"parameters", "error_before", "error_after", "runs", "packings"}
+    E = doc["parameters"][KEY]
+    assert E == pytest.approx(32e9, rel=0.05)
+    assert doc["runs"] <= 5 and doc["packings"] == 1
+    assert doc["error_after"] < doc["error_before"]
+    report = json.loads((tmp_path / "res" / "calibration.json").read_text())
+    assert report["modulus_search"]["converged"]
+    assert (tmp_path / "res" / "calibration.png").stat().st_size > 10_000
