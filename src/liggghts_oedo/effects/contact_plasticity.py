@@ -103,5 +103,6 @@ EFFECT = register(Effect(
                                       "lambda_p^(2/3) of its peak overlap when unloaded"),
     },
     materials=apply,
-    signature_features={"permanent_strain_ratio": +1, "unload_stiffness_ratio": +1},
+    signature_features={"permanent_strain_ratio": +1, "unload_stiffness_ratio": +1,
+                        "loop_width": +1},
 ))

@@ -9,7 +9,7 @@ deck uses it to call this script only when some particle is at its
 strength). Otherwise reads DUMP (``id radius s1 s2 s3`` with the per-atom
 stress x volume of ``compute stress/atom``), decides which particles crush,
 and writes COMMANDS (``set atom ID diameter D`` and the new strength), for
-``include``. State
+``include``; each crushing is a row of crushing_events.txt. State
 (original sizes, crushing generation, fines) lives in crushing_state.json and
 one line per call is appended to crushing_log.txt, both beside COMMANDS.
 
@@ -35,6 +35,9 @@ import sys
 
 STATE = "crushing_state.json"
 LOG = "crushing_log.txt"
+EVENTS = "crushing_events.txt"
+EVENT_COLUMNS = ("step", "id", "generation", "diameter_before_m", "diameter_after_m",
+                 "mean_stress_Pa", "strength_Pa")
 LOG_COLUMNS = ("step", "particles", "crushed_now", "crushed_total", "particle_volume_m3",
                "fines_volume_m3", "fines_fraction", "d10_m", "d30_m", "d60_m", "Cu", "Cc",
                "specific_surface_per_m", "max_stress_to_strength")
@@ -140,11 +143,13 @@ def parse_args(argv=None):
     return ap.parse_args(argv)
 
 
-def decide(a, atoms, state):
+def decide(a, atoms, state, events=None):
     """Crush what is at its strength: (commands, number crushed, worst stress/strength),
-    updating ``state`` (generation, fines, total) in place."""
+    updating ``state`` (generation, fines, total) and ``atoms`` in place; one row per
+    crushed particle is appended to ``events`` (EVENT_COLUMNS without the step)."""
     orig, gen, fines = state["original_diameter"], state["generation"], state["fines"]
     commands, crushed, worst = [], 0, 0.0
+    events = [] if events is None else events
     for i, (r, s1, s2, s3) in sorted(atoms.items()):
         key, d = str(i), 2 * r
         d_min = a.min_size_ratio * orig.get(key, d)
@@ -166,6 +171,7 @@ def decide(a, atoms, state):
                         strength(d_new, a.reference_size, a.strength, a.weibull_modulus,
                                  uniform(a.seed, i, g + 1)))
         atoms[i] = (d_new / 2, s1, s2, s3)
+        events.append((i, g + 1, d, d_new, p, sig))
         commands.append(f"set atom {i} diameter {d_new:.9g}")
         commands.append(f"set atom {i} property/atom crushStrength {new_strength:.9g}")
     state["crushed_total"] += crushed
@@ -197,14 +203,20 @@ def main(argv=None):
         with open(state_path) as fh:
             state = json.load(fh)
     if a.init:
+        with open(os.path.join(where, EVENTS), "w") as fh:
+            fh.write(" ".join(EVENT_COLUMNS) + "\n")
         commands = [f"set atom {i} property/atom crushStrength "
                     f"{strength(2 * r, a.reference_size, a.strength, a.weibull_modulus, uniform(a.seed, i, 0)):.9g}"
                     for i, (r, *_) in sorted(atoms.items())]
         crushed, worst = 0, 0.0
         header = f"# crushing_step --init at step {step}: strengths of {len(commands)} particles"
     else:
-        commands, crushed, worst = decide(a, atoms, state)
+        events = []
+        commands, crushed, worst = decide(a, atoms, state, events)
         header = f"# crushing_step at step {step}: {crushed} particles crushed"
+        with open(os.path.join(where, EVENTS), "a") as fh:
+            for e in events:
+                fh.write(f"{step} {e[0]} {e[1]} " + " ".join(f"{x:.9g}" for x in e[2:]) + "\n")
     write_commands(a.commands, header, commands)
     row = log_row(step, atoms, state, crushed, worst)
     with open(log_path, "w" if a.init else "a") as fh:

@@ -129,5 +129,5 @@ EFFECT = register(Effect(
     materials=apply,
     postprocess=postprocess,
     signature_features={"stiffness_growth": -1, "permanent_strain_ratio": +1,
-                        "unload_stiffness_ratio": +1},
+                        "unload_stiffness_ratio": +1, "loop_width": +1},
 ))

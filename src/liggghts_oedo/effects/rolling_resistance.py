@@ -26,12 +26,13 @@ def apply(ctx, case, params):
 EFFECT = register(Effect(
     name="rolling_resistance",
     models="resistance of angular grains to rolling, as an epsd2 rolling-friction torque",
-    signature="looser packing (higher initial porosity) and a stiffer skeleton at the same porosity",
+    signature="looser packing (higher initial porosity), softer overall, and a modulus that "
+              "grows faster with stress",
     parameters={
         "coefficient": Param("float", 0.1, 0.0, 0.5,
                              doc="rolling friction coefficient mu_r (torque <= mu_r R F_n)"),
     },
     affects_packing=True,
     materials=apply,
-    signature_features={"initial_porosity": +1},
+    signature_features={"initial_porosity": +1, "stiffness_growth": +1},
 ))

@@ -1,8 +1,9 @@
 """size_dependent_stiffness: smaller particles are stiffer (per-class Young's modulus).
 
 E_i = E (d_i / d_ref)^(-alpha) for size class i, with E the case's particle
-modulus and d_ref the mass-weighted geometric mean diameter of the PSD, so
-E stays the modulus of a typical particle and a one-size pack is unchanged.
+modulus and d_ref by default (reference_size = 0) the mass-weighted geometric
+mean diameter of the PSD, so E stays the modulus of a typical particle, a
+one-size pack is unchanged and the effect is not one more way to scale E.
 Walls keep their modulus. The timestep follows the stiffest class through
 ``class_moduli`` (decks.critical_time). With the linear contact model the
 normal stiffness of each pair is scaled by the series combination of the two
@@ -15,13 +16,15 @@ import numpy as np
 from .catalogue import Effect, Param, register
 
 
-def reference_diameter(psd) -> float:
-    """Mass-weighted geometric mean diameter (m)."""
+def reference_diameter(psd, reference_size: float = 0.0) -> float:
+    """d_ref (m): ``reference_size`` if given, else the mass-weighted geometric mean diameter."""
+    if reference_size > 0:
+        return float(reference_size)
     return float(np.exp(np.sum(psd.w * np.log(psd.d))))
 
 
-def class_factors(psd, alpha: float) -> np.ndarray:
-    return (psd.d / reference_diameter(psd)) ** (-alpha)
+def class_factors(psd, alpha: float, reference_size: float = 0.0) -> np.ndarray:
+    return (psd.d / reference_diameter(psd, reference_size)) ** (-alpha)
 
 
 def apply(ctx, case, params):
@@ -29,7 +32,8 @@ def apply(ctx, case, params):
         return
     mat = ctx["materials"]
     n = mat["n_classes"]
-    f = class_factors(case.psd, params["exponent"])
+    d_ref = reference_diameter(case.psd, params.get("reference_size", 0.0))
+    f = class_factors(case.psd, params["exponent"], d_ref)
     E = list(mat["youngsModulus"])
     for i in range(n):
         E[i] = E[i] * f[i]
@@ -52,18 +56,22 @@ def apply(ctx, case, params):
         for k in ("gamman", "gammat"):
             lin[k] = lin[k] * np.sqrt(pair)
     ctx["contact"]["description"] += (f"; size-dependent modulus E_i = E (d_i/"
-                                      f"{reference_diameter(case.psd)*1e3:.4g} mm)^-{params['exponent']:g}")
+                                      f"{d_ref*1e3:.4g} mm)^-{params['exponent']:g}")
 
 
 EFFECT = register(Effect(
     name="size_dependent_stiffness",
     models="per-size-class Young's modulus E_i = E (d_i/d_ref)^-alpha (smaller grains stiffer)",
-    signature="for packs of several sizes: the load path shifts from the large to the small "
-              "grains, changing how stiffness grows with stress; none for one size",
+    signature="for packs of several sizes: stiffer small grains (a stiffer pack when d_ref is "
+              "the largest size); with d_ref the typical size no curve-shape feature moved beyond "
+              "the scatter of a 500-particle pack, so its signature is left undeclared; none for "
+              "one size",
     parameters={
         "exponent": Param("float", 0.5, 0.0, 3.0,
-                          doc="alpha in E_i = E (d_i/d_ref)^-alpha; d_ref = mass-weighted "
-                              "geometric mean diameter"),
+                          doc="alpha in E_i = E (d_i/d_ref)^-alpha"),
+        "reference_size": Param("length", 0.0, 0.0, 1.0, unit="mm", fit=False,
+                                doc="d_ref, the size whose modulus is E; 0 = the mass-weighted "
+                                    "geometric mean diameter of the PSD"),
     },
     materials=apply,
     signature_features={},

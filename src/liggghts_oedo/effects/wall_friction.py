@@ -30,5 +30,5 @@ EFFECT = register(Effect(
         "friction": Param("float", 0.3, 0.0, 1.5, doc="particle-wall sliding friction coefficient"),
     },
     materials=apply,
-    signature_features={"bottom_top_ratio": -1},
+    signature_features={"bottom_top_ratio": -1, "loop_width": +1},
 ))

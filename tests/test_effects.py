@@ -1,0 +1,625 @@
+"""The effect catalogue: what each effect renders, "off" renders nothing, effects
+compose, bounds errors name the key, the crushing decision, the signature
+features, add-effect; and real small runs (marker liggghts) in which each DEM
+effect leaves its declared signature against the baseline on the same packing."""
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import SMALL_CASE
+from liggghts_oedo.case import Case
+from liggghts_oedo.decks import critical_time, render_pack, render_test
+from liggghts_oedo.decks import test_context as oedometer_context   # not a test
+from liggghts_oedo.effects import CATALOGUE, FEATURES, Effect, curve_features, register
+from liggghts_oedo.effects import crushing_step
+from liggghts_oedo.effects.apparatus_compliance import frame_strain
+from liggghts_oedo.effects.cli import write_effect
+from liggghts_oedo.effects.signatures import branch_labels, residual_features
+from liggghts_oedo.errors import CaseError
+
+NAMES = {"contact_plasticity", "particle_crushing", "wall_friction", "rolling_resistance",
+         "apparatus_compliance", "size_dependent_stiffness"}
+MM = 1e-3
+
+
+@pytest.fixture(scope="module")
+def case() -> Case:
+    return Case.load(SMALL_CASE)
+
+
+@pytest.fixture(scope="module")
+def two_sizes(case) -> Case:
+    return case.with_values({"psd.sizes": ["0.5 mm", "0.9 mm"], "psd.mass_fractions": [0.5, 0.5],
+                             "case.name": "small_two_sizes"})
+
+
+def test_deck(case) -> str:
+    return render_test(case).files["oedometer.in"]
+
+
+test_deck.__test__ = False   # a helper, not a test
+
+
+def property_values(deck: str, name: str) -> np.ndarray:
+    m = re.search(rf"^fix\s+\S+\s+all\s+property/global\s+{name}\s+(\S+)\s+(.*)$", deck, re.M)
+    assert m, f"no {name} in the deck"
+    vals = np.array(m.group(2).split(), float)
+    if m.group(1) == "peratomtypepair":
+        n = int(vals[0])
+        return vals[1:].reshape(n, n)
+    return vals
+
+
+def line_with(deck: str, start: str) -> str:
+    lines = [n for n in (" ".join(l.split()) for l in deck.splitlines()) if n.startswith(start)]
+    assert lines, f"no line starting with {start!r}"
+    return lines[0]
+
+
+# ---- the catalogue ---------------------------------------------------------------
+
+def test_catalogue_holds_the_six_effects_by_their_names():
+    assert set(CATALOGUE) == NAMES
+
+
+@pytest.mark.parametrize("name", sorted(NAMES))
+def test_each_effect_is_documented_and_its_defaults_lie_in_bounds(name):
+    eff = CATALOGUE[name]
+    assert eff.models and eff.signature and eff.parameters
+    for p, spec in eff.parameters.items():
+        assert spec.lo <= spec.default <= spec.hi, (name, p)
+        assert spec.doc, (name, p)
+    assert set(eff.signature_features) <= set(FEATURES)
+    assert all(v in (-1, 1) for v in eff.signature_features.values())
+    assert eff.fit_parameters(), f"{name} has nothing to calibrate"
+    assert (eff.materials is None) != (eff.postprocess is None) or name == "particle_crushing"
+
+
+def test_a_signature_feature_outside_the_vocabulary_is_refused():
+    with pytest.raises(ValueError, match="unknown signature features"):
+        register(Effect(name="bogus", models="m", signature="s",
+                        signature_features={"stiffness_growht": 1}))
+    assert "bogus" not in CATALOGUE
+
+
+# ---- off renders nothing, on renders what it should --------------------------------
+
+def test_off_renders_nothing(case, tmp_path):
+    """A case without effects, one with an empty [effects] table, and one whose effect
+    was added then removed again give the same decks, byte for byte."""
+    plain_text = SMALL_CASE.read_text()
+    (tmp_path / "empty.toml").write_text(plain_text + "\n[effects]\n")
+    empty = Case.load(tmp_path / "empty.toml")
+    with_then_without = case.with_effect("wall_friction")
+    with_then_without.effects.pop("wall_friction")
+    for other in (empty, with_then_without):
+        assert render_test(other).files == render_test(case).files
+        assert render_pack(other).files == render_pack(case).files
+
+
+def test_contact_plasticity_renders_eepa_with_its_unloading_stiffness(case):
+    base = test_deck(case)
+    deck = test_deck(case.with_effect("contact_plasticity", {"plasticity_ratio": 0.5}))
+    assert line_with(deck, "pair_style").startswith("pair_style gran model edinburgh tangential history")
+    assert "wall/gran model edinburgh tangential history" in line_with(deck, "fix walls")
+    np.testing.assert_allclose(property_values(deck, "UnloadingStiffness"), 2.0)   # k2/k1 = 1/(1-0.5)
+    for name in ("coefficientAdhesionStiffness", "pullOffForce", "surfaceEnergy"):
+        np.testing.assert_array_equal(property_values(deck, name), 0.0)
+    assert property_values(deck, "overlapExponent").tolist() == [1.5]
+    # the restitution EEPA sees is matched to the case's Hertz damping: closer to 1
+    e = property_values(deck, "coefficientRestitution")
+    assert np.all((e > property_values(base, "coefficientRestitution")) & (e < 1))
+    assert "model hertz" in line_with(base, "pair_style")
+    # the packing is not touched
+    assert render_pack(case.with_effect("contact_plasticity")).files == render_pack(case).files
+
+
+def test_contact_plasticity_needs_the_hertz_model(case):
+    linear = case.with_values({"contact.model": "linear", "contact.effective_modulus": "1.9 GPa"})
+    with pytest.raises(CaseError, match=r"effects\.contact_plasticity.*hertz"):
+        render_test(linear.with_effect("contact_plasticity"))
+
+
+def test_wall_friction_edits_the_wall_row_and_column_only(case):
+    deck = test_deck(case.with_effect("wall_friction", {"friction": 0.35}))
+    mu = property_values(deck, "coefficientFriction")
+    assert mu.tolist() == [[0.5, 0.35], [0.35, 0.35]]   # particle-particle stays 0.5
+    assert property_values(test_deck(case), "coefficientFriction")[0, 1] == 0.0   # wall.friction
+    # the packing keeps wall.friction
+    assert render_pack(case.with_effect("wall_friction")).files == render_pack(case).files
+
+
+def test_rolling_resistance_renders_epsd2_in_both_decks_and_changes_the_packing(case):
+    on = case.with_effect("rolling_resistance", {"coefficient": 0.2})
+    for deck in (test_deck(on), render_pack(on).files["pack.in"]):
+        assert "rolling_friction epsd2" in line_with(deck, "pair_style")
+        assert "rolling_friction epsd2" in line_with(deck, "fix walls")
+        np.testing.assert_allclose(property_values(deck, "coefficientRollingFriction"), 0.2)
+        # keyword order: model, tangential, (cohesion), rolling_friction, (surface)
+        assert re.search(r"model \S+ tangential \S+ rolling_friction", line_with(deck, "pair_style"))
+    assert on.packing_definition() != case.packing_definition()
+    other = case.with_effect("wall_friction")
+    assert other.packing_definition() == case.packing_definition()
+
+
+def test_apparatus_compliance_renders_no_deck_line(case):
+    on = case.with_effect("apparatus_compliance")
+    assert render_test(on).files == render_test(case).files
+    assert not CATALOGUE["apparatus_compliance"].needs_dem
+
+
+def test_size_dependent_stiffness_sets_class_moduli_and_the_timestep(two_sizes):
+    on = two_sizes.with_effect("size_dependent_stiffness", {"exponent": 1.0})
+    E = property_values(test_deck(on), "youngsModulus")
+    d_ref = math.sqrt(0.5 * 0.9) * MM      # mass-weighted geometric mean
+    np.testing.assert_allclose(E, [25e9 * (0.5 * MM / d_ref) ** -1, 25e9 * (0.9 * MM / d_ref) ** -1,
+                                   25e9], rtol=1e-9)
+    # the stiffest class (the small one) sets the timestep
+    dt_on, dt_off = oedometer_context(on)["_dt"], oedometer_context(two_sizes)["_dt"]
+    np.testing.assert_allclose(dt_on / dt_off, math.sqrt(25e9 / E[0]), rtol=1e-9)
+    # a reference size: the largest class keeps E
+    E2 = property_values(test_deck(two_sizes.with_effect(
+        "size_dependent_stiffness", {"exponent": 2.0, "reference_size": 0.9 * MM})), "youngsModulus")
+    np.testing.assert_allclose(E2, [25e9 * (0.5 / 0.9) ** -2, 25e9, 25e9], rtol=1e-9)
+
+
+def test_size_dependent_stiffness_leaves_one_size_unchanged(case):
+    on = case.with_effect("size_dependent_stiffness", {"exponent": 2.0})
+    assert property_values(test_deck(on), "youngsModulus").tolist() == [25e9, 25e9]
+
+
+def test_size_dependent_stiffness_scales_the_linear_stiffness(two_sizes):
+    lin = two_sizes.with_values({"contact.model": "linear", "contact.effective_modulus": "1.9 GPa"})
+    on = lin.with_effect("size_dependent_stiffness", {"exponent": 1.0})
+    kn0 = property_values(test_deck(lin), "kn")
+    kn1 = property_values(test_deck(on), "kn")
+    d_ref = math.sqrt(0.5 * 0.9)
+    f = np.array([(0.5 / d_ref) ** -1, (0.9 / d_ref) ** -1])
+    np.testing.assert_allclose(kn1[0, 0] / kn0[0, 0], f[0], rtol=1e-9)
+    np.testing.assert_allclose(kn1[0, 1] / kn0[0, 1], 2 / (1 / f[0] + 1 / f[1]), rtol=1e-9)
+    np.testing.assert_allclose(kn1[1, 2] / kn0[1, 2], f[1], rtol=1e-9)     # particle-wall
+    assert oedometer_context(on)["_dt"] < oedometer_context(lin)["_dt"]
+
+
+def test_particle_crushing_renders_its_setup_and_a_check_in_every_stage(case):
+    on = case.with_effect("particle_crushing", {"strength": "40 MPa", "min_size_ratio": 0.6})
+    deck = test_deck(on)
+    assert "compute crush_stress all stress/atom pair" in " ".join(deck.split())
+    n_stages = len(case.stages) + 1     # + seating
+    assert len(re.findall(r"^include\s+crush_cmds\.txt$", deck, re.M)) == n_stages
+    assert deck.count("--init") == n_stages    # guarded by crush_ready, done once
+    shell = re.search(r'"shell (\S+) -I (\S+) crush\.dump crush_cmds\.txt (.*?)"', deck).groups()
+    assert shell[1].endswith("crushing_step.py") and "--strength 40000000 " in shell[2]
+    # the timestep is set for the smallest size a particle may shrink to
+    np.testing.assert_allclose(oedometer_context(on)["_dt"], 0.6 * oedometer_context(case)["_dt"])
+    # the setup sits after the integrator, never in the packing
+    assert deck.index("fix             integrate") < deck.index("crush_strength")
+    assert "crush" not in render_pack(on).files["pack.in"]
+
+
+def test_two_effects_compose(case, two_sizes):
+    both = case.with_effect("contact_plasticity").with_effect("wall_friction", {"friction": 0.4})
+    deck = test_deck(both)
+    assert "model edinburgh" in line_with(deck, "pair_style")
+    assert property_values(deck, "coefficientFriction")[0, 1] == 0.4
+    both = two_sizes.with_effect("rolling_resistance").with_effect(
+        "size_dependent_stiffness", {"exponent": 1.0}).with_effect("particle_crushing")
+    deck = test_deck(both)
+    assert "rolling_friction epsd2" in line_with(deck, "pair_style")
+    assert len(set(property_values(deck, "youngsModulus"))) == 3
+    assert "include         crush_cmds.txt" in deck
+    assert "rolling_friction epsd2" in render_pack(both).files["pack.in"]
+
+
+# ---- parameters: bounds, units, names ----------------------------------------------
+
+def test_out_of_bounds_parameter_names_the_key(write_case, case):
+    text = SMALL_CASE.read_text() + '\n[effects.wall_friction]\nfriction = 3\n'
+    with pytest.raises(CaseError, match=r"\[effects\.wall_friction\.friction\].*out of range"):
+        Case.load(write_case(text))
+    with pytest.raises(CaseError, match=r"effects\.particle_crushing\.strength.*out of range"):
+        case.with_values({"effects.particle_crushing.strength": "1 kPa"})
+    with pytest.raises(CaseError, match=r"effects\.contact_plasticity\.plasticity_ratio"):
+        case.with_effect("contact_plasticity", {"plasticity_ratio": 1.0})
+
+
+def test_unknown_effect_and_parameter_suggest_the_closest(write_case, case):
+    with pytest.raises(CaseError, match="wall_friction"):
+        Case.load(write_case(SMALL_CASE.read_text() + "\n[effects.wall_fricton]\n"))
+    with pytest.raises(CaseError, match=r"effects\.particle_crushing\.strenght.*strength"):
+        case.with_effect("particle_crushing", {"strenght": 1e7})
+
+
+def test_a_case_file_writes_units_but_code_may_pass_si_numbers(write_case, case):
+    text = SMALL_CASE.read_text() + '\n[effects.apparatus_compliance]\nmodulus = 1000\n'
+    with pytest.raises(CaseError, match=r"effects\.apparatus_compliance\.modulus.*unit"):
+        Case.load(write_case(text))
+    assert case.with_values({"effects.apparatus_compliance.modulus": 1e9}).effects[
+        "apparatus_compliance"]["modulus"] == 1e9
+    assert case.with_effect("apparatus_compliance", {"modulus": "800 MPa"}).effects[
+        "apparatus_compliance"]["modulus"] == 8e8
+
+
+def test_effects_round_trip_through_toml(case, tmp_path):
+    on = case.with_effect("particle_crushing", {"strength": "45 MPa"}).with_effect("wall_friction")
+    path = tmp_path / "c.toml"
+    path.write_text(on.to_toml())
+    back = Case.load(path)
+    assert back.effects.keys() == on.effects.keys()
+    for name, params in on.effects.items():
+        for p, v in params.items():
+            assert back.effects[name][p] == pytest.approx(v, rel=1e-9)
+
+
+# ---- add-effect ----------------------------------------------------------------------
+
+def test_add_effect_writes_one_table_and_keeps_the_rest_of_the_file(tmp_path):
+    path = tmp_path / "case.toml"
+    text = "# my specimen\n" + SMALL_CASE.read_text()
+    path.write_text(text)
+    write_effect(path, "particle_crushing", {"strength": "50 MPa", "weibull_modulus": "4"})
+    write_effect(path, "wall_friction", {})
+    write_effect(path, "particle_crushing", {"strength": 8e7})    # replaces, keeps m = 4
+    new = path.read_text()
+    assert new.startswith(text.rstrip("\n"))
+    assert new.count("[effects.particle_crushing]") == 1
+    c = Case.load(path)
+    assert c.effects["particle_crushing"]["strength"] == 8e7
+    assert c.effects["particle_crushing"]["weibull_modulus"] == 4
+    assert c.effects["wall_friction"]["friction"] == CATALOGUE["wall_friction"].parameters["friction"].default
+    write_effect(path, "particle_crushing", remove=True)
+    assert set(Case.load(path).effects) == {"wall_friction"}
+    write_effect(path, "wall_friction", remove=True)
+    assert Case.load(path).effects == {}
+    assert path.read_text().strip() == text.strip()
+
+
+def test_add_effect_refuses_a_bad_value_and_leaves_the_file_alone(tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_text(SMALL_CASE.read_text())
+    with pytest.raises(CaseError, match=r"effects\.wall_friction\.friction"):
+        write_effect(path, "wall_friction", {"friction": "3"})
+    assert path.read_text() == SMALL_CASE.read_text()
+    with pytest.raises(CaseError, match="nothing to remove"):
+        write_effect(path, "wall_friction", remove=True)
+
+
+def test_add_effect_command_line(tmp_path, capsys):
+    import argparse
+    from liggghts_oedo.effects.cli import add_commands
+    ap = argparse.ArgumentParser()
+    add_commands(ap.add_subparsers(dest="command"), lambda p: None)
+    path = tmp_path / "case.toml"
+    path.write_text(SMALL_CASE.read_text())
+    args = ap.parse_args(["add-effect", str(path), "apparatus_compliance", "--set", "modulus=1.5 GPa"])
+    args.func(args)
+    assert "apparatus_compliance" in capsys.readouterr().out
+    assert Case.load(path).effects["apparatus_compliance"]["modulus"] == 1.5e9
+
+
+# ---- apparatus compliance: exact, no LIGGGHTS ------------------------------------------
+
+def test_compliance_adds_exactly_the_frame_strain(case):
+    stress = np.array([0.05, 1.0, 5.0, 2.0, 1.0, 10.0])
+    curve = pd.DataFrame({"axial_strain": np.linspace(0, 0.03, 6), "axial_stress_MPa": stress,
+                          "porosity": np.linspace(0.43, 0.40, 6)})
+    M = 1.2e9
+    on = case.with_effect("apparatus_compliance", {"modulus": M})
+    out = CATALOGUE["apparatus_compliance"].postprocess(curve, on, on.effects["apparatus_compliance"])
+    np.testing.assert_allclose(out["axial_strain"] - curve["axial_strain"],
+                               (stress * 1e6 - 50e3) / M, rtol=0, atol=1e-15)
+    assert out["axial_strain"].iloc[0] == 0.0              # zero at the seating stress
+    np.testing.assert_array_equal(out["porosity"], curve["porosity"])
+    np.testing.assert_array_equal(out["specimen_axial_strain"], curve["axial_strain"])
+    assert frame_strain(10e6, 50e3, M) == pytest.approx(9.95e6 / M)
+
+
+# ---- crushing decision (the script LIGGGHTS calls), no LIGGGHTS ----------------------
+
+def crushing_args(**kw):
+    a = dict(strength=1e8, reference_size=1e-3, weibull_modulus=5.0, size_ratio=0.8,
+             min_size_ratio=0.5, fragment_ratio=0.1, seed=7)
+    a.update(kw)
+    argv = ["d", "c"] + [x for k, v in a.items() for x in (f"--{k.replace('_', '-')}", str(v))]
+    return crushing_step.parse_args(argv)
+
+
+def fresh_state(atoms):
+    return {"original_diameter": {str(i): 2 * r for i, (r, *_) in atoms.items()},
+            "generation": {}, "fines": {}, "crushed_total": 0}
+
+
+def loaded_atoms(n, mean_stress, d=0.7e-3):
+    v = math.pi / 6 * d ** 3
+    s = -mean_stress * v      # s1 = s2 = s3: mean stress = -(3 s)/(3 V)
+    return {i: (d / 2, s, s, s) for i in range(1, n + 1)}
+
+
+def test_strengths_are_reproducible_and_larger_particles_are_weaker():
+    u1 = [crushing_step.uniform(3, i, 0) for i in range(2000)]
+    assert u1 == [crushing_step.uniform(3, i, 0) for i in range(2000)]
+    assert u1 != [crushing_step.uniform(4, i, 0) for i in range(2000)]
+    assert 0 < min(u1) and max(u1) < 1 and abs(np.mean(u1) - 0.5) < 0.03
+    m = 4.0
+    small = np.median([crushing_step.strength(0.5e-3, 1e-3, 1e8, m, u) for u in u1])
+    large = np.median([crushing_step.strength(2e-3, 1e-3, 1e8, m, u) for u in u1])
+    assert small / large == pytest.approx(4.0 ** (3 / m), rel=1e-12)   # sigma ~ d^(-3/m)
+    # Weibull: at the reference size, 1/e of the particles survive sigma0
+    surv = np.mean([crushing_step.strength(1e-3, 1e-3, 1e8, m, u) > 1e8 for u in u1])
+    assert surv == pytest.approx(math.exp(-1), abs=0.03)
+
+
+def test_a_huge_strength_crushes_nothing_and_a_low_one_shrinks_with_mass_kept():
+    atoms = loaded_atoms(300, 30e6)
+    state = fresh_state(atoms)
+    cmds, n, worst = crushing_step.decide(crushing_args(strength=1e12), dict(atoms), state)
+    assert cmds == [] and n == 0 and 0 < worst < 1e-3
+    atoms2 = dict(atoms)
+    state = fresh_state(atoms)
+    cmds, n, worst = crushing_step.decide(crushing_args(strength=1e6), atoms2, state)
+    assert n == 300 and worst > 1
+    assert sum(c.endswith(f"diameter {0.8 * 0.7e-3:.9g}") for c in cmds) == 300
+    v0 = 300 * math.pi / 6 * 0.7e-3 ** 3
+    v_particles = sum(math.pi / 6 * (2 * r) ** 3 for r, *_ in atoms2.values())
+    assert v_particles + sum(state["fines"].values()) == pytest.approx(v0, rel=1e-12)
+    # crushed again and again: never below min_size_ratio, then no longer crushable
+    for _ in range(5):
+        crushing_step.decide(crushing_args(strength=1e6), atoms2, state)
+    assert min(2 * r for r, *_ in atoms2.values()) == pytest.approx(0.5 * 0.7e-3)
+    cmds, n, _ = crushing_step.decide(crushing_args(strength=1e6), atoms2, state)
+    assert n == 0 and state["crushed_total"] == 300 * 4   # 0.8, 0.64, 0.512, then 0.5
+
+
+def test_crushing_step_script_round_trip(tmp_path):
+    """The script as LIGGGHTS runs it: --init gives strengths, a dump at high stress
+    gives diameters and new strengths; the log holds the evolving PSD."""
+    def dump(path, atoms, stresses=True):
+        cols = "id radius f_s[1] f_s[2] f_s[3]" if stresses else "id radius"
+        rows = [f"{i} {r} {s1} {s2} {s3}" if stresses else f"{i} {r}"
+                for i, (r, s1, s2, s3) in atoms.items()]
+        path.write_text(f"ITEM: TIMESTEP\n1200\nITEM: NUMBER OF ATOMS\n{len(atoms)}\n"
+                        "ITEM: BOX BOUNDS ff ff ff\n0 1\n0 1\n0 1\n"
+                        f"ITEM: ATOMS {cols}\n" + "\n".join(rows) + "\n")
+    atoms = loaded_atoms(40, 200e6)      # ids 1..40 far above their strength
+    atoms.update({i + 40: v for i, v in loaded_atoms(40, 1e3).items()})   # 41..80 barely loaded
+    args = ["d.dump", str(tmp_path / "c.txt"), "--strength", "1e8", "--reference-size", "1e-3",
+            "--weibull-modulus", "5", "--size-ratio", "0.8", "--min-size-ratio", "0.5",
+            "--fragment-ratio", "0.1", "--seed", "1"]
+    dump(tmp_path / "d.dump", atoms, stresses=False)
+    args[0] = str(tmp_path / "d.dump")
+    assert crushing_step.main(args + ["--init"]) == 0
+    init = (tmp_path / "c.txt").read_text().splitlines()
+    assert sum(l.startswith("set atom ") and "property/atom crushStrength" in l for l in init) == 80
+    dump(tmp_path / "d.dump", atoms)
+    crushing_step.main(args)
+    cmds = (tmp_path / "c.txt").read_text().splitlines()
+    crushed = {int(l.split()[2]) for l in cmds if " diameter " in l}
+    assert crushed and crushed <= set(range(1, 41))    # only the loaded half
+    log = pd.read_csv(tmp_path / "crushing_log.txt", sep=" ")
+    assert list(log.columns) == list(crushing_step.LOG_COLUMNS)
+    assert log["crushed_total"].tolist() == [0, len(crushed)]
+    assert log["fines_fraction"].iloc[0] == 0 and log["fines_fraction"].iloc[1] > 0
+    assert log["specific_surface_per_m"].iloc[1] > log["specific_surface_per_m"].iloc[0]
+
+
+# ---- signature features and scores, no LIGGGHTS --------------------------------------
+
+def synthetic_curve(permanent=0.5, n=200):
+    """Load to 10 (strain ~ sigma^(2/3)), unload to 1 along a stiffer line, reload to 12."""
+    s_load = np.linspace(0.05, 10, n)
+    e_load = 0.03 * (s_load / 10) ** (2 / 3)
+    e_top = e_load[-1]
+    s_un = np.linspace(10, 1, n // 2)
+    e_end = permanent * e_top
+    e_un = e_end + (e_top - e_end) * (s_un - 1) / 9
+    s_re = np.linspace(1, 12, n)
+    e_re = np.where(s_re <= 10, e_end + (e_top - e_end) * (s_re - 1) / 9 * 0.95,
+                    e_top + 0.03 * ((s_re / 10) ** (2 / 3) - 1))
+    strain = np.concatenate([e_load, e_un, e_re])
+    stress = np.concatenate([s_load, s_un, s_re])
+    branch = ["load"] * n + ["unload"] * (n // 2) + ["reload"] * n
+    return pd.DataFrame({"axial_strain": strain, "axial_stress_MPa": stress, "branch": branch,
+                         "bottom_stress_MPa": 0.9 * stress, "porosity": 0.42})
+
+
+def test_curve_features_of_a_known_curve():
+    f = curve_features(synthetic_curve(permanent=0.6))
+    assert f["permanent_strain_ratio"] == pytest.approx(0.6, rel=1e-6)
+    assert f["bottom_top_ratio"] == pytest.approx(0.9)
+    assert f["initial_porosity"] == 0.42
+    assert 0.2 < f["stiffness_growth"] < 0.5        # sigma^(2/3) strain: M ~ sigma^(1/3)
+    assert f["unload_stiffness_ratio"] > 1
+    assert f["loop_width"] > 0
+
+
+def test_branches_are_found_from_the_stress_alone():
+    c = synthetic_curve()
+    derived = branch_labels(c["axial_stress_MPa"])
+    assert (derived == c["branch"].to_numpy()).mean() > 0.98
+    f1 = curve_features(c)
+    f2 = curve_features(c.drop(columns="branch"))
+    for k in FEATURES:
+        assert f2[k] == pytest.approx(f1[k], rel=0.05, abs=1e-3)
+
+
+def test_signature_scores_follow_the_declared_directions():
+    plastic = CATALOGUE["contact_plasticity"]
+    assert plastic.signature_score({"permanent_strain_ratio": 0.2, "unload_stiffness_ratio": 1.0,
+                                    "loop_width": 0.05}) > 0.9
+    assert plastic.signature_score({"permanent_strain_ratio": -0.2, "unload_stiffness_ratio": -1.0,
+                                    "loop_width": -0.05}) < -0.9
+    assert plastic.signature_score({}) == 0.0
+    assert plastic.signature_score({"permanent_strain_ratio": None}) == 0.0
+    wall = CATALOGUE["wall_friction"]
+    assert wall.signature_score({"bottom_top_ratio": -0.3}) > 0.9
+    # a residual scale (e.g. packing scatter) makes the same residual count less
+    small = wall.signature_score({"bottom_top_ratio": -0.01})
+    assert wall.signature_score({"bottom_top_ratio": -0.01}, {"bottom_top_ratio": 0.1}) < small
+    res = residual_features(synthetic_curve(0.7), synthetic_curve(0.5))
+    assert res["permanent_strain_ratio"] == pytest.approx(0.2, rel=1e-6)
+    assert plastic.signature_score(res) > 0.5
+    assert CATALOGUE["apparatus_compliance"].signature_score(res) < 0
+
+
+# ---- real runs: each DEM effect leaves its signature on the same packing ----------------
+
+def run(engine_run, case, pack_dir=None):
+    from liggghts_oedo.runner import Profile
+    from liggghts_oedo.simulation import analyse, compress
+    pack_dir = pack_dir or engine_run.pack_dir
+    d = compress(case, engine_run.store, Profile(), progress=False, pack_dir=pack_dir)
+    return analyse(case, d, pack_dir)
+
+
+def declared_signature_holds(name, with_effect, without):
+    """Every declared feature moved the declared way, and the score is clearly positive."""
+    eff = CATALOGUE[name]
+    fe, fb = curve_features(with_effect.curve), curve_features(without.curve)
+    res = residual_features(fe, fb)
+    moved = {k: (res[k], d) for k, d in eff.signature_features.items() if res[k] is not None}
+    wrong = {k: v for k, v in moved.items() if v[0] * v[1] <= 0}
+    return eff.signature_score(res), moved, wrong
+
+
+def strain_at(curve, stress_MPa, branch="load"):
+    c = curve[curve["branch"] == branch]
+    env = np.maximum.accumulate(c["axial_stress_MPa"].to_numpy())
+    return float(np.interp(stress_MPa, env, c["axial_strain"].to_numpy()))
+
+
+@pytest.mark.liggghts
+def test_contact_plasticity_leaves_more_permanent_strain_than_hertz(engine_run):
+    """Measured: permanent strain ratio 0.60 (Hertz) -> 0.82 (lambda_p = 0.5),
+    unload/load stiffness 1.37 -> 2.63."""
+    base = engine_run.result
+    on = run(engine_run, engine_run.case.with_effect("contact_plasticity", {"plasticity_ratio": 0.5}))
+    fb, fe = curve_features(base.curve), curve_features(on.curve)
+    assert fe["permanent_strain_ratio"] > fb["permanent_strain_ratio"] + 0.1
+    assert fe["unload_stiffness_ratio"] > 1.4 * fb["unload_stiffness_ratio"]
+    score, moved, wrong = declared_signature_holds("contact_plasticity", on, base)
+    assert not wrong and score > 0.5, moved
+
+
+@pytest.mark.liggghts
+def test_wall_friction_makes_the_top_stress_exceed_the_bottom_stress(engine_run):
+    """Measured: bottom/top 1.000 -> 0.54 with mu_w = 0.5; the ring carries the rest
+    (the particles drag it down: ring_force_N is negative while loading)."""
+    base = engine_run.result
+    on = run(engine_run, engine_run.case.with_effect("wall_friction", {"friction": 0.5}))
+    fb, fe = curve_features(base.curve), curve_features(on.curve)
+    assert abs(fb["bottom_top_ratio"] - 1) < 0.02
+    assert fe["bottom_top_ratio"] < 0.8
+    c = on.curve[(on.curve["axial_stress_MPa"] > 2) & (on.curve["branch"] == "load")]
+    from liggghts_oedo.decks import geometry
+    area = geometry(on.case).area
+    top, bottom = c["axial_stress_MPa"] * 1e6 * area, c["bottom_stress_MPa"] * 1e6 * area
+    # the particles drag the ring down (ring_force_N < 0 while loading);
+    # force balance: top = bottom + what the ring carries (+ weight, negligible at MPa)
+    np.testing.assert_allclose(top, bottom - c["ring_force_N"], rtol=0.05, atol=0.5)
+    assert (-c["ring_force_N"] > 0.15 * top).all()
+    score, moved, wrong = declared_signature_holds("wall_friction", on, base)
+    assert not wrong and score > 0.5, moved
+
+
+@pytest.mark.liggghts
+def test_particle_crushing_shrinks_particles_and_softens_at_high_stress(engine_run):
+    """Same packing and the same timestep (set by the comminution limit): a huge
+    strength changes nothing, 30 MPa crushes a few particles above 5 MPa and the
+    strain at 10 MPa grows (measured 0.036 -> 0.049, 13 particles)."""
+    from liggghts_oedo.parse import iter_dump, read_data_file
+    case = engine_run.case
+    # min_size_ratio 0.7: one crushing per particle, and a timestep of 0.7 (not 0.5) x
+    strong = run(engine_run, case.with_effect("particle_crushing", {"strength": "5 GPa",
+                                                                    "min_size_ratio": 0.7}))
+    weak = run(engine_run, case.with_effect("particle_crushing", {"strength": "30 MPa",
+                                                                  "min_size_ratio": 0.7}))
+    packed = read_data_file(engine_run.pack_dir / "packed.data")
+    r0 = packed.radius[np.argsort(packed.id)]
+
+    *_, snap = iter_dump(strong.run_dir / "snapshots.dump")
+    assert np.array_equal(snap.radius[np.argsort(snap.id)], r0)
+    assert strong.curve["crushed_particles"].max() == 0
+    *_, last = iter_dump(weak.run_dir / "snapshots.dump")
+    rw = last.radius[np.argsort(last.id)]
+    ids = np.sort(last.id)
+    # what the script decided is what LIGGGHTS did, particle by particle: the events
+    # decided before the last snapshot (a decision at step t is applied after step t)
+    events = pd.read_csv(weak.run_dir / "crushing_events.txt", sep=" ")
+    assert len(events) > 0
+    applied = events[events["step"] < last.step].groupby("id")["diameter_after_m"].last()
+    expected = r0.copy()
+    expected[np.searchsorted(ids, applied.index.to_numpy())] = applied.to_numpy() / 2
+    np.testing.assert_allclose(rw, expected, rtol=1e-8)
+    assert (rw < r0).sum() == len(applied) > 0
+    log = pd.read_csv(weak.run_dir / "crushing_log.txt", sep=" ")
+    assert int(log["crushed_total"].iloc[-1]) == len(events)
+    assert int(weak.curve["crushed_particles"].iloc[-1]) == len(events)
+    assert (events["mean_stress_Pa"] >= events["strength_Pa"]).all()
+    assert weak.curve["fines_fraction"].iloc[-1] > 0
+    assert weak.curve["permeability_m2"].iloc[-1] < strong.curve["permeability_m2"].iloc[-1]
+    e_strong, e_weak = (float(r.curve["axial_strain"].iloc[-1]) for r in (strong, weak))
+    assert e_weak > e_strong + 0.005
+    fs, fw = curve_features(strong.curve), curve_features(weak.curve)
+    assert fw["stiffness_growth"] < fs["stiffness_growth"] - 0.1
+
+
+@pytest.mark.liggghts
+def test_rolling_resistance_packs_looser(engine_run):
+    """Measured: initial porosity 0.453 -> 0.486 with mu_r = 0.3 (its own packing)."""
+    from liggghts_oedo.runner import Profile
+    from liggghts_oedo.simulation import pack
+    on_case = engine_run.case.with_effect("rolling_resistance", {"coefficient": 0.3})
+    pack_dir = pack(on_case, engine_run.store, Profile(), progress=False)
+    assert pack_dir != engine_run.pack_dir
+    on = run(engine_run, on_case, pack_dir)
+    base = engine_run.result
+    assert on.summary["initial_porosity"] > base.summary["initial_porosity"] + 0.015
+    score, moved, wrong = declared_signature_holds("rolling_resistance", on, base)
+    assert not wrong and score > 0.5, moved
+
+
+@pytest.mark.liggghts
+@pytest.mark.slow      # its own packing and two runs at a reduced timestep: about 1.5 min
+def test_size_dependent_stiffness_stiffens_a_two_size_pack(engine_run, two_sizes):
+    """Small grains stiffer than the large ones (d_ref = the large size): the pack
+    unloads stiffer (the elastic part of the curve; the loading of this 500-particle
+    two-size pack is dominated by rearrangements and moved either way). Both runs at
+    the same timestep: this small pack is sensitive to it (measured: a 14 % smaller
+    timestep moved the strain at 2 MPa by 30 %)."""
+    from liggghts_oedo.runner import Profile
+    from liggghts_oedo.simulation import pack
+    case = two_sizes.with_values({"test.stages": ["load to 5 MPa", "unload to 1 MPa"]})
+    on_case = case.with_effect("size_dependent_stiffness", {"exponent": 2.0,
+                                                            "reference_size": 0.9 * MM})
+    dt = oedometer_context(on_case)["_dt"]
+    base_case = case.with_values({"timestep.value": dt})
+    on_case = on_case.with_values({"timestep.value": dt})
+    pack_dir = pack(case, engine_run.store, Profile(), progress=False)
+    base, on = run(engine_run, base_case, pack_dir), run(engine_run, on_case, pack_dir)
+
+    def unload_secant(curve):
+        top = curve.loc[curve["axial_stress_MPa"].idxmax()]
+        end = curve[curve["branch"] == "unload"].iloc[-1]
+        return (top["axial_stress_MPa"] - end["axial_stress_MPa"]) / (top["axial_strain"] - end["axial_strain"])
+    m_on, m_base = unload_secant(on.curve), unload_secant(base.curve)
+    assert m_on > 1.15 * m_base, (m_on, m_base)
+
+
+@pytest.mark.liggghts
+def test_apparatus_compliance_on_a_real_curve_needs_no_rerun(engine_run):
+    from liggghts_oedo.simulation import analyse, test_definition
+    M = 1e9
+    on = engine_run.case.with_effect("apparatus_compliance", {"modulus": M})
+    assert test_definition(on, engine_run.pack_dir) == test_definition(engine_run.case, engine_run.pack_dir)
+    res = analyse(on, engine_run.test_dir, engine_run.pack_dir)
+    base = engine_run.result.curve
+    np.testing.assert_allclose(res.curve["axial_strain"] - base["axial_strain"],
+                               (base["axial_stress_MPa"] * 1e6 - 50e3) / M, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(res.curve["porosity"], base["porosity"])
+    score, moved, wrong = declared_signature_holds("apparatus_compliance", res, engine_run.result)
+    assert not wrong and score > 0.3, moved
