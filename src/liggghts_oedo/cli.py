@@ -135,8 +135,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_rate_check)
 
     from . import cli_lab, diagnose
+    from .effects import cli as effects_cli
     cli_lab.add_commands(sub, _common)
     diagnose.add_commands(sub, _common)
+    effects_cli.add_commands(sub, _common)
     from . import reproduce
     reproduce.add_commands(sub, _common)
     return ap
