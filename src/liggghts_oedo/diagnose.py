@@ -286,6 +286,34 @@ def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict
     return float(best), note
 
 
+def judge(cands: list, e0: float, floor: float, n_eff: float) -> tuple[str, list]:
+    """Rank the candidates and give the verdict (module doc, steps 4 and 5)."""
+    aic0 = n_eff * math.log(max(e0, 1e-12) ** 2)
+    for c in cands:
+        c.aic = n_eff * math.log(max(c.error_after, 1e-12) ** 2) + 2 * c.added_parameters - aic0
+        reasons = []
+        by_curve = e0 > 2 * floor and e0 - c.error_after > 2 * floor
+        by_features = c.feature_evidence >= FEATURE_Z
+        if c.error_after > 0.75 * e0:
+            reasons.append(f"error falls only to {c.error_after / e0:.0%} of the baseline's")
+        if not (by_curve or by_features):
+            if e0 <= 2 * floor:
+                reasons.append(f"baseline already within twice the noise floor ({e0:.2%} <= "
+                               f"2 x {floor:.2%})")
+            else:
+                reasons.append(f"improvement {e0 - c.error_after:.2%} not beyond twice the "
+                               f"noise floor ({2 * floor:.2%})")
+            reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing scatter"
+                           + (f" ({c.feature_note})" if c.feature_note else ""))
+        if c.signature_score < -0.2:
+            reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
+        c.significant = not reasons
+        c.why = "; ".join(reasons) if reasons else "significant"
+    cands = sorted(cands, key=lambda c: (not c.significant, c.aic))
+    verdict = cands[0].effect if cands and cands[0].significant else "none"
+    return verdict, cands
+
+
 # ---------------------------------------------------------------------------
 # plain words
 
@@ -415,32 +443,9 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         cands.append(c)
 
     # 4. ranking and 5. verdict
-    aic0 = n_eff * math.log(max(e0, 1e-12) ** 2)
-    for c in cands:
-        c.aic = n_eff * math.log(max(c.error_after, 1e-12) ** 2) + 2 * c.added_parameters - aic0
-        reasons = []
-        by_curve = e0 > 2 * floor and e0 - c.error_after > 2 * floor
-        by_features = c.feature_evidence >= FEATURE_Z
-        if c.error_after > 0.75 * e0:
-            reasons.append(f"error falls only to {c.error_after / e0:.0%} of the baseline's")
-        if not (by_curve or by_features):
-            if e0 <= 2 * floor:
-                reasons.append(f"baseline already within twice the noise floor ({e0:.2%} <= "
-                               f"2 x {floor:.2%})")
-            else:
-                reasons.append(f"improvement {e0 - c.error_after:.2%} not beyond twice the "
-                               f"noise floor ({2 * floor:.2%})")
-            reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing scatter"
-                           + (f" ({c.feature_note})" if c.feature_note else ""))
-        if c.signature_score < -0.2:
-            reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
-        c.significant = not reasons
-        c.why = "; ".join(reasons) if reasons else "significant"
-    cands.sort(key=lambda c: (not c.significant, c.aic))
-    verdict = cands[0].effect if cands and cands[0].significant else "none"
+    verdict, cands = judge(cands, e0, floor, n_eff)
     if verdict == "none" and cands:
         notes.append(cands[0].why)
-    packs |= {str(p) for p in []}
     return Diagnosis(verdict, {"error": e0, "parameters": {
         **({"packing.friction": base_case["packing.friction"]} if packing_friction else {}),
         E_KEY: base_case[E_KEY]}}, cands, noise, failures, runs,

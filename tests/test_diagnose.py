@@ -1,0 +1,159 @@
+"""Diagnosis of the missing physics.
+
+Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
+rule, feature evidence); one real diagnosis of a strong hidden apparatus
+compliance on the small specimen runs by default; the full set of hidden-effect
+data sets (1,200 spheres, one per catalogue effect plus a control) is slow:
+``pytest -m slow tests/test_diagnose.py``.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, SMALL_CASE
+from liggghts_oedo.case import Case
+from liggghts_oedo.compare import compare
+from liggghts_oedo.diagnose import (Candidate, DiagnosisError, curve_as_lab, diagnose,
+                                    feature_evidence, judge, lab_noise)
+from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.lab import read_lab
+from test_calibrate import stand_in_curve, stand_in_lab
+
+DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
+
+
+# ---- pieces, no LIGGGHTS -----------------------------------------------------------------
+
+def test_lab_noise_grows_with_the_noise_put_in(tmp_path):
+    quiet = lab_noise(stand_in_lab(tmp_path / "a", noise=0.0))[0]
+    low = lab_noise(stand_in_lab(tmp_path / "b", noise=0.003, seed=1))[0]
+    high = lab_noise(stand_in_lab(tmp_path / "c", noise=0.01, seed=1))[0]
+    assert quiet < 0.002
+    assert quiet < low < high
+    # the estimate is of the order of the noise put in (0.3 %, 1 % of full scale)
+    assert 0.001 < low < 0.01 and 0.004 < high < 0.03
+
+
+def test_a_model_curve_posing_as_lab_compares_to_zero_with_itself(tmp_path):
+    lab = stand_in_lab(tmp_path, noise=0.0)
+    curve = stand_in_curve(30e9).assign(bottom_stress_MPa=lambda d: d["axial_stress_MPa"])
+    as_lab = curve_as_lab(curve, lab, "model")
+    assert [b[2] for b in as_lab.branches()] == ["load", "unload", "reload"]
+    assert compare(curve, as_lab).error == pytest.approx(0.0, abs=1e-12)
+    assert compare(stand_in_curve(25e9), as_lab).error > 0.02
+
+
+def cand(name, after, sig=0.5, evidence=0.0):
+    return Candidate(name, 0.0, after, {}, 1, signature_score=sig, feature_evidence=evidence)
+
+
+def test_verdict_none_when_the_baseline_fits_to_noise():
+    verdict, ranked = judge([cand("wall_friction", 0.035), cand("contact_plasticity", 0.03)],
+                            e0=0.04, floor=0.03, n_eff=200)
+    assert verdict == "none"
+    assert "noise floor" in ranked[0].why
+
+
+def test_verdict_names_a_clear_improvement_and_prefers_fewer_parameters_on_a_tie():
+    a = cand("wall_friction", 0.02)
+    b = cand("particle_crushing", 0.02)
+    b.added_parameters = 3
+    verdict, ranked = judge([b, a, cand("apparatus_compliance", 0.25)], e0=0.30, floor=0.02,
+                            n_eff=200)
+    assert verdict == "wall_friction"
+    assert [c.effect for c in ranked][:2] == ["wall_friction", "particle_crushing"]
+    assert not ranked[-1].significant          # 0.25 of 0.30: not enough
+
+
+def test_a_contradicting_signature_is_not_a_verdict():
+    verdict, ranked = judge([cand("apparatus_compliance", 0.02, sig=-0.9)], e0=0.30,
+                            floor=0.02, n_eff=200)
+    assert verdict == "none" and "contradicts" in ranked[0].why
+
+
+def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
+    eff = CATALOGUE["wall_friction"]             # declares bottom_top_ratio: -1
+    residual = {"bottom_top_ratio": -0.40}
+    scales = {"bottom_top_ratio": 0.02}
+    z, note = feature_evidence(eff, residual, scales, {"bottom_top_ratio": 1.0},
+                               {"bottom_top_ratio": 0.62})
+    assert z == pytest.approx(20.0) and "bottom_top_ratio" in note
+    z, _ = feature_evidence(eff, residual, scales, {"bottom_top_ratio": 1.0},
+                            {"bottom_top_ratio": 0.95})          # the fit did not follow
+    assert z == 0.0
+
+
+def test_an_unknown_effect_names_the_closest(tmp_path):
+    lab = stand_in_lab(tmp_path)
+    with pytest.raises(DiagnosisError, match="did you mean 'wall_friction'"):
+        diagnose(lab, Case.load(SMALL_CASE), ["wall_fricton"])
+
+
+# ---- real LIGGGHTS ----------------------------------------------------------------------
+
+def synth_lab(store_root, out, case_file, effect=None, params=None, seed=20011, E="30 GPa",
+              noise=0.004):
+    from liggghts_oedo.runner import RunStore
+    from liggghts_oedo.synth import synth
+    case = Case.load(case_file).with_values({"packing.seed": seed, "youngs_modulus": E})
+    if effect:
+        case = case.with_effect(effect, params or {})
+    synth(case, out, noise=noise, seed=3, store=RunStore(store_root), progress=False)
+    return read_lab(out)
+
+
+@pytest.mark.liggghts
+def test_diagnose_finds_a_strong_hidden_apparatus_compliance(engine_store, tmp_path):
+    """Small specimen, another packing than the model's, 0.4 % noise, frame modulus 150 MPa
+    (about half the pack's): the compliance is named and the error falls 3-fold."""
+    from liggghts_oedo.runner import Profile
+    lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
+                    {"modulus": 150e6})
+    assert "effect" not in (tmp_path / "lab" / "meta.json").read_text()
+    diag = diagnose(lab, Case.load(SMALL_CASE), ["apparatus_compliance", "contact_plasticity"],
+                    store=engine_store, profile=Profile(), seeds=1, packing_friction=False,
+                    log=lambda *a: None)
+    doc = diag.to_json()
+    assert doc["verdict"] == "apparatus_compliance", diag.describe()
+    best = doc["ranking"][0]
+    assert best["effect"] == "apparatus_compliance"
+    assert best["error_after"] * 3 <= doc["baseline"]["error"], diag.describe()
+    assert set(doc) >= {"verdict", "ranking", "baseline"}
+    assert set(best) >= {"effect", "error_before", "error_after", "parameters"}
+    assert best["parameters"]["effects.apparatus_compliance.modulus"] == pytest.approx(
+        150e6, rel=0.5)
+
+
+HIDDEN = [
+    ("wall_friction", {"friction": 0.3}),
+    ("apparatus_compliance", {"modulus": 800e6}),
+    ("contact_plasticity", {"plasticity_ratio": 0.6}),
+    ("particle_crushing", {"strength": 60e6}),
+    ("rolling_resistance", {"coefficient": 0.3}),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+@pytest.mark.parametrize("effect,params", HIDDEN + [(None, None)],
+                         ids=[h[0] for h in HIDDEN] + ["control"])
+def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
+    """1,200 spheres; lab from another packing (seed 20011), E = 30 GPa, 0.4 % noise."""
+    from liggghts_oedo.runner import Profile, RunStore
+    root = tmp_path_factory.getbasetemp() / "diagnosis_runs"
+    out = tmp_path_factory.mktemp("lab")
+    lab = synth_lab(root, out / "lab", DIAGNOSIS_CASE, effect, params)
+    diag = diagnose(lab, None, [h[0] for h in HIDDEN], store=RunStore(root), profile=Profile(),
+                    seeds=2, log=lambda *a: None)
+    (out / "diagnosis.json").write_text(json.dumps(diag.to_json(), indent=1, default=float))
+    if effect is None:
+        assert diag.verdict == "none", diag.describe()
+        return
+    assert diag.verdict == effect, diag.describe()
+    best = diag.ranking[0]
+    assert best.error_after * 3 <= diag.baseline["error"], diag.describe()
+    assert best.error_after <= 2 * max(diag.noise["floor"], 0.01) * math.sqrt(2), diag.describe()
