@@ -29,7 +29,7 @@ import json
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +60,6 @@ STUDY_TABLE3 = {
 STUDY_LAB_MODULUS_MPA = 450.0      # section 2.2.1: slope of the lab curve
 STUDY_LAB_POROSITY = 0.40          # lab specimen (void ratio 0.65)
 STUDY_CELL_MM = (75.0, 25.0)       # diameter, height
-STUDY_PLATE_SPEED = 0.2            # m/s
 STUDY_HERTZ_BEST_E = 32e9          # Fig. 13
 STUDY_CLAIMS = {
     "hertz_uniform": "Hertz: the 2 mm pack is softer than the 0.5 and 0.7 mm packs (Fig. 16)",
@@ -114,7 +113,7 @@ QUICK = Settings(name="quick", size_ratios=(6, 8), gap_size_ratios=(), seeds=(10
 @dataclass
 class RunSpec:
     key: str          # unique: "main/hertz/0p7mm", "size/hertz/0p7mm/D12", ...
-    study: str        # main | size | seeds | rate
+    study: str        # main | size | seeds | calibration | rate
     case: Case
     label: str        # legend label
 
@@ -454,10 +453,6 @@ def table3_markdown(df: pd.DataFrame) -> str:
 
 # ---------------------------------------------------------------------------
 # Numbers behind the findings
-
-def secant_modulus(result) -> float | None:
-    return result.summary.get("constrained_modulus_MPa")
-
 
 def run_row(rec: RunRecord) -> dict:
     """One line of runs.csv: what a run was and what it gave."""
@@ -1164,6 +1159,19 @@ def readme(settings, runs, t3, found, rates, calib, figs, renders, full_cells, f
         L.append("The specimen porosity (from the plate height) keeps the loose layer along the "
                  "ring and the plates, which shrinks as the ring widens; the central window "
                  "excludes it.\n")
+        gap = size[size["key"].str.startswith("size/hertz/gap_graded")].sort_values("cell_ratio")
+        if len(gap) >= 2:
+            a, b = gap.iloc[0], gap.iloc[-1]
+            L.append(f"Gap-graded, D/d_large = {a['cell_ratio']:g} -> {b['cell_ratio']:g}: window "
+                     f"porosity {_f(a['initial_porosity_window'], '.4f')} -> "
+                     f"{_f(b['initial_porosity_window'], '.4f')}, M "
+                     f"{_f(a['constrained_modulus_MPa'], '.0f')} -> "
+                     f"{_f(b['constrained_modulus_MPa'], '.0f')} MPa (seed range of the 0.7 mm "
+                     f"pack: {_f(t['initial_porosity_window'], '.4f')}, "
+                     f"{_f(t['constrained_modulus_MPa'], '.0f')} MPa). The results' gap-graded "
+                     f"cell, {b['cell_ratio']:g} large diameters, has {int(b['particles'])} "
+                     f"spheres (packing {_f(b['pack_loop_s'], '.0f')} s + test "
+                     f"{_f(b['test_loop_s'], '.0f')} s of LIGGGHTS loop time).\n")
         if "size" in figs:
             L.append(f"![size study]({figs['size']})\n")
 
@@ -1329,8 +1337,8 @@ def why_ours_differ(runs: pd.DataFrame, settings: Settings) -> str:
         "first part of our curve is the seating of a loose fabric that the study's 4 MPa "
         "pre-stress had already closed; the gap-graded pack poured from a random cloud may also "
         "keep less of its small spheres in the large ones' voids than a pack grown in place. "
-        f"*Measurement window.* The study quotes porosity measured at the centre (0.4 for its "
-        f"reference; Table 3: 0.407). Our specimen porosity from the plate height (0.7 mm: "
+        f"*Measurement window.* The study quotes porosity measured at the centre "
+        f"({STUDY_LAB_POROSITY:g} for its reference, as the lab's; Table 3: 0.407). Our specimen porosity from the plate height (0.7 mm: "
         f"{_f(n_s, '.3f')}) includes the loose layers at the ring, the plates and the free "
         f"surface; the central window (0.7 mm: {_f(n_w, '.3f')}, gap-graded: {_f(gap_w, '.3f')}) "
         "excludes them and is the number to set beside the study's. Kozeny-Carman, K ~ "
