@@ -311,7 +311,7 @@ def run_spec(spec: RunSpec, store, profile, progress=False) -> RunRecord:
 
 
 def run_all(specs: list[RunSpec], store, profile, cost: PlannedCost, jobs: int = 1,
-            log=print) -> dict:
+            log=print, progress: bool | None = None) -> dict:
     """Run every spec (``jobs`` at a time); one progress line per finished run, with
     the time left scaled by how the measured runs compare with their estimates."""
     est = dict(zip(cost.rows["key"], cost.rows["pack_s"] + cost.rows["test_s"]))
@@ -335,7 +335,7 @@ def run_all(specs: list[RunSpec], store, profile, cost: PlannedCost, jobs: int =
 
     if jobs <= 1:
         for i, s in enumerate(specs, 1):
-            out[s.key] = rec = run_spec(s, store, profile, progress=None)
+            out[s.key] = rec = run_spec(s, store, profile, progress=progress)
             line(i, rec)
         return out
     with ThreadPoolExecutor(max_workers=jobs) as pool:   # each run is its own process
@@ -806,8 +806,11 @@ def size_conclusion(rows: pd.DataFrame, seed_band: dict) -> dict:
 
 def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, store=None,
                     profile=None, jobs: int = 1, lab_dir=None, log=print,
-                    budget_hours: float | None = None) -> Path:
-    """Run (or reuse) every run of the reproduction and write the result folder."""
+                    budget_hours: float | None = None, progress: bool | None = None) -> Path:
+    """Run (or reuse) every run of the reproduction and write the result folder.
+
+    progress: a bar per LIGGGHTS run (None: when stderr is a terminal; never with jobs > 1).
+    """
     from .estimate import cost_estimate
     from .rate_check import rate_check
     from .results import ResultFolder, write_json
@@ -825,7 +828,7 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
     if budget_hours is not None and cost.core_hours > budget_hours:
         raise OedoError(f"the reproduction is estimated at {cost.core_hours:.1f} core-hours, over "
                         f"the budget of {budget_hours:g}: rerun with --yes or --budget-hours")
-    records = run_all(specs, store, profile, cost, jobs, log)
+    records = run_all(specs, store, profile, cost, jobs, log, progress)
     runs = pd.DataFrame([run_row(records[s.key]) for s in specs])
 
     # rate study: the compressions are in the store; rate_check compares them
@@ -1374,7 +1377,8 @@ def cmd_reproduce(args):
                   f"  test {r['test_s']:6.0f} s{'  (in the run store)' if r['cached'] else ''}")
         return
     reproduce_paper(settings, args.decks, args.output, store, profile, args.jobs, args.lab,
-                    budget_hours=None if args.yes else args.budget_hours)
+                    budget_hours=None if args.yes else args.budget_hours,
+                    progress=False if args.no_progress else None)
 
 
 def add_commands(sub, common):
