@@ -38,5 +38,8 @@ decks: install
 bench: install
 	$(VENV)/bin/python bench/run.py
 
+reproduce: install
+	$(VENV)/bin/liggghts-oedo reproduce paper --jobs 2
+
 clean:
 	rm -rf runs .pytest_cache

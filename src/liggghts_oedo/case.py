@@ -43,7 +43,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "specimen": {
         "cell_diameter": F("length", required=True, doc="inner diameter of the ring",
                            bounds=(1e-4, 10.0)),
-        "cell_height": F("length", None, doc="ring height (default: 2.5 x fill height)"),
+        "cell_height": F("length", None, doc="ring height (default: 2.5 x fill height, and "
+                                                  "above the insertion cloud)"),
         "fill_height": F("length", None, doc="target settled height; or give particle_count"),
         "particle_count": F("int", None, doc="number of particles; or give fill_height",
                             bounds=(10, 50_000_000)),

@@ -113,7 +113,8 @@ def geometry(case: Case) -> Geometry:
     r_ins = R - 0.6 * dmax
     zlo = 0.05 * dmax
     zhi = zlo + N * vp / (case["packing.insertion_volume_fraction"] * math.pi * r_ins ** 2)
-    cell_h = case["specimen.cell_height"] or 2.5 * fill
+    # the ring must rise above the insertion cloud, or the pour can spill over its rim
+    cell_h = case["specimen.cell_height"] or max(2.5 * fill, zhi + dmax)
     return Geometry(R, vertex_radius, area, cell_h, N, tuple(int(c) for c in counts), fill,
                     r_ins, zlo, zhi)
 
