@@ -106,10 +106,16 @@ def synth_lab(store_root, out, case_file, effect=None, params=None, seed=20011, 
     return read_lab(out)
 
 
+@pytest.mark.slow
 @pytest.mark.liggghts
 def test_diagnose_finds_a_strong_hidden_apparatus_compliance(engine_store, tmp_path):
     """Small specimen, another packing than the model's, 0.4 % noise, frame modulus 150 MPa
-    (about half the pack's): the compliance is named and the error falls 3-fold."""
+    (about half the pack's): the compliance is named and the error falls 3-fold.
+
+    Measured twice (2026-12-14): the compliance ranked first both times with its modulus
+    recovered within 20 % (171, 176 MPa), but the error fell 2.0-fold and 1.3-fold: the
+    500-sphere curve is chaotic in E (moduli 1 % apart differ by up to 26 % of the stress
+    range), so the modulus-compliance fit lands on a different run each time. Not yet met."""
     from liggghts_oedo.runner import Profile
     lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
                     {"modulus": 150e6})

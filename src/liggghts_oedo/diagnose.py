@@ -183,6 +183,22 @@ def curve_as_lab(curve: pd.DataFrame, like: LabTest, name: str) -> LabTest:
 # ---------------------------------------------------------------------------
 # the fits
 
+def _evaluate(obj: LabObjective, batch: list[dict], log=print) -> list:
+    """Evaluate a batch in parallel; a run that fails (a pack that collapses past
+    test.max_strain, say) is left out with a note instead of ending the diagnosis."""
+    from .errors import LiggghtsError
+    try:
+        return obj.evaluate_many(batch)
+    except LiggghtsError:
+        out = []
+        for vals in batch:            # the finished ones are found again by hash
+            try:
+                out.append(obj.evaluate(vals))
+            except LiggghtsError as exc:
+                log(f"    run at {vals} failed, left out: {str(exc).splitlines()[0]}")
+        return out
+
+
 def _profile(ev, lab, exponent, E_ref, postprocess=None) -> tuple[float, float]:
     """Best modulus and error of one run, the modulus varied at fixed fabric."""
     if postprocess is None:
@@ -236,31 +252,67 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
             pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})  # noqa: E731
             E, err = _profile(ev, lab, exponent, E0, pp)
         E = tidy(E)
-        # the candidate's error is measured, not predicted: one run at the fitted modulus
+        # the candidate's error is measured, not predicted: runs at the fitted modulus,
+        # each re-anchoring the fixed-fabric fit on the newest run (two at most)
         obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
                            pack_dir=pack_dir)
-        final = obj.evaluate({E_KEY: E})
-        c = Candidate(name, baseline_error, final.error, {E_KEY: E, key: theta}, 1,
-                      runs=obj.compressions, comparison=final.comparison)
-        log(f"  {name}: {pname} = {theta:.4g}, E = {E:.4g}: error {final.error:.2%} "
-            f"(predicted {err:.2%})")
+        finals = []
+        for _ in range(2):
+            got = _evaluate(obj, [{E_KEY: E}], log)
+            if not got:
+                break
+            finals.append((got[0], theta))
+            ev = got[0]
+            best = (float("inf"), theta, E)
+            for u in np.linspace(0.02, 0.98, 49):
+                th = tidy(par.from_unit(float(u)))
+                pp = lambda c, th=th: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
+                E_u, err_u = _profile(ev, lab, exponent, E, pp)
+                if err_u < best[0]:
+                    best = (err_u, th, E_u)
+            _, th_new, E_new = best
+            if math.isclose(th_new, theta, rel_tol=0.01) and math.isclose(E_new, E, rel_tol=0.01):
+                break
+            theta, E = th_new, tidy(E_new)
+            obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
+                               pack_dir=pack_dir)
+        if not finals:
+            return Candidate(name, baseline_error, float("inf"), {E_KEY: E, key: theta}, 1,
+                             runs=0, why="every run failed")
+        final, theta_f = min(finals, key=lambda p: p[0].error)
+        c = Candidate(name, baseline_error, final.error,
+                      {E_KEY: final.values[E_KEY], key: theta_f},
+                      1, runs=len(finals), comparison=final.comparison)
+        log(f"  {name}: {pname} = {c.parameters[key]:.4g}, E = {c.parameters[E_KEY]:.4g}: "
+            f"error {final.error:.2%} (predicted {err:.2%})")
         return c
     obj = LabObjective(case, lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
-    us = list(GRID)
-    evs = obj.evaluate_many([{E_KEY: E0, key: tidy(par.from_unit(u))} for u in us])
+    evs = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in GRID], log)
+    if not evs:
+        return Candidate(name, baseline_error, float("inf"), {}, 1, runs=0,
+                         why="every run failed")
     prof = [_profile(ev, lab, exponent, E0) for ev in evs]
     i = int(np.argmin([p[1] for p in prof]))
+    u_i = par.to_unit(evs[i].values[key])
     step = (GRID[1] - GRID[0]) / 2
-    more = [u for u in (us[i] - step, us[i] + step) if 0.0 <= u <= 1.0]
-    evs2 = obj.evaluate_many([{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more])
+    more = [u for u in (u_i - step, u_i + step) if 0.0 <= u <= 1.0]
+    evs2 = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
     evs += evs2
     prof += [_profile(ev, lab, exponent, E0) for ev in evs2]
     j = int(np.argmin([p[1] for p in prof]))
     theta = evs[j].values[key]
     E_best = tidy(prof[j][0])
-    final = obj.evaluate({E_KEY: E_best, key: theta})
-    pool = evs + [final]
+    pool = list(evs)
+    for _ in range(2):      # run the fitted pair; re-anchor the modulus on that run
+        got = _evaluate(obj, [{E_KEY: E_best, key: theta}], log)
+        if not got:
+            break
+        pool += got
+        E_next = tidy(_profile(got[0], lab, exponent, E_best)[0])
+        if math.isclose(E_next, E_best, rel_tol=0.01):
+            break
+        E_best = E_next
     best = min(pool, key=lambda e: e.error)
     log(f"  {name}: {pname} = {best.values[key]:.4g}, E = {best.values[E_KEY]:.4g}: error "
         f"{best.error:.2%} ({obj.compressions} runs)")
