@@ -138,3 +138,52 @@ def test_a_run_against_itself_as_lab(engine_run, tmp_path):
     cmp = compare(res, lab)
     assert cmp.error < 1e-5
     assert cmp.initial_porosity["model"] == pytest.approx(cmp.initial_porosity["lab"], abs=1e-4)
+
+
+@pytest.mark.liggghts
+def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
+    from liggghts_oedo.cli import main
+
+    from conftest import ROOT, SMALL_CASE
+    out = tmp_path / "cmp.json"
+    main(["compare", str(SMALL_CASE), "--lab", str(ROOT / "lab" / "small_e32_noise0p4"),
+          "--runs", str(engine_run.store.root), "--json", str(out), "-o", str(tmp_path / "c"),
+          "--no-progress"])
+    doc = json.loads(out.read_text())
+    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa"}
+    assert set(doc["regions"]) == set(REGIONS)
+    assert doc["error"] > 0.02          # 25 GPa against a 32 GPa specimen
+    text = capsys.readouterr().out
+    assert "RMS stress misfit at matched strain" in text and "initial porosity: model" in text
+    for f in ("comparison.png", "comparison.json", "residuals.csv", "COMMAND.txt"):
+        assert (tmp_path / "c" / f).exists()
+
+
+@pytest.mark.liggghts
+def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
+    """A post-processing effect (no new LIGGGHTS run) and a changed value: neither shows in
+    the lab folder; the truth file, asked for, holds both."""
+    from liggghts_oedo.cli import main
+
+    from conftest import SMALL_CASE
+    lab_dir, truth = tmp_path / "blind", tmp_path / "truth.json"
+    main(["synth", str(SMALL_CASE), "--effect", "apparatus_compliance",
+          "--set", "effects.apparatus_compliance.modulus=2GPa", "--noise", "0.4%",
+          "-o", str(lab_dir), "--truth", str(truth), "--runs", str(engine_run.store.root),
+          "--no-progress"])
+    assert sorted(p.name for p in lab_dir.iterdir()) == ["curve.csv", "meta.json"]
+    blob = "".join(p.read_text() for p in lab_dir.iterdir()).lower()
+    for word in ("compliance", "effect", "youngs", "modulus", "small_0p7mm", "truth", "gpa"):
+        assert word not in blob, word
+    t = json.loads(truth.read_text())
+    assert "apparatus_compliance" in t["effects"] and t["noise"] == 0.004
+    lab = read_lab(lab_dir)
+    plain = read_lab(synth_plain(engine_run, tmp_path))
+    # the hidden compliance adds strain: the blind curve is softer than the plain one
+    assert lab.curve["axial_strain"].max() > plain.curve["axial_strain"].max()
+
+
+def synth_plain(engine_run, tmp_path):
+    from liggghts_oedo.synth import synth
+    return synth(engine_run.case, tmp_path / "plain", noise=0.004, store=engine_run.store,
+                 progress=False)

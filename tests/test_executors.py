@@ -106,3 +106,23 @@ def test_dask_runs_a_compression(engine_run):
     assert res.executed and res.liggghts_wall_s > 0
     assert (engine_run.store.root / res.run_dir.split("/")[-1] / "done.json").exists()
     assert res.pack_dir == str(engine_run.pack_dir)
+
+
+@pytest.mark.liggghts
+def test_cli_sweep_table_and_plot_against_the_lab(engine_run, tmp_path, capsys):
+    """Two moduli through the command line, with the lab (the runs of the test above are
+    found by hash when it ran first)."""
+    import pandas as pd
+
+    from liggghts_oedo.cli import main
+
+    from conftest import ROOT
+    out = tmp_path / "sw"
+    main(["sweep", str(SMALL_CASE), "--set", "youngs_modulus=22GPa,29GPa", "--lab",
+          str(ROOT / "lab" / "small_e32_noise0p4"), "--jobs", "2", "--runs",
+          str(engine_run.store.root), "-o", str(out)])
+    table = pd.read_csv(out / "sweep.csv")
+    assert list(table["particle.youngs_modulus"]) == [22e9, 29e9]
+    assert {"error", "error_high", "initial_porosity", "constrained_modulus_MPa"} <= set(table)
+    assert (out / "sweep.png").stat().st_size > 10_000
+    assert "2 compressions:" in capsys.readouterr().out

@@ -7,38 +7,38 @@ the lab test and returns an :class:`Evaluation` (the error, the comparison,
 the run). The *searches* only propose values and read errors:
 
 - :func:`search_modulus`: the particle Young's modulus (or the linear model's
-  effective modulus E*) with the contact physics. At a fixed fabric, a Hertz
+  effective modulus E*) with the contact physics. At a fixed fabric a Hertz
   packing's strain at a given stress scales as E^(-2/3) (linear contacts:
-  E*^(-1)), so every finished run predicts the whole curve at any other
-  modulus, and with it the error: a smooth *fixed-fabric surrogate* of the
-  error. The search brackets the minimum of that surrogate on a grid in
-  log E, refines it with Brent's method, runs the proposal, and repeats with
-  every run so far in the surrogate (each weighted by its closeness in log E).
-  It stops when a proposal falls within ``rel_tol`` of a modulus already run.
-  The surrogate is re-anchored on real runs each time, so its fixed-fabric
-  assumption only has to hold over the last step.
+  E*^(-1)), so every finished run predicts the curve at any other modulus and
+  with it the error (:class:`Surrogate`; bracket on a log grid, then Brent).
+  Far from the answer the toe (seating and rearrangement, which do not scale
+  with E) is mapped onto the lab's and only the strain beyond it is scaled;
+  the runs' predictions are combined by a median weighted by how well each
+  run fits once rescaled. Near the answer, a secant on the plain (all-strain)
+  predictions: each run says how far to step, the secant corrects for strain
+  that does not scale (sliding). See the function for the stopping rule.
 - :func:`search_packing_friction`: the packing friction (the study's mu_CA) to
-  the lab's initial porosity, by secant steps on porosity(mu) bracketed once
-  its direction is known (measured: porosity rises with packing friction).
-  Each trial is one packing plus a short probe compression to the seating
-  point (the initial porosity is taken there).
+  the lab's initial porosity, by secant steps on porosity(mu), bracketed once
+  the target is bracketed (measured on the small specimen: the porosity rises
+  monotonically with the packing friction, 0.441 at 0, 0.453 at 0.2, 0.465 at
+  0.5). Each trial is one packing plus a short probe compression to just
+  past seating, where the initial porosity is taken.
 - :func:`nelder_mead`: any numeric case keys and effect parameters
   ("effects.<name>.<param>") together, in coordinates scaled to [0, 1]
   between bounds (log-scaled for moduli and log-scale effect parameters).
 
-:func:`calibrate` combines them: error before, packing friction first (if
-asked), then the modulus, then the other parameters; it reports error before
-and after, the values, the sensitivity of the error around the optimum and the
-number of compressions and packings.
+:func:`calibrate` combines them: the error before, the packing friction first
+(if asked), then the modulus, then the other parameters; it reports the error
+before and after, the values, the sensitivity of the error around the optimum
+and the numbers of compressions and packings. :func:`sweep` runs explicit grids.
 
-A note on small specimens, measured on tests/data/small_case.toml (500
-spheres, 8.6 diameters across): the curve is chaotic in E. Moduli 0.03 %
-apart give curves that differ by up to 6 % of the stress range, 1 % apart by
-up to 26 %, through different rearrangement events on the same packing. No
-search can find a meaningful minimum of such an error to within 1 %; the
-surrogate averages over the runs it has and is the robust estimate. With 2,000
-spheres (14 diameters across) the estimate from a single run at another
-modulus fell within 1-3 % of the truth.
+Measured on tests/data/small_case.toml (500 spheres, 8.6 diameters across):
+the curve is chaotic in E on one packing. Moduli 0.03 % apart gave curves
+6 % of the stress range apart, 1 % apart up to 26 %, through different
+rearrangement events; a slower plate (50 mm/s), a stiffer packing modulus
+(2 GPa), 1,000 spheres in 8 mm or 600 in a flat 9 mm cell did not change
+that. The per-run estimates of the modulus then scatter by 10-20 %, and the
+calibrated value with them; the report states that scatter.
 """
 from __future__ import annotations
 
@@ -422,20 +422,31 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
 
     - global: the toe-corrected prediction (the toe mapped onto the lab's, only
       the strain beyond it scaled): its best modulus E_k^ and error r_k. The
-      global estimate combines the runs, exp(sum w_k ln E_k^ / sum w_k) with
-      w_k = 1/r_k^2, so a run whose rearrangement events the lab does not share
-      (it fits badly even rescaled) counts little;
+      global estimate is the median of the E_k^ weighted by w_k = 1/r_k^2, so a
+      run whose rearrangement events the lab does not share (it fits badly
+      even rescaled) counts little;
     - local: all strain scaled (exact for a small step): its best modulus L_k.
 
-    Far from the global estimate (more than LOCAL_RANGE from every run) the
-    next run is at the global estimate. Near it, the search is a secant on
+    Far from the global estimate (more than LOCAL_RANGE from every run), or
+    when no run near it fits the lab, plainly rescaled, about as well as the
+    best toe-corrected fit of any run (local error <= LOCAL_FIT x that), the
+    next run is at the global estimate. Otherwise the search is a secant on
     the local predictions, g(ln E) = ln(L/E) = 0, over the runs near the best:
     with one such run the full predicted step (slope -1, the fixed-fabric law);
     with more, a fitted slope kept in SLOPE_RANGE (strain that does not scale
     with E, e.g. sliding, shortens the predicted steps), the step capped at
-    MAX_LOCAL_STEP. It stops when the next modulus is within ``rel_tol`` of one
-    already run, or after ``max_runs`` compressions. The answer is the run with
-    the lowest error.
+    MAX_LOCAL_STEP. It stops when the estimate is within ``rel_tol`` of a run
+    whose own local prediction says to stay (converged), or after ``max_runs``
+    compressions. When the estimate sits on a run that points elsewhere (runs
+    near each other disagree: their rearrangement events differ), the next
+    run samples another realisation DITHER away.
+
+    Chaotic models: a local step promises an error (its surrogate's); if the
+    run misses it by far (more than PROMISE_FACTOR x promise + PROMISE_SLACK),
+    runs differ by more than their modulus explains (different rearrangement
+    events) and from then on only the weighted median is used, stopping when
+    a run moves it by less than STABLE. The answer is the run nearest the
+    final estimate.
 
     first: an evaluation already made at the start value (it is reused).
     """
@@ -469,39 +480,94 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
 
     preds = [predict(evs[0])]
     converged = False
+
+    def nearest(x):
+        i = min(range(len(evs)), key=lambda j: abs(math.log(x / evs[j].values[key])))
+        return i, abs(math.log(x / evs[i].values[key]))
+
+    def settled(i):       # the run's own local prediction says: stay
+        return abs(math.log(preds[i][2] / evs[i].values[key])) <= 3 * rel_tol
+
+    dithers = 0
+    chaotic = False       # set when a run misses the error its local prediction promised
+    estimates = []
     while True:
-        w = np.array([1.0 / max(p[1], 1e-6) ** 2 for p in preds])
-        est = float(np.exp(np.sum(w * np.log([p[0] for p in preds])) / w.sum()))
-        near_est = [i for i, e in enumerate(evs)
-                    if abs(math.log(est / e.values[key])) <= LOCAL_RANGE]
-        if near_est:
-            x, why = _local_step(evs, preds, key, near_est)
-        else:
-            x, why = est, "global: combined toe-corrected estimate"
-        x = tidy(min(max(x, par.lo), par.hi))
-        near = min(evs, key=lambda e: abs(math.log(x / e.values[key])))
-        if abs(math.log(x / near.values[key])) <= rel_tol:
+        est = _weighted_median([p[0] for p in preds], [1.0 / max(p[1], 1e-6) ** 2 for p in preds])
+        estimates.append(est)
+        r_best = min(p[1] for p in preds)
+        local = [] if chaotic else [
+            i for i, e in enumerate(evs) if abs(math.log(est / e.values[key])) <= LOCAL_RANGE
+            and preds[i][3] <= LOCAL_FIT * r_best]
+        final, x, why, promise = est, est, "global: weighted median of the toe-corrected " \
+            "estimates", None
+        if local:
+            final, x, why, b = _local_step(evs, preds, key, local)
+            loc_sur.runs = [evs[b]]
+            promise = loc_sur(min(max(x, par.lo), par.hi))
+        final = min(max(final, par.lo), par.hi)
+        i, d = nearest(tidy(final))
+        if not chaotic and d <= rel_tol and settled(i):
             converged = True
-            steps.append((x, f"converged: within {rel_tol:.1%} of a run"))
+            steps.append((tidy(final), f"converged: within {rel_tol:.1%} of a run that "
+                          "predicts no further step"))
+            break
+        if chaotic and len(estimates) >= 2 and abs(math.log(estimates[-1] / estimates[-2])) \
+                <= STABLE:
+            converged = True
+            steps.append((tidy(final), f"converged: the estimate moved less than {STABLE:.0%} "
+                          "with the last run"))
             break
         if len(evs) >= max_runs:
-            steps.append((x, "run budget spent"))
+            steps.append((tidy(final), "run budget spent"))
             break
+        x = tidy(min(max(x, par.lo), par.hi))
+        if nearest(x)[1] <= rel_tol:
+            # the estimate sits on a run that would move elsewhere: the runs here disagree
+            # (rearrangement events differ between realisations); sample another one nearby
+            dithers += 1
+            x = tidy(final * (1 + DITHER * (1 if dithers % 2 else -1)))
+            why, promise = "another realisation near the estimate (the runs there disagree)", None
         evs.append(objective.evaluate({key: x}))
         steps.append((x, why))
         preds.append(predict(evs[-1]))
-    best = min(evs, key=lambda e: e.error)
-    return SearchResult(key, best.values[key], best.error, evs, est,
+        if promise is not None and evs[-1].error > PROMISE_FACTOR * promise + PROMISE_SLACK:
+            chaotic = True
+            log(f"  the run missed its predicted error ({evs[-1].error:.2%} against "
+                f"{promise:.2%}): runs differ by more than the modulus (rearrangement "
+                "events); only the combined estimate is used from now on")
+            steps.append((x, f"prediction missed ({evs[-1].error:.2%} vs {promise:.2%}): "
+                          "chaotic, global estimate only"))
+    answer = min(evs, key=lambda e: abs(math.log(final / e.values[key])))
+    return SearchResult(key, answer.values[key], answer.error, evs, float(final),
                         float(min(p[1] for p in preds)), [float(p[0]) for p in preds],
                         [float(p[1]) for p in preds], steps, converged)
 
 
-def _local_step(evs, preds, key, candidates) -> tuple[float, str]:
-    """Secant on g = ln(L_k/E_k) over the runs near the best of the candidates."""
+LOCAL_FIT = 1.5   # local steps only from runs that, rescaled, fit about as well as the best
+DITHER = 0.02     # another realisation is sampled 2 % from the estimate
+PROMISE_FACTOR, PROMISE_SLACK = 2.0, 0.005   # a run "misses" its local prediction beyond this
+STABLE = 0.01     # chaotic regime: stop when a run moves the estimate by less than 1 %
+
+
+def _weighted_median(values, weights) -> float:
+    """Weighted median in log space (robust to a run with rearrangement events)."""
+    lv = np.log(np.asarray(values, float))
+    w = np.asarray(weights, float)
+    order = np.argsort(lv)
+    lv, w = lv[order], w[order]
+    c = np.cumsum(w) / w.sum()
+    i = int(np.searchsorted(c, 0.5))
+    if i > 0 and math.isclose(c[i - 1], 0.5):
+        return float(np.exp(0.5 * (lv[i - 1] + lv[i])))
+    return float(np.exp(lv[min(i, len(lv) - 1)]))
+
+
+def _local_step(evs, preds, key, candidates) -> tuple[float, float, str, int]:
+    """Secant on g = ln(L_k/E_k) over the runs near the best of the candidates:
+    (root, the root capped to MAX_LOCAL_STEP from that run, why, that run's index)."""
     best = min(candidates, key=lambda i: evs[i].error)
     xb = math.log(evs[best].values[key])
-    idx = [i for i in range(len(evs))
-           if abs(math.log(evs[i].values[key]) - xb) <= 2 * LOCAL_RANGE]
+    idx = [i for i in candidates if abs(math.log(evs[i].values[key]) - xb) <= 2 * LOCAL_RANGE]
     x = np.array([math.log(evs[i].values[key]) for i in idx])
     g = np.array([math.log(preds[i][2] / evs[i].values[key]) for i in idx])
     slope = -1.0
@@ -515,8 +581,8 @@ def _local_step(evs, preds, key, candidates) -> tuple[float, str]:
         root = xm - gm / slope
     else:
         root = xb + g[idx.index(best)] / -slope
-    root = min(max(root, xb - MAX_LOCAL_STEP), xb + MAX_LOCAL_STEP)
-    return math.exp(root), f"local secant (slope {slope:.2f})"
+    capped = min(max(root, xb - MAX_LOCAL_STEP), xb + MAX_LOCAL_STEP)
+    return math.exp(root), math.exp(capped), f"local secant (slope {slope:.2f})", best
 
 
 def _with_value(ev: Evaluation, key, value) -> Evaluation:

@@ -128,6 +128,5 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
             "effects": case.effects, "values": {k: v for k, v in case.values.items()
                                                if k != "test.stages"},
             "stages": [s.label() for s in case.stages],
-            "case_toml": case.to_toml(), "command": command,
-            "run_dir": str(result.run_dir)}, indent=2, default=str) + "\n")
+            "case_toml": case.to_toml(), "command": command}, indent=2, default=str) + "\n")
     return out
