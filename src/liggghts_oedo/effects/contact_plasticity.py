@@ -103,6 +103,6 @@ EFFECT = register(Effect(
                                       "lambda_p^(2/3) of its peak overlap when unloaded"),
     },
     materials=apply,
-    signature_features={"permanent_strain_ratio": +1, "unload_stiffness_ratio": +1,
-                        "loop_width": +1},
+    # loop_width is left out: on another packing of the same case it moved the other way
+    signature_features={"permanent_strain_ratio": +1, "unload_stiffness_ratio": +1},
 ))

@@ -30,5 +30,6 @@ EFFECT = register(Effect(
         "friction": Param("float", 0.3, 0.0, 1.5, doc="particle-wall sliding friction coefficient"),
     },
     materials=apply,
-    signature_features={"bottom_top_ratio": -1, "loop_width": +1},
+    # loop_width is left out: on another packing of the same case it moved the other way
+    signature_features={"bottom_top_ratio": -1},
 ))
