@@ -39,14 +39,30 @@ def templates_version() -> str:
     return h.hexdigest()[:12]
 
 
+def _files_hash(files: dict) -> str:
+    h = hashlib.sha256()
+    for name in sorted(files):
+        text = files[name]
+        h.update(name.encode())
+        h.update(text if isinstance(text, bytes) else text.encode())
+    return h.hexdigest()[:16]
+
+
 def pack_definition(case: Case) -> dict:
-    return {"kind": "pack", "case": case.packing_definition(), "templates": templates_version()}
+    """What defines a packing: its case keys, and the decks LIGGGHTS will read (so a
+    change in the code that renders them re-keys the run, not only a template edit)."""
+    return {"kind": "pack", "case": case.packing_definition(), "templates": templates_version(),
+            "decks": _files_hash(render_pack(case).files)}
 
 
 def test_definition(case: Case, pack_dir: Path) -> dict:
     d = case.definition()
     d["effects"] = {k: v for k, v in d["effects"].items() if CATALOGUE[k].needs_dem}
-    return {"kind": "test", "packing": pack_dir.name, "case": d, "templates": templates_version()}
+    done = Path(pack_dir) / "done.json"
+    zmax = json.loads(done.read_text())["zmax_m"] if done.exists() else None
+    return {"kind": "test", "packing": Path(pack_dir).name, "case": d,
+            "templates": templates_version(),
+            "decks": _files_hash(render_test(case, packed_zmax=zmax).files)}
 
 
 def pack(case: Case, store: RunStore | None = None, profile: Profile | None = None,
