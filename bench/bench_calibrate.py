@@ -110,8 +110,8 @@ def main(argv=None):
     print(f"{'error at it':34s}{cal.error_after:>14.2%}{err_best:>14.2%}")
     m = cal.modulus
     if m is not None:
-        print(f"{'calibrate: secant root (GPa)':34s}{m.surrogate_value / 1e9:>14.4g}")
-        print(f"{'calibrate: per-run estimates (GPa)':34s}" +
+        print(f"{'calibrate: final estimate (GPa)':34s}{m.surrogate_value / 1e9:>14.4g}")
+        print(f"{'calibrate: per-run estimates (GPa)':34s}  " +
               ", ".join(f"{x / 1e9:.4g}" for x in m.estimates))
     print(f"calibrate error within 1 % of the grid minimum: {'yes' if within else 'no'} "
           f"({cal.error_after:.4%} vs {err_best:.4%})")

@@ -237,3 +237,45 @@ def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_
     est = report["modulus_search"]["per_run_estimates"]
     assert len(est) == doc["runs"]
     assert (tmp_path / "res" / "calibration.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+def test_calibrate_recovers_the_modulus_of_the_default_specimen(tmp_path):
+    """2,000 spheres (decks/uniform_0p7mm_hertz): far less chaotic in E than the small
+    specimen; the modulus of a synthetic 32 GPa specimen comes back within 6 % (measured:
+    per-run estimates 30.3-33.7 GPa on eight moduli from 25 to 36 GPa)."""
+    from liggghts_oedo.calibrate import calibrate
+    from liggghts_oedo.runner import RunStore
+    from liggghts_oedo.synth import synth
+    case = Case.load(ROOT / "decks" / "uniform_0p7mm_hertz" / "case.toml")
+    store = RunStore(tmp_path / "runs")
+    lab = read_lab(synth(case.with_values({KEY: "32 GPa"}), tmp_path / "lab", noise=0.004,
+                         seed=1, store=store, progress=False))
+    cal = calibrate(case, lab, ["youngs_modulus"], store=store, log=print)
+    print(cal.describe())
+    assert cal.parameters[KEY] == pytest.approx(32e9, rel=0.06)
+    assert cal.runs <= 5 and cal.packings == 1
+    assert cal.error_after < 0.5 * cal.error_before
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
+    """A specimen packed with friction 0.5 (porosity ~0.465 against ~0.453 at 0.2): the
+    packing friction is found from the initial porosity in a few packings, then E."""
+    from liggghts_oedo.calibrate import calibrate
+    from liggghts_oedo.runner import RunStore
+    from liggghts_oedo.synth import synth
+    case = Case.load(SMALL_CASE)
+    store = RunStore(tmp_path / "runs")
+    truth = case.with_values({"packing.friction": 0.5, KEY: "30 GPa"})
+    lab = read_lab(synth(truth, tmp_path / "lab", noise=0.004, seed=1, store=store,
+                         progress=False))
+    cal = calibrate(case, lab, ["youngs_modulus"], store=store, packing_friction=True,
+                    porosity_tol=0.003, log=print)
+    print(cal.describe())
+    assert abs(cal.packing.porosity - lab.initial_porosity) <= 0.003
+    assert len(cal.packing.trials) <= 4
+    assert cal.parameters["packing.friction"] == pytest.approx(0.5, abs=0.2)
+    assert cal.packings <= 4

@@ -187,3 +187,10 @@ def synth_plain(engine_run, tmp_path):
     from liggghts_oedo.synth import synth
     return synth(engine_run.case, tmp_path / "plain", noise=0.004, store=engine_run.store,
                  progress=False)
+
+
+def test_pytest_plugin_fixture_loads_a_shipped_set_by_name(oedo_lab):
+    lab = oedo_lab("small_e32_noise0p4")
+    assert lab.name == "small_e32_noise0p4"
+    assert [b[2] for b in lab.branches()] == ["load", "unload", "reload"]
+    assert 0.4 < lab.initial_porosity < 0.5
