@@ -14,7 +14,7 @@ from liggghts_oedo.compare import REGIONS, ComparisonError, compare, plot_compar
 from liggghts_oedo.lab import LabTest, read_lab
 from liggghts_oedo.testing import assert_matches_lab
 
-from test_lab import META, protocol_curve, write_lab
+from test_lab import META, write_lab
 
 
 @pytest.fixture

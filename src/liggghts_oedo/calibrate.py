@@ -42,7 +42,6 @@ calibrated value with them; the report states that scatter.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -50,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .case import ALIASES, PACKING_KEYS, Case, flat_defaults
+from .case import PACKING_KEYS, Case, flat_defaults
 from .compare import Comparison, compare, same_stress_path
 from .errors import OedoError
 
@@ -1093,5 +1092,3 @@ def _axis_unit(key, values):
         return 1e-3, "mm/s"
     return 1.0, ""
 
-
-ALIASES_DOC = ", ".join(sorted(ALIASES))
