@@ -40,11 +40,16 @@ def templates_version() -> str:
 
 
 def _files_hash(files: dict) -> str:
+    """Hash of deck files as LIGGGHTS reads them: comment lines (which name the case)
+    do not count, so two cases with one packing share it."""
     h = hashlib.sha256()
     for name in sorted(files):
         text = files[name]
+        if isinstance(text, bytes):
+            text = text.decode("utf-8", errors="replace")
+        body = "\n".join(l for l in text.splitlines() if not l.lstrip().startswith("#"))
         h.update(name.encode())
-        h.update(text if isinstance(text, bytes) else text.encode())
+        h.update(body.encode())
     return h.hexdigest()[:16]
 
 
