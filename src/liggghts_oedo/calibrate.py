@@ -906,7 +906,7 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         after = next(e for e in modulus.evaluations if e.values[k] == modulus.value)
         if not modulus.converged:
             notes.append(f"the {k} search spent its {max_runs} runs before converging; the "
-                         "best run is reported")
+                         "run nearest the final estimate is reported")
     rest = [k for k in keys if k not in values]
     if rest:
         objective.rebase(current.with_values(values) if values else current, objective.pack_dir)
