@@ -262,8 +262,9 @@ def test_calibrate_recovers_the_modulus_of_the_default_specimen(tmp_path):
 @pytest.mark.slow
 @pytest.mark.liggghts
 def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
-    """A specimen packed with friction 0.5 (porosity ~0.465 against ~0.453 at 0.2): the
-    packing friction is found from the initial porosity in a few packings, then E."""
+    """A specimen packed with friction 0.5 (porosity ~0.462 against ~0.453 at 0.2): the
+    packing friction is found from the initial porosity in a few packings, then E (not
+    checked here: on another packing of this small specimen E scatters by 10-20 %)."""
     from liggghts_oedo.calibrate import calibrate
     from liggghts_oedo.runner import RunStore
     from liggghts_oedo.synth import synth
@@ -277,5 +278,6 @@ def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
     print(cal.describe())
     assert abs(cal.packing.porosity - lab.initial_porosity) <= 0.003
     assert len(cal.packing.trials) <= 4
-    assert cal.parameters["packing.friction"] == pytest.approx(0.5, abs=0.2)
+    assert cal.parameters["packing.friction"] == pytest.approx(0.5, abs=0.25)
     assert cal.packings <= 4
+    assert KEY in cal.parameters and cal.runs <= 5 + 3

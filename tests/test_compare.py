@@ -194,3 +194,19 @@ def test_pytest_plugin_fixture_loads_a_shipped_set_by_name(oedo_lab):
     assert lab.name == "small_e32_noise0p4"
     assert [b[2] for b in lab.branches()] == ["load", "unload", "reload"]
     assert 0.4 < lab.initial_porosity < 0.5
+
+
+def test_a_longer_seating_toe_is_reported_and_corrected(lab):
+    """The model's toe 0.1 % strain longer, the rest of the curve the lab's shifted by it:
+    the headline counts the offset everywhere, the toe-corrected error hardly at all."""
+    c = lab.curve
+    e = c["axial_strain"].to_numpy().copy()
+    s = c["axial_stress_MPa"].to_numpy()
+    extra = 0.001 * np.clip(np.maximum.accumulate(s) / 0.5, 0, 1)   # grows over the toe
+    first = lab.branches()[0][1]
+    extra[first:] = 0.001
+    cmp = compare(model_from(lab, strain=e + extra), lab)
+    assert cmp.error > 0.03
+    assert cmp.toe_corrected_error < 0.2 * cmp.error
+    assert cmp.toe["model_strain"] - cmp.toe["lab_strain"] == pytest.approx(0.001, rel=0.05)
+    assert "toe-corrected error" in cmp.describe()

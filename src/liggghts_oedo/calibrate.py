@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from .case import PACKING_KEYS, Case, flat_defaults
-from .compare import Comparison, compare, same_stress_path
+from .compare import Comparison, Toe, align_toe, compare, same_stress_path, toe_reference
 from .errors import OedoError
 
 MODULUS_EXPONENTS = {   # strain at a given stress ~ modulus ** exponent (fixed fabric)
@@ -276,62 +276,20 @@ def modulus_exponent(case: Case, key: str) -> float | None:
     return MODULUS_EXPONENTS.get((key, case["contact.model"]))
 
 
-TOE_FRACTION = 0.2        # toe reference: 20 % of the lab's peak stress ...
-TOE_FIRST_FRACTION = 0.5  # ... and at most half the first loading's peak
-
-
-@dataclass(frozen=True)
-class Toe:
-    """Where the toe ends: the reference stress (MPa) and the lab's strain there."""
-    stress_MPa: float
-    lab_strain: float
-
-
-def toe_reference(lab) -> Toe:
-    """The toe reference of a lab curve: stress 20 % of the peak (at most half the
-    first loading's peak), and the lab's strain there from a straight-line fit of
-    strain against stress over the first-loading points within 0.6-1.5 x that
-    stress (measurement noise averaged out)."""
-    from .lab import STRAIN, STRESS
-    a, b, _ = lab.branches()[0]
-    s = lab.curve[STRESS].to_numpy()[a:b]
-    e = lab.curve[STRAIN].to_numpy()[a:b]
-    ref = min(TOE_FRACTION * float(lab.curve[STRESS].max()), TOE_FIRST_FRACTION * float(s.max()))
-    m = (s > 0.6 * ref) & (s < 1.5 * ref)
-    if m.sum() >= 3:
-        eps = float(np.polyval(np.polyfit(s[m], e[m], 1), ref))
-    else:
-        eps = float(np.interp(ref, np.maximum.accumulate(s), e))
-    return Toe(ref, eps)
-
-
 def scaled_curve(curve, factor: float, exponent: float, toe: Toe | None = None):
     """The curve at modulus x factor, fabric fixed.
 
     Without ``toe``: every strain x factor**exponent. With ``toe``: the toe
     (first loading up to toe.stress_MPa) is rearrangement and seating, which do
     not scale with the modulus: it is stretched to end at the lab's toe strain,
-    and the strain gained after it is scaled by factor**exponent.
+    and the strain gained after it is scaled by factor**exponent
+    (compare.align_toe).
     """
-    out = curve.copy()
-    e = out["axial_strain"].to_numpy(float)
     if toe is None:
-        out["axial_strain"] = e * factor ** exponent
+        out = curve.copy()
+        out["axial_strain"] = out["axial_strain"].to_numpy(float) * factor ** exponent
         return out
-    first = out["stage"].to_numpy() <= 1
-    s = np.maximum.accumulate(out["axial_stress_MPa"].to_numpy(float)[first])
-    above = np.nonzero(s >= toe.stress_MPa)[0]
-    if above.size == 0:     # the model never leaves the toe: plain scaling
-        out["axial_strain"] = e * factor ** exponent
-        return out
-    i = int(above[0])
-    em = float(np.interp(toe.stress_MPa, s[max(0, i - 1):i + 1], e[max(0, i - 1):i + 1])) \
-        if i > 0 else float(e[0])
-    new = np.empty_like(e)
-    new[:i] = e[:i] * (toe.lab_strain / em if em > 0 else 1.0)
-    new[i:] = toe.lab_strain + (e[i:] - em) * factor ** exponent
-    out["axial_strain"] = new
-    return out
+    return align_toe(curve, toe, factor ** exponent)
 
 
 @dataclass
@@ -355,7 +313,7 @@ class Surrogate:
     def run_error(self, ev: Evaluation, value: float) -> float:
         f = value / ev.values[self.key]
         c = compare(scaled_curve(ev.result.curve, f, self.exponent, self._toe), self.lab,
-                    modulus_range=self.modulus_range)
+                    modulus_range=self.modulus_range, toe_corrected=False)
         return c.error
 
     def __call__(self, value: float) -> float:
@@ -604,72 +562,68 @@ class PackingSearch:
     pack_dir: Path
 
 
+POROSITY_SLOPE = 0.05          # d porosity / d packing friction, first guess (measured 0.045)
+POROSITY_SLOPE_RANGE = (0.02, 0.2)
+MAX_FRICTION_STEP = 0.3
+
+
 def search_packing_friction(objective: LabObjective, target: float, tol: float = 0.003,
                             max_packings: int = 4, first_porosity: float | None = None,
                             bounds=(0.0, 1.5), log=print) -> PackingSearch:
     """Packing friction whose specimen has the lab's initial porosity ``target``.
 
     Porosity at seating rises with packing friction (measured on the small
-    specimen: 0.0 -> 0.20 -> 0.50 -> 0.80 gave a monotone rise); secant steps,
-    kept inside the bracket once the target is bracketed. The first slope
-    guess is 0.06 porosity per unit friction. Each trial is a packing plus a
-    probe compression to just past seating.
+    specimen: 0.441 at 0, 0.450 at 0.1, 0.453 at 0.2, 0.456 at 0.35, 0.465 at
+    0.5), but a 500-sphere packing scatters by ~0.003 from seed to seed and
+    friction to friction. So: once the target is bracketed, linear
+    interpolation between the two bracketing trials nearest it; before that, a
+    step from the trial nearest the target with the slope fitted over the
+    trials (first guess POROSITY_SLOPE), kept in POROSITY_SLOPE_RANGE, and
+    the step kept below MAX_FRICTION_STEP. Each trial is a packing plus a
+    probe compression to just past seating. Returns the trial nearest the
+    target.
     """
     key = "packing.friction"
     base = objective.case
     mu0 = base[key]
-    trials = []
+    trials = []            # (mu, porosity, case, pack_dir)
 
-    def porosity_at(mu):
-        case = base.with_values({key: tidy(mu)})
-        ev = objective.evaluate_many([{key: tidy(mu)}], kind="probe")[0]
+    def trial(mu):
+        mu = tidy(min(max(mu, bounds[0]), bounds[1]))
+        ev = objective.evaluate_many([{key: mu}], kind="probe")[0]
         n = float(ev.result.summary["initial_porosity"])
-        trials.append((tidy(mu), n, ev.pack_dir))
-        log(f"  packing friction {tidy(mu):.4g}: initial porosity {n:.4f} (lab {target:.4f})")
-        return n, case, ev.pack_dir
+        trials.append((mu, n, base.with_values({key: mu}), ev.pack_dir))
+        log(f"  packing friction {mu:.4g}: initial porosity {n:.4f} (lab {target:.4f})")
 
     if first_porosity is not None:
-        n0 = first_porosity
-        trials.append((mu0, n0, objective.pack_dir))
-        case0, pack0 = base, objective.pack_dir
-        log(f"  packing friction {mu0:.4g}: initial porosity {n0:.4f} (lab {target:.4f})")
+        trials.append((mu0, first_porosity, base, objective.pack_dir))
+        log(f"  packing friction {mu0:.4g}: initial porosity {first_porosity:.4f} "
+            f"(lab {target:.4f})")
     else:
-        n0, case0, pack0 = porosity_at(mu0)
-    best = (abs(n0 - target), mu0, n0, case0, pack0)
-    lo_pt = hi_pt = None           # (mu, n) with n below / above target
-    if n0 < target:
-        lo_pt = (mu0, n0)
-    else:
-        hi_pt = (mu0, n0)
-    slope = 0.06
-    mu, n = mu0, n0
-    packs = 1
-    while best[0] > tol and packs < max_packings:
-        if lo_pt and hi_pt:       # bracketed: secant inside it
-            (m1, n1), (m2, n2) = lo_pt, hi_pt
+        trial(mu0)
+    while min(abs(t[1] - target) for t in trials) > tol and len(trials) < max_packings:
+        below = [t for t in trials if t[1] < target]
+        above = [t for t in trials if t[1] >= target]
+        if below and above:
+            (m1, n1), (m2, n2) = ((max(below, key=lambda t: t[1])[:2]),
+                                  (min(above, key=lambda t: t[1])[:2]))
             nxt = m1 + (target - n1) * (m2 - m1) / (n2 - n1) if n2 != n1 else 0.5 * (m1 + m2)
-            lo_m, hi_m = sorted((m1, m2))
-            nxt = min(max(nxt, lo_m + 0.1 * (hi_m - lo_m)), hi_m - 0.1 * (hi_m - lo_m))
         else:
-            nxt = mu + (target - n) / slope
-        nxt = min(max(nxt, bounds[0]), bounds[1])
-        if math.isclose(nxt, mu, abs_tol=1e-4):
+            slope = POROSITY_SLOPE
+            mus = np.array([t[0] for t in trials])
+            if len(trials) >= 2 and np.ptp(mus) > 0.05:
+                slope = float(np.polyfit(mus, [t[1] for t in trials], 1)[0])
+            slope = min(max(slope, POROSITY_SLOPE_RANGE[0]), POROSITY_SLOPE_RANGE[1])
+            mu_n, n_n = min(trials, key=lambda t: abs(t[1] - target))[:2]
+            step = (target - n_n) / slope
+            nxt = mu_n + max(-MAX_FRICTION_STEP, min(MAX_FRICTION_STEP, step))
+        nxt = tidy(min(max(nxt, bounds[0]), bounds[1]))
+        if any(math.isclose(nxt, t[0], abs_tol=1e-3) for t in trials):
             break
-        n_new, case_new, pack_new = porosity_at(nxt)
-        packs += 1
-        if not math.isclose(nxt, mu):
-            s = (n_new - n) / (nxt - mu)
-            if s > 0:
-                slope = s
-        mu, n = nxt, n_new
-        if n < target:
-            lo_pt = (mu, n)
-        else:
-            hi_pt = (mu, n)
-        if abs(n - target) < best[0]:
-            best = (abs(n - target), tidy(mu), n, case_new, pack_new)
-    _, mu_b, n_b, case_b, pack_b = best
-    return PackingSearch(mu_b, n_b, target, trials, case_b, Path(pack_b))
+        trial(nxt)
+    mu_b, n_b, case_b, pack_b = min(trials, key=lambda t: abs(t[1] - target))
+    return PackingSearch(mu_b, n_b, target, [(t[0], t[1], t[3]) for t in trials], case_b,
+                         Path(pack_b))
 
 
 # ---------------------------------------------------------------------------
@@ -788,9 +742,11 @@ class Calibration:
             "compressions_executed": self.executed, "liggghts_wall_s": self.liggghts_wall_s,
             "wall_s": self.wall_s, "sensitivity": self.sensitivity, "notes": self.notes,
             "before": {"values": self.before.values, "run_dir": str(self.before.run_dir),
-                       "comparison": self.before.comparison.to_json()},
+                       "comparison": self.before.comparison.to_json(),
+                       "toe_corrected_error": self.before.comparison.toe_corrected_error},
             "after": {"values": self.after.values, "run_dir": str(self.after.run_dir),
-                      "comparison": self.after.comparison.to_json()},
+                      "comparison": self.after.comparison.to_json(),
+                      "toe_corrected_error": self.after.comparison.toe_corrected_error},
         })
         if self.modulus:
             m = self.modulus
@@ -815,6 +771,10 @@ class Calibration:
     def describe(self) -> str:
         lines = [f"error before {self.error_before:.2%}, after {self.error_after:.2%} "
                  f"(fraction of the lab stress range; see compare)"]
+        tb, ta = self.before.comparison.toe_corrected_error, self.after.comparison.toe_corrected_error
+        if tb is not None and ta is not None:
+            lines.append(f"  toe-corrected (the model's seating toe mapped onto the lab's): "
+                         f"before {tb:.2%}, after {ta:.2%}")
         for k, v in self.parameters.items():
             s = self.sensitivity.get(k, {})
             sens = ""

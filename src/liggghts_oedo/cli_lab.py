@@ -108,6 +108,8 @@ def cmd_compare(args):
     with ResultFolder(out) as d:
         plot_comparison(cmp, d / "comparison.png")
         write_json(d / "comparison.json", {**cmp.to_json(), "strain_error": cmp.strain_error,
+                                           "toe_corrected_error": cmp.toe_corrected_error,
+                                           "toe": cmp.toe,
                                            "strain_regions": cmp.strain_regions,
                                            "bias": cmp.bias, "branches": cmp.branches,
                                            "normalisation": cmp.normalisation,

@@ -67,6 +67,8 @@ class Comparison:
     model_curve: pd.DataFrame | None = None
     lab: LabTest | None = None
     label: str = "model"
+    toe_corrected_error: float | None = None   # the error with the model's toe on the lab's
+    toe: dict | None = None                    # stress_MPa, lab_strain, model_strain
 
     def to_json(self) -> dict:
         """The --json document: exactly error, regions, initial_porosity, constrained_modulus_MPa."""
@@ -93,8 +95,14 @@ class Comparison:
         lines = [f"error {self.error:.2%} of the lab stress range ({R['stress_range_MPa']:.4g} MPa): "
                  "RMS stress misfit at matched strain along the strain path",
                  f"  (strain misfit at matched stress: {self.strain_error:.2%} of the lab strain "
-                 f"range {R['strain_range']:.4g})",
-                 f"  {'region':<10} {'stress misfit':>13} {'strain misfit':>13}  model vs lab"]
+                 f"range {R['strain_range']:.4g})"]
+        if self.toe_corrected_error is not None and self.toe and self.toe["model_strain"] is not None:
+            t = self.toe
+            lines.append(f"  toe-corrected error {self.toe_corrected_error:.2%}: the model reaches "
+                         f"{t['stress_MPa']:.3g} MPa at strain {t['model_strain']:.3%}, the lab at "
+                         f"{t['lab_strain']:.3%} (a seating toe {t['model_strain'] - t['lab_strain']:+.3%}"
+                         " longer in the model)")
+        lines += [f"  {'region':<10} {'stress misfit':>13} {'strain misfit':>13}  model vs lab"]
         for name in REGIONS:
             e = self.regions[name]
             if e is None:
@@ -196,6 +204,70 @@ def _wmean(r, w):
 
 
 # ---------------------------------------------------------------------------
+# the toe
+
+TOE_FRACTION = 0.2        # toe reference: 20 % of the lab's peak stress ...
+TOE_FIRST_FRACTION = 0.5  # ... and at most half the first loading's peak
+
+
+@dataclass(frozen=True)
+class Toe:
+    """Where the toe ends: the reference stress (MPa) and the lab's strain there."""
+    stress_MPa: float
+    lab_strain: float
+
+
+def toe_reference(lab: LabTest) -> Toe:
+    """The toe reference of a lab curve: stress 20 % of the peak (at most half the
+    first loading's peak), and the lab's strain there from a straight-line fit of
+    strain against stress over the first-loading points within 0.6-1.5 x that
+    stress (measurement noise averaged out)."""
+    a, b, _ = lab.branches()[0]
+    s = lab.curve[STRESS].to_numpy()[a:b]
+    e = lab.curve[STRAIN].to_numpy()[a:b]
+    ref = min(TOE_FRACTION * float(lab.curve[STRESS].max()), TOE_FIRST_FRACTION * float(s.max()))
+    m = (s > 0.6 * ref) & (s < 1.5 * ref)
+    if m.sum() >= 3:
+        eps = float(np.polyval(np.polyfit(s[m], e[m], 1), ref))
+    else:
+        eps = float(np.interp(ref, np.maximum.accumulate(s), e))
+    return Toe(ref, eps)
+
+
+def model_toe_strain(curve: pd.DataFrame, stress_MPa: float) -> tuple[float, int] | None:
+    """(strain, row) where the model's first loading first reaches ``stress_MPa``."""
+    first = curve["stage"].to_numpy() <= 1
+    s = np.maximum.accumulate(curve[STRESS].to_numpy(float)[first])
+    e = curve[STRAIN].to_numpy(float)[first]
+    above = np.nonzero(s >= stress_MPa)[0]
+    if above.size == 0:
+        return None
+    i = int(above[0])
+    if i == 0:
+        return float(e[0]), 0
+    return float(np.interp(stress_MPa, s[i - 1:i + 1], e[i - 1:i + 1])), i
+
+
+def align_toe(curve: pd.DataFrame, toe: Toe, scale: float = 1.0) -> pd.DataFrame:
+    """The model curve with its toe mapped onto the lab's: the first loading up to
+    the toe stress stretched to end at the lab's toe strain, every later strain
+    shifted with it (and the strain gained beyond the toe multiplied by ``scale``).
+    A model that never leaves the toe is returned with its strains x scale."""
+    out = curve.copy()
+    e = out[STRAIN].to_numpy(float)
+    at = model_toe_strain(curve, toe.stress_MPa)
+    if at is None:
+        out[STRAIN] = e * scale
+        return out
+    em, i = at
+    new = np.empty_like(e)
+    new[:i] = e[:i] * (toe.lab_strain / em if em > 0 else 1.0)
+    new[i:] = toe.lab_strain + (e[i:] - em) * scale
+    out[STRAIN] = new
+    return out
+
+
+# ---------------------------------------------------------------------------
 
 def _model_parts(model):
     """(curve, initial porosity, case or None) from a Result or a curve DataFrame."""
@@ -207,13 +279,16 @@ def _model_parts(model):
     return curve, n0, getattr(model, "case", None)
 
 
-def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None) -> Comparison:
+def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None,
+            toe_corrected: bool = True) -> Comparison:
     """Compare a model (simulation Result, or a curve DataFrame with axial_strain,
     axial_stress_MPa, stage, branch) with a lab test.
 
     modulus_range: (lo, hi) Pa of the secant constrained modulus (default: the
     case's analysis.modulus_stress_range, else 2-10 MPa), capped at the lower
     of the two first-loading peaks so both moduli cover the same range.
+    toe_corrected: also measure the error with the model's toe mapped onto the
+    lab's (``align_toe``), reported beside the headline as ``toe_corrected_error``.
     """
     curve, n_model, case = _model_parts(model)
     lab_c = lab.curve
@@ -300,6 +375,14 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
         M["model"] = constrained_modulus(curve, lo, hi)["secant_MPa"]
         M["lab"] = constrained_modulus(lab_c, lo, hi)["secant_MPa"]
     err = _wrms(rs_u, w_u)
+    toe_info, toe_err = None, None
+    if toe_corrected:
+        toe = toe_reference(lab)
+        at = model_toe_strain(curve, toe.stress_MPa)
+        toe_info = {"stress_MPa": toe.stress_MPa, "lab_strain": toe.lab_strain,
+                    "model_strain": at[0] if at else None}
+        toe_err = compare(align_toe(curve, toe), lab, modulus_range=(lo, hi),
+                          toe_corrected=False).error
     return Comparison(
         error=err if err is not None else float("nan"), regions=regions,
         strain_error=_wrms(re_u, w_u) or float("nan"), strain_regions=strain_regions, bias=bias,
@@ -307,7 +390,8 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
         constrained_modulus_MPa=M, modulus_range_MPa=(lo / 1e6, hi / 1e6),
         normalisation={"stress_range_MPa": R_s, "strain_range": R_e},
         points=points, branches=branches, warnings=warnings, model_curve=curve, lab=lab,
-        label=label or (case.name if case is not None else "model"))
+        label=label or (case.name if case is not None else "model"),
+        toe_corrected_error=toe_err, toe=toe_info)
 
 
 def _path_warnings(case, lab: LabTest) -> list[str]:
