@@ -38,7 +38,10 @@ the curve is chaotic in E on one packing. Moduli 0.03 % apart gave curves
 rearrangement events; a slower plate (50 mm/s), a stiffer packing modulus
 (2 GPa), 1,000 spheres in 8 mm or 600 in a flat 9 mm cell did not change
 that. The per-run estimates of the modulus then scatter by 10-20 %, and the
-calibrated value with them; the report states that scatter.
+calibrated value with them; the report states that scatter. With 2,000
+spheres (decks/uniform_0p7mm_hertz, 14 diameters across) the per-run estimates
+of a synthetic 32 GPa specimen fell within 30.3-33.7 GPa on eight moduli from
+25 to 36 GPa, and calibrate from 25 GPa returned 31.98 GPa in 5 compressions.
 """
 from __future__ import annotations
 
