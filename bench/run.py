@@ -8,7 +8,9 @@
                a minimal hand-written deck (no tables, dumps, checks or stage loops)
 3. parse:      our table and dump parsers against numpy.loadtxt on the same files, and the
                peak memory of streaming a dump with 4x more snapshots
-4. mpi:        np=2 against np=1 on a specimen of about 20,000 particles (slow: --only mpi)
+4. mpi:        np=2 against np=1: the same test deck from one packing of about 20,000
+               spheres (slow: --only mpi;
+               `--only mpi-pack --work DIR` makes its packing beforehand)
 The machine is shared and noisy: ratios, not absolute times, are the result.
 """
 from __future__ import annotations
@@ -160,34 +162,49 @@ def bench_parse(tdir: Path, tmp: Path):
         f"{peaks[0]/1e6:.1f} MB", peaks[1] / peaks[0], "flat = streaming")
 
 
-def bench_mpi(tmp: Path):
+def mpi_case(stress: str = "1 MPa") -> Case:
     base = Case.load(ROOT / "decks/uniform_0p7mm_hertz/case.toml")
-    big = base.with_values({"specimen.cell_diameter": "22 mm", "specimen.particle_count": 20000,
-                            "test.stages": ["load to 2 MPa"]})
+    return base.with_values({"specimen.cell_diameter": "22 mm", "specimen.particle_count": 20000,
+                             "test.stages": [f"load to {stress}"]})
+
+
+def mpi_pack(tmp: Path) -> Path:
+    prof2 = Profile()
+    prof2.np = 2
+    return pack(mpi_case(), RunStore(tmp / "mpi_pack"), prof2, progress=False)
+
+
+def bench_mpi(tmp: Path):
+    """The same test deck from one packing of about 20,000 spheres, run at np=1 and np=2.
+
+    One packing (made at np=2, the cheaper way) serves both tests, so the two runs do exactly
+    the same work and only the rank count differs; separate run stores keep the np=2 test from
+    being served the np=1 result. The test loads to 1 MPa (the ratio is per step and does not
+    need the full stress range). With --work the packing is kept and found again, so it can be
+    made beforehand (`--only mpi-pack`, on a busy machine) and only the two tests timed."""
+    big = mpi_case()
+    pdir = mpi_pack(tmp)
+    n = int(json.loads((pdir / "done.json").read_text()).get("particles") or 20000)
     times = {}
     for np_ in (1, 2):
-        store = RunStore(tmp / f"mpi{np_}")
         prof = Profile()
         prof.np = np_
-        pdir = pack(big, store, prof, progress=False)
-        tdir = compress(big, store, prof, progress=False, pack_dir=pdir)
-        times[np_] = (json.loads((pdir / "done.json").read_text())["loop_time_s"],
-                      json.loads((tdir / "done.json").read_text())["loop_time_s"])
-    row("mpi: pack loop time np=2 / np=1 (20,000 particles)", f"{times[2][0]:.0f} s",
-        f"{times[1][0]:.0f} s", times[2][0] / times[1][0], "< 0.5 would be ideal")
-    row("mpi: test loop time np=2 / np=1 (20,000 particles)", f"{times[2][1]:.0f} s",
-        f"{times[1][1]:.0f} s", times[2][1] / times[1][1])
+        tdir = compress(big, RunStore(tmp / f"mpi{np_}"), prof, progress=False, pack_dir=pdir)
+        times[np_] = json.loads((tdir / "done.json").read_text())["loop_time_s"]
+    row(f"mpi: test loop time np=2 / np=1 ({n:,} spheres, one packing)", f"{times[2]:.0f} s",
+        f"{times[1]:.0f} s", times[2] / times[1], "0.5 would be ideal")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default="overhead,throughput,parse")
     ap.add_argument("--case", default=str(ROOT / "decks/uniform_0p7mm_hertz/case.toml"))
+    ap.add_argument("--work", help="keep run stores here (default: a temporary directory)")
     args = ap.parse_args()
     only = set(args.only.split(","))
     case = Case.load(args.case)
     with tempfile.TemporaryDirectory(prefix="oedo-bench-") as tmp:
-        tmp = Path(tmp)
+        tmp = Path(args.work) if args.work else Path(tmp)
         pdir = tdir = None
         if only & {"overhead", "throughput", "parse"}:
             pdir = bench_overhead(case, tmp) if "overhead" in only else pack(
@@ -196,13 +213,18 @@ def main():
             tdir = bench_throughput(case, tmp, pdir)
         if "parse" in only:
             bench_parse(tdir, tmp)
+        if "mpi-pack" in only:
+            print(f"packed: {mpi_pack(tmp)}")
         if "mpi" in only:
             bench_mpi(tmp)
+    if not ROWS:
+        return
     w = max(len(r[0]) for r in ROWS)
     print(f"\n{'benchmark'.ljust(w)}  {'ours':>14}  {'reference':>14}  ratio")
     for name, ours, theirs, ratio in ROWS:
         print(f"{name.ljust(w)}  {ours:>14}  {theirs:>14}  {ratio}")
-    print(f"\nrerun: .venv/bin/python bench/run.py --only {args.only} --case {args.case}")
+    print(f"\nrerun: .venv/bin/python bench/run.py --only {args.only} --case {args.case}"
+          + (f" --work {args.work}" if args.work else ""))
     print(f"date: {time.strftime('%Y-%m-%d %H:%M')}, cores: {os.cpu_count()}")
 
 
