@@ -2,7 +2,8 @@
 
 Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
 rule, feature evidence); one real diagnosis of a strong hidden apparatus
-compliance on the small specimen runs by default; the full set of hidden-effect
+compliance on the small specimen's own packing runs by default (on another
+packing it is in the slow set, not yet met); the full set of hidden-effect
 data sets (1,200 spheres, one per catalogue effect plus a control) is slow:
 ``pytest -m slow tests/test_diagnose.py``.
 """
@@ -75,6 +76,35 @@ def test_a_contradicting_signature_is_not_a_verdict():
     assert verdict == "none" and "contradicts" in ranked[0].why
 
 
+def viewed(name, measured, toe):
+    c = cand(name, measured)
+    c.views = {"measured": (float("nan"), measured), "toe": (float("nan"), toe)}
+    return c
+
+
+def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
+    # measured view: packing scatter 2.6 % hides a fall of 5.0 -> 4.4 %; toe view: the
+    # scatter is 1 % and the same fit takes 5.3 -> 3.0 %
+    e0 = {"measured": 0.050, "toe": 0.053}
+    floor = {"measured": 0.026, "toe": 0.0105}
+    verdict, ranked = judge([viewed("contact_plasticity", 0.044, 0.030),
+                             viewed("wall_friction", 0.057, 0.044)], e0, floor, n_eff=200)
+    assert verdict == "contact_plasticity"
+    best = ranked[0]
+    assert best.view == "toe" and best.views["toe"] == (0.053, 0.030)
+    assert "toe view" in best.why
+    assert not ranked[1].significant
+
+
+def test_no_view_clear_means_none_and_each_view_says_why():
+    e0 = {"measured": 0.050, "toe": 0.030}
+    floor = {"measured": 0.026, "toe": 0.0105}
+    verdict, ranked = judge([viewed("apparatus_compliance", 0.030, 0.024)], e0, floor, n_eff=200)
+    assert verdict == "none"
+    why = ranked[0].why
+    assert "measured view" in why and "toe view" in why
+
+
 def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
     eff = CATALOGUE["wall_friction"]             # declares bottom_top_ratio: -1
     residual = {"bottom_top_ratio": -0.40}
@@ -104,6 +134,29 @@ def synth_lab(store_root, out, case_file, effect=None, params=None, seed=20011, 
         case = case.with_effect(effect, params or {})
     synth(case, out, noise=noise, seed=3, store=RunStore(store_root), progress=False)
     return read_lab(out)
+
+
+@pytest.mark.liggghts
+def test_diagnose_on_the_models_own_packing_names_the_compliance(engine_store, tmp_path):
+    """The fast real subset: the lab is the small case's own packing (no packing scatter
+    between lab and model) at another modulus, with a frame of 150 MPa and 0.4 % noise.
+    The whole chain runs (baseline calibration, a second packing for the scatter, the
+    fit, the verdict) and the compliance must be named, its modulus found and the error
+    fall 3-fold."""
+    from liggghts_oedo.runner import Profile
+    seed = Case.load(SMALL_CASE)["packing.seed"]
+    lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
+                    {"modulus": 150e6}, seed=seed)
+    diag = diagnose(lab, Case.load(SMALL_CASE), ["apparatus_compliance"], store=engine_store,
+                    profile=Profile(), seeds=1, packing_friction=False, log=lambda *a: None)
+    doc = diag.to_json()
+    assert doc["verdict"] == "apparatus_compliance", diag.describe()
+    best = doc["ranking"][0]
+    assert best["error_after"] * 3 <= doc["baseline"]["error"], diag.describe()
+    assert best["parameters"]["effects.apparatus_compliance.modulus"] == pytest.approx(
+        150e6, rel=0.3), diag.describe()
+    assert set(doc["noise"]["views"]) == {"measured", "toe"}
+    assert doc["runs"] >= 3 and doc["packings"] == 2
 
 
 @pytest.mark.slow

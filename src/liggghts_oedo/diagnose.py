@@ -13,6 +13,16 @@
      fixed fabric (the calibration absorbs a stiffer or softer packing); the
      misfit left between two packings' curves is sqrt(2) sigma_pack.
    The noise floor is ``sqrt(sigma_lab^2 + sigma_pack^2)``.
+   Both are measured in two *views* of the curve: ``measured`` (the headline
+   error) and ``toe`` (the model's seating toe mapped onto the lab's,
+   ``compare.align_toe``: seating is the least reproducible part of a packing,
+   and a toe of another length shifts every later strain). Each view has its
+   own packing scatter, measured the same way as its errors: on 1,200 spheres
+   the toe view's packing scatter was a third of the measured view's (0.98 %
+   against 2.56 %), so effects that change the curve's shape beyond the toe
+   (contact plasticity) stand out there, while apparatus compliance, whose
+   extra strain the toe mapping and the modulus partly absorb, stands out in
+   the measured view.
 3. **Candidates.** For each effect, its strength parameter (the first of its
    parameters) is calibrated together with the modulus: a few strengths spread
    over the parameter's bounds (log-spaced for log-scale parameters) are run
@@ -23,13 +33,15 @@
    baseline runs alone.
 4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k, k the parameters the effect
    adds, n_eff the number of lab points reduced for the correlation of the lab
-   noise (AR(1): n (1 - rho)/(1 + rho)). Each candidate is checked against its
+   noise (AR(1): n (1 - rho)/(1 + rho)), relative to the baseline's AIC in the
+   same view; a candidate is scored in the view most favourable to it. Each candidate is checked against its
    signature (the lab-minus-baseline curve features must go the way the
    effect moves them: ``Effect.signature_score``).
-5. **Verdict.** The best-ranked candidate counts when the baseline error is
-   above twice the noise floor, the candidate's error is at most 3/4 of the
-   baseline's, the improvement exceeds twice the noise floor, and its
-   signature does not contradict the lab. Otherwise: "none".
+5. **Verdict.** The best-ranked candidate counts when, in one view, the
+   baseline error is above twice that view's noise floor, the candidate's error
+   is at most 3/4 of the baseline's and the improvement exceeds twice the noise
+   floor (or a signature feature moved by the fit lies beyond FEATURE_Z packing
+   scatters), and its signature does not contradict the lab. Otherwise: "none".
 """
 from __future__ import annotations
 
@@ -54,6 +66,21 @@ E_KEY = "particle.youngs_modulus"
 GRID = (0.125, 0.375, 0.625, 0.875)      # strengths tried, in [0, 1] scaled coordinates
 E_SPAN = 3.0                             # the modulus profile looks within E/3 .. 3E
 FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
+VIEWS = ("measured", "toe")              # the two views of the curve (module doc, step 2)
+
+
+def view_error(comparison: Comparison | None, view: str) -> float:
+    """The error of a comparison in one view (inf when it cannot be had)."""
+    if comparison is None:
+        return float("inf")
+    e = comparison.error if view == "measured" else comparison.toe_corrected_error
+    return float(e) if e is not None and math.isfinite(e) else float("inf")
+
+
+def best_in_views(evs) -> dict:
+    """The smallest error of a set of runs in each view."""
+    return {v: min((view_error(e.comparison, v) for e in evs), default=float("inf"))
+            for v in VIEWS}
 
 
 class DiagnosisError(OedoError, ValueError):
@@ -75,10 +102,14 @@ class Candidate:
     feature_evidence: float = 0.0
     feature_note: str = ""
     comparison: Comparison | None = None
+    views: dict = field(default_factory=dict)   # view -> (error before, error after)
+    view: str = "measured"                      # the view it is scored in
 
     def to_json(self) -> dict:
         return {"effect": self.effect, "error_before": self.error_before,
                 "error_after": self.error_after, "parameters": self.parameters,
+                "views": {k: {"error_before": a, "error_after": b}
+                          for k, (a, b) in self.views.items()}, "scored_in_view": self.view,
                 "added_parameters": self.added_parameters, "aic": self.aic,
                 "signature_score": self.signature_score, "significant": self.significant,
                 "feature_evidence": self.feature_evidence, "feature_note": self.feature_note,
@@ -112,10 +143,18 @@ class Diagnosis:
         n = self.noise
         lines.append(f"noise floor {n['floor']:.2%} (lab noise {n['lab']:.2%}, packing scatter "
                      f"{n['packing']:.2%} from {n['seeds']} other packings)")
-        lines.append(f"{'effect':<26}{'error':>9}{'AIC':>10}{'signature':>11}  parameters")
+        t = n.get("views", {}).get("toe")
+        if t:
+            lines.append(f"toe view (the model's seating toe mapped onto the lab's): baseline "
+                         f"error {t['baseline_error']:.2%}, noise floor {t['floor']:.2%} "
+                         f"(packing scatter {t['packing']:.2%})")
+        lines.append(f"{'effect':<26}{'error':>9}{'toe view':>10}{'AIC':>10}{'signature':>11}"
+                     f"  parameters")
         for c in self.ranking:
             mark = "*" if c.significant else " "
-            lines.append(f"{mark}{c.effect:<25}{c.error_after:>9.2%}{c.aic:>10.1f}"
+            toe = c.views.get("toe", (None, None))[1]
+            toe_s = f"{toe:>10.2%}" if toe is not None and math.isfinite(toe) else f"{'-':>10}"
+            lines.append(f"{mark}{c.effect:<25}{c.error_after:>9.2%}{toe_s}{c.aic:>10.1f}"
                          f"{c.signature_score:>+11.2f}  "
                          + ", ".join(f"{k.split('.')[-1]} = {_show(k, v)}"
                                      for k, v in c.parameters.items()))
@@ -126,6 +165,10 @@ class Diagnosis:
             best = self.ranking[0]
             lines.append(f"verdict: {self.verdict} - the error falls from {b['error']:.2%} to "
                          f"{best.error_after:.2%} ({b['error'] / best.error_after:.1f}-fold)")
+            if best.view != "measured" and best.view in best.views:
+                e_b, e_a = best.views[best.view]
+                lines.append(f"  in the {best.view} view, where it is judged: {e_b:.2%} -> "
+                             f"{e_a:.2%} ({e_b / e_a:.1f}-fold)")
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)
@@ -199,31 +242,43 @@ def _evaluate(obj: LabObjective, batch: list[dict], log=print) -> list:
         return out
 
 
-def _profile(ev, lab, exponent, E_ref, postprocess=None) -> tuple[float, float]:
-    """Best modulus and error of one run, the modulus varied at fixed fabric."""
+def _profile(ev, lab, exponent, E_ref, postprocess=None, toe: bool = True,
+             span: tuple | None = None) -> tuple[float, float]:
+    """Best modulus and error of one run, the modulus varied at fixed fabric within
+    ``span`` (default E_ref / E_SPAN .. E_ref x E_SPAN); toe: with the run's toe mapped
+    onto the lab's, the ``toe`` view."""
+    lo, hi = span or (E_ref / E_SPAN, E_ref * E_SPAN)
     if postprocess is None:
-        sur = Surrogate([ev], E_KEY, exponent, lab)
-        return sur.minimum(E_ref / E_SPAN, E_ref * E_SPAN, points=25)
+        sur = Surrogate([ev], E_KEY, exponent, lab, toe=toe)
+        return sur.minimum(lo, hi, points=25)
     from scipy.optimize import minimize_scalar
     E_run = ev.values.get(E_KEY, E_ref)
 
     def err(logE):
         c = scaled_curve(ev.result.curve, math.exp(logE) / E_run, exponent)
         return compare(postprocess(c), lab).error
-    res = minimize_scalar(err, bounds=(math.log(E_ref / E_SPAN), math.log(E_ref * E_SPAN)),
+    res = minimize_scalar(err, bounds=(math.log(lo), math.log(hi)),
                           method="bounded", options={"xatol": 1e-3})
     return float(math.exp(res.x)), float(res.fun)
 
 
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
-               store, profile, executor, pack_dir: Path, log=print) -> Candidate:
-    """Calibrate the effect's strength together with the modulus (module doc, step 3)."""
+               store, profile, executor, pack_dir: Path, E_start: float | None = None,
+               log=print) -> Candidate:
+    """Calibrate the effect's strength together with the modulus (module doc, step 3).
+
+    The modulus is looked for within E_SPAN of both the baseline's and ``E_start`` (the
+    case's modulus before calibration): a baseline without the effect may have bent its
+    modulus far to mimic it (a compliant frame makes the particles look soft), and the
+    modulus that goes with the effect can lie beyond E_SPAN of it."""
     eff = CATALOGUE[name]
     pname = next(iter(eff.parameters))
     key = f"effects.{name}.{pname}"
     case = base_case.with_effect(name)
     par = make_parameter(case, key)
     E0 = base_case[E_KEY]
+    E1 = E_start or E0
+    span = (min(E0, E1) / E_SPAN, max(E0, E1) * E_SPAN)
     exponent = modulus_exponent(base_case, E_KEY)
     baseline_error = min(e.error for e in baseline_evs)
     if not eff.needs_dem:
@@ -233,7 +288,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
             for u in np.linspace(0.02, 0.98, 25):
                 theta = tidy(par.from_unit(float(u)))
                 pp = lambda c, th=theta: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
-                E, err = _profile(ev, lab, exponent, E0, pp)
+                E, err = _profile(ev, lab, exponent, E0, pp, span=span)
                 if err < best[0]:
                     best = (err, theta, E, ev)
         err, theta, E, ev = best
@@ -244,13 +299,13 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         def f(u):
             th = par.from_unit(float(np.clip(u, 0, 1)))
             pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
-            return _profile(ev, lab, exponent, E0, pp)[1]
+            return _profile(ev, lab, exponent, E0, pp, span=span)[1]
         res = minimize_scalar(f, bounds=(max(0.0, u0 - 0.04), min(1.0, u0 + 0.04)),
                               method="bounded", options={"xatol": 1e-3})
         if res.fun < err:
             theta = tidy(par.from_unit(float(res.x)))
             pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})  # noqa: E731
-            E, err = _profile(ev, lab, exponent, E0, pp)
+            E, err = _profile(ev, lab, exponent, E0, pp, span=span)
         E = tidy(E)
         # the candidate's error is measured, not predicted: runs at the fitted modulus,
         # each re-anchoring the fixed-fabric fit on the newest run (two at most)
@@ -267,7 +322,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
             for u in np.linspace(0.02, 0.98, 49):
                 th = tidy(par.from_unit(float(u)))
                 pp = lambda c, th=th: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
-                E_u, err_u = _profile(ev, lab, exponent, E, pp)
+                E_u, err_u = _profile(ev, lab, exponent, E, pp, span=span)
                 if err_u < best[0]:
                     best = (err_u, th, E_u)
             _, th_new, E_new = best
@@ -282,7 +337,9 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         final, theta_f = min(finals, key=lambda p: p[0].error)
         c = Candidate(name, baseline_error, final.error,
                       {E_KEY: final.values[E_KEY], key: theta_f},
-                      1, runs=len(finals), comparison=final.comparison)
+                      1, runs=len(finals), comparison=final.comparison,
+                      views={v: (float("nan"), e) for v, e in
+                             best_in_views([f[0] for f in finals]).items()})
         log(f"  {name}: {pname} = {c.parameters[key]:.4g}, E = {c.parameters[E_KEY]:.4g}: "
             f"error {final.error:.2%} (predicted {err:.2%})")
         return c
@@ -292,14 +349,14 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     if not evs:
         return Candidate(name, baseline_error, float("inf"), {}, 1, runs=0,
                          why="every run failed")
-    prof = [_profile(ev, lab, exponent, E0) for ev in evs]
+    prof = [_profile(ev, lab, exponent, E0, span=span) for ev in evs]
     i = int(np.argmin([p[1] for p in prof]))
     u_i = par.to_unit(evs[i].values[key])
     step = (GRID[1] - GRID[0]) / 2
     more = [u for u in (u_i - step, u_i + step) if 0.0 <= u <= 1.0]
     evs2 = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
     evs += evs2
-    prof += [_profile(ev, lab, exponent, E0) for ev in evs2]
+    prof += [_profile(ev, lab, exponent, E0, span=span) for ev in evs2]
     j = int(np.argmin([p[1] for p in prof]))
     theta = evs[j].values[key]
     E_best = tidy(prof[j][0])
@@ -309,7 +366,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         if not got:
             break
         pool += got
-        E_next = tidy(_profile(got[0], lab, exponent, E_best)[0])
+        E_next = tidy(_profile(got[0], lab, exponent, E_best, span=span)[0])
         if math.isclose(E_next, E_best, rel_tol=0.01):
             break
         E_best = E_next
@@ -318,7 +375,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         f"{best.error:.2%} ({obj.compressions} runs)")
     return Candidate(name, baseline_error, best.error,
                      {E_KEY: best.values[E_KEY], key: best.values[key]}, 1,
-                     runs=obj.compressions, comparison=best.comparison)
+                     runs=obj.compressions, comparison=best.comparison,
+                     views={v: (float("nan"), e) for v, e in best_in_views(pool).items()})
 
 
 def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict):
@@ -338,29 +396,53 @@ def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict
     return float(best), note
 
 
-def judge(cands: list, e0: float, floor: float, n_eff: float) -> tuple[str, list]:
-    """Rank the candidates and give the verdict (module doc, steps 4 and 5)."""
-    aic0 = n_eff * math.log(max(e0, 1e-12) ** 2)
+def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
+    """Rank the candidates and give the verdict (module doc, steps 4 and 5).
+
+    e0 and floor are the baseline error and noise floor, each a number (one view)
+    or a dict view -> number; a candidate's error in a view is ``c.views[view][1]``
+    (``c.error_after`` for the measured view when it has no views)."""
+    e0s = e0 if isinstance(e0, dict) else {"measured": e0}
+    floors = floor if isinstance(floor, dict) else {"measured": floor}
     for c in cands:
-        c.aic = n_eff * math.log(max(c.error_after, 1e-12) ** 2) + 2 * c.added_parameters - aic0
+        per_view = {}
+        for v, b in e0s.items():
+            a = c.views.get(v, (None, c.error_after if v == "measured" else None))[1]
+            if a is None or not math.isfinite(a) or not math.isfinite(b):
+                continue
+            f = floors[v]
+            aic = n_eff * math.log(max(a, 1e-12) ** 2) + 2 * c.added_parameters \
+                - n_eff * math.log(max(b, 1e-12) ** 2)
+            per_view[v] = {"before": b, "after": a, "floor": f, "aic": aic,
+                           "clear": b > 2 * f and b - a > 2 * f and a <= 0.75 * b}
+            c.views[v] = (b, a)
+        if not per_view:
+            c.aic, c.significant, c.why = float("inf"), False, "no error could be measured"
+            continue
+        clear = [v for v, d in per_view.items() if d["clear"]]
+        # the view it is scored in: a clear one if any, else the most favourable
+        c.view = min(clear or per_view, key=lambda v: per_view[v]["aic"])
+        d = per_view[c.view]
+        c.aic = d["aic"]
+        by_features = c.feature_evidence >= FEATURE_Z and d["after"] <= 0.75 * d["before"]
         reasons = []
-        by_curve = e0 > 2 * floor and e0 - c.error_after > 2 * floor
-        by_features = c.feature_evidence >= FEATURE_Z
-        if c.error_after > 0.75 * e0:
-            reasons.append(f"error falls only to {c.error_after / e0:.0%} of the baseline's")
-        if not (by_curve or by_features):
-            if e0 <= 2 * floor:
-                reasons.append(f"baseline already within twice the noise floor ({e0:.2%} <= "
-                               f"2 x {floor:.2%})")
-            else:
-                reasons.append(f"improvement {e0 - c.error_after:.2%} not beyond twice the "
-                               f"noise floor ({2 * floor:.2%})")
+        if not (clear or by_features):
+            for v, d in per_view.items():
+                if d["before"] <= 2 * d["floor"]:
+                    reasons.append(f"{v} view: baseline already within twice the noise floor "
+                                   f"({d['before']:.2%} <= 2 x {d['floor']:.2%})")
+                elif d["after"] > 0.75 * d["before"]:
+                    reasons.append(f"{v} view: error falls only to {d['after'] / d['before']:.0%}"
+                                   f" of the baseline's")
+                else:
+                    reasons.append(f"{v} view: improvement {d['before'] - d['after']:.2%} not "
+                                   f"beyond twice the noise floor ({2 * d['floor']:.2%})")
             reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing scatter"
                            + (f" ({c.feature_note})" if c.feature_note else ""))
         if c.signature_score < -0.2:
             reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
         c.significant = not reasons
-        c.why = "; ".join(reasons) if reasons else "significant"
+        c.why = "; ".join(reasons) if reasons else f"significant in the {c.view} view"
     cands = sorted(cands, key=lambda c: (not c.significant, c.aic))
     verdict = cands[0].effect if cands and cands[0].significant else "none"
     return verdict, cands
@@ -418,6 +500,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
             f"{n!r}" + (f" (did you mean {h[0]!r}?)" if h else "") for n, h in hints.items())
             + f"; the catalogue has: {', '.join(CATALOGUE)}")
     case = Case(values=dict(case.values), source=case.source, effects={})   # baseline: none
+    E_start = case[E_KEY]
     notes: list[str] = []
     runs = 0
     packs: set = set()
@@ -453,9 +536,14 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     # each other packing gets its own modulus (at fixed fabric, no extra run), as the
     # calibration would give it: the scatter that calibration cannot absorb is the noise
     exponent = modulus_exponent(base_case, E_KEY)
-    d = [_profile(e, ref_lab, exponent, base_case[E_KEY])[1] for e in seed_evs]
-    sigma_pack = float(np.sqrt(np.mean(np.square(d))) / math.sqrt(2)) if d else 0.0
-    floor = math.hypot(sigma_lab, sigma_pack)
+    sigma_packs, floors = {}, {}
+    for v in VIEWS:
+        d = [_profile(e, ref_lab, exponent, base_case[E_KEY], toe=(v == "toe"))[1]
+             for e in seed_evs]
+        sigma_packs[v] = float(np.sqrt(np.mean(np.square(d))) / math.sqrt(2)) if d else 0.0
+        floors[v] = math.hypot(sigma_lab, sigma_packs[v])
+    sigma_pack, floor = sigma_packs["measured"], floors["measured"]
+    e0s = {"measured": e0, **{v: e for v, e in best_in_views(base_evs).items() if v != "measured"}}
     # feature scatter between packings: the scale of a clear signature residual
     feats = [curve_features(e.result.curve) for e in [best_base] + list(seed_evs)]
     scales = {}
@@ -466,11 +554,14 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     n = len(lab.curve)
     n_eff = max(10.0, n * (1 - max(rho, 0.0)) / (1 + max(rho, 0.0)))
     noise = {"lab": sigma_lab, "packing": sigma_pack, "floor": floor, "seeds": len(seed_evs),
+             "views": {v: {"baseline_error": e0s[v], "packing": sigma_packs[v],
+                           "floor": floors[v]} for v in VIEWS},
              "seed_errors": [float(e.error) for e in seed_evs], "n_eff": n_eff,
              "lab_noise_autocorrelation": rho}
     failures = failures_in_words(best_base.comparison, lab, best_base.result.curve, floor)
     log(f"baseline error {e0:.2%}; noise floor {floor:.2%} (lab {sigma_lab:.2%}, packing "
-        f"{sigma_pack:.2%})")
+        f"{sigma_pack:.2%}); toe view: error {e0s['toe']:.2%}, floor {floors['toe']:.2%} "
+        f"(packing {sigma_packs['toe']:.2%})")
     for f in failures:
         log(f"  - {f}")
 
@@ -484,7 +575,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         log(f"candidate {name}")
         c = fit_effect(name, base_case, lab, base_evs if not CATALOGUE[name].needs_dem
                        else [best_base], store=store, profile=profile, executor=executor,
-                       pack_dir=pack_dir, log=log)
+                       pack_dir=pack_dir, E_start=E_start, log=log)
         c.error_before = e0
         c.signature_score = float(CATALOGUE[name].signature_score(residual, scales))
         c.feature_evidence, c.feature_note = feature_evidence(
@@ -495,10 +586,10 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         cands.append(c)
 
     # 4. ranking and 5. verdict
-    verdict, cands = judge(cands, e0, floor, n_eff)
+    verdict, cands = judge(cands, e0s, floors, n_eff)
     if verdict == "none" and cands:
         notes.append(cands[0].why)
-    return Diagnosis(verdict, {"error": e0, "parameters": {
+    return Diagnosis(verdict, {"error": e0, "error_toe_view": e0s["toe"], "parameters": {
         **({"packing.friction": base_case["packing.friction"]} if packing_friction else {}),
         E_KEY: base_case[E_KEY]}}, cands, noise, failures, runs,
         len(packs), time.time() - t0, best_base.comparison, notes)
