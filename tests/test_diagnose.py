@@ -165,10 +165,13 @@ def test_diagnose_finds_a_strong_hidden_apparatus_compliance(engine_store, tmp_p
     """Small specimen, another packing than the model's, 0.4 % noise, frame modulus 150 MPa
     (about half the pack's): the compliance is named and the error falls 3-fold.
 
-    Measured twice (2026-12-14): the compliance ranked first both times with its modulus
-    recovered within 20 % (171, 176 MPa), but the error fell 2.0-fold and 1.3-fold: the
-    500-sphere curve is chaotic in E (moduli 1 % apart differ by up to 26 % of the stress
-    range), so the modulus-compliance fit lands on a different run each time. Not yet met."""
+    Measured twice (2026-12-14, first session): the compliance ranked first both times
+    (171, 176 MPa) but the error fell only 2.0- and 1.3-fold: the fit's modulus was held
+    within 3x of the baseline's, which had dropped to its 5 GPa bound to mimic the frame.
+    With the modulus searched around the starting one too (same call, run as a script
+    into a kept run store): verdict apparatus_compliance, 10.93 % -> 1.25 % (8.7-fold),
+    frame 145 MPa, E 41.8 GPa (truth 30: frame and modulus trade off on 500 spheres),
+    14 compressions, 2 packings, 5.1 min."""
     from liggghts_oedo.runner import Profile
     lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
                     {"modulus": 150e6})
