@@ -92,6 +92,8 @@ def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
     assert verdict == "contact_plasticity"
     best = ranked[0]
     assert best.view == "toe" and best.views["toe"] == (0.053, 0.030)
+    assert (best.error_before, best.error_after) == (0.053, 0.030)   # the judged view's
+    assert best.views["measured"] == (0.050, 0.044)
     assert "toe view" in best.why
     assert not ranked[1].significant
 
@@ -152,7 +154,7 @@ def test_diagnose_on_the_models_own_packing_names_the_compliance(engine_store, t
     doc = diag.to_json()
     assert doc["verdict"] == "apparatus_compliance", diag.describe()
     best = doc["ranking"][0]
-    assert best["error_after"] * 3 <= doc["baseline"]["error"], diag.describe()
+    assert best["error_after"] * 3 <= best["error_before"], diag.describe()
     assert best["parameters"]["effects.apparatus_compliance.modulus"] == pytest.approx(
         150e6, rel=0.3), diag.describe()
     assert set(doc["noise"]["views"]) == {"measured", "toe"}
@@ -183,7 +185,7 @@ def test_diagnose_finds_a_strong_hidden_apparatus_compliance(engine_store, tmp_p
     assert doc["verdict"] == "apparatus_compliance", diag.describe()
     best = doc["ranking"][0]
     assert best["effect"] == "apparatus_compliance"
-    assert best["error_after"] * 3 <= doc["baseline"]["error"], diag.describe()
+    assert best["error_after"] * 3 <= best["error_before"], diag.describe()
     assert set(doc) >= {"verdict", "ranking", "baseline"}
     assert set(best) >= {"effect", "error_before", "error_after", "parameters"}
     assert best["parameters"]["effects.apparatus_compliance.modulus"] == pytest.approx(
@@ -217,5 +219,6 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
         return
     assert diag.verdict == effect, diag.describe()
     best = diag.ranking[0]
-    assert best.error_after * 3 <= diag.baseline["error"], diag.describe()
-    assert best.error_after <= 2 * max(diag.noise["floor"], 0.01) * math.sqrt(2), diag.describe()
+    assert best.error_after * 3 <= best.error_before, diag.describe()
+    floor = diag.noise["views"][best.view]["floor"]
+    assert best.error_after <= 2 * max(floor, 0.01) * math.sqrt(2), diag.describe()

@@ -28,7 +28,8 @@
    over the parameter's bounds (log-spaced for log-scale parameters) are run
    at the baseline modulus, each run's error is minimised over the modulus at
    fixed fabric (strain ~ E^(-2/3), no extra run), the best bracket is refined
-   once, and the best pair is run. The candidate's error is the best *run*.
+   once, and the best pair is run. The candidate's error is the best *run*, in
+   each view; its ``error_before``/``error_after`` are those of the view it is judged in.
    Effects that need no DEM run (apparatus compliance) are fitted on the
    baseline runs alone.
 4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k, k the parameters the effect
@@ -148,13 +149,16 @@ class Diagnosis:
             lines.append(f"toe view (the model's seating toe mapped onto the lab's): baseline "
                          f"error {t['baseline_error']:.2%}, noise floor {t['floor']:.2%} "
                          f"(packing scatter {t['packing']:.2%})")
-        lines.append(f"{'effect':<26}{'error':>9}{'toe view':>10}{'AIC':>10}{'signature':>11}"
+        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'AIC':>10}{'signature':>11}"
                      f"  parameters")
+
+        def cell(c, v, w):
+            e = c.views.get(v, (None, c.error_after if v == "measured" else None))[1]
+            return f"{e:>{w}.2%}" if e is not None and math.isfinite(e) else f"{'-':>{w}}"
         for c in self.ranking:
             mark = "*" if c.significant else " "
-            toe = c.views.get("toe", (None, None))[1]
-            toe_s = f"{toe:>10.2%}" if toe is not None and math.isfinite(toe) else f"{'-':>10}"
-            lines.append(f"{mark}{c.effect:<25}{c.error_after:>9.2%}{toe_s}{c.aic:>10.1f}"
+            lines.append(f"{mark}{c.effect:<25}{cell(c, 'measured', 9)}{cell(c, 'toe', 10)}"
+                         f"{c.aic:>10.1f}"
                          f"{c.signature_score:>+11.2f}  "
                          + ", ".join(f"{k.split('.')[-1]} = {_show(k, v)}"
                                      for k, v in c.parameters.items()))
@@ -163,12 +167,12 @@ class Diagnosis:
                          + (f" ({self.notes[-1]})" if self.notes else ""))
         else:
             best = self.ranking[0]
-            lines.append(f"verdict: {self.verdict} - the error falls from {b['error']:.2%} to "
-                         f"{best.error_after:.2%} ({b['error'] / best.error_after:.1f}-fold)")
-            if best.view != "measured" and best.view in best.views:
-                e_b, e_a = best.views[best.view]
-                lines.append(f"  in the {best.view} view, where it is judged: {e_b:.2%} -> "
-                             f"{e_a:.2%} ({e_b / e_a:.1f}-fold)")
+            lines.append(f"verdict: {self.verdict} - the error falls from {best.error_before:.2%}"
+                         f" to {best.error_after:.2%} "
+                         f"({best.error_before / best.error_after:.1f}-fold, {best.view} view)")
+            m = best.views.get("measured")
+            if best.view != "measured" and m:
+                lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)
@@ -424,6 +428,9 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
         c.view = min(clear or per_view, key=lambda v: per_view[v]["aic"])
         d = per_view[c.view]
         c.aic = d["aic"]
+        # the candidate's errors are those of the view it is judged in (both views are
+        # kept in c.views): a fit judged with the toe mapped may leave another toe
+        c.error_before, c.error_after = d["before"], d["after"]
         by_features = c.feature_evidence >= FEATURE_Z and d["after"] <= 0.75 * d["before"]
         reasons = []
         if not (clear or by_features):
