@@ -10,7 +10,9 @@
                peak memory of streaming a dump with 4x more snapshots
 4. mpi:        np=2 against np=1: the same test deck from one packing of about 20,000
                spheres (slow: --only mpi;
-               `--only mpi-pack --work DIR` makes its packing beforehand)
+               `--only mpi-pack --work DIR` makes its packing beforehand;
+               `--only mpi-pour`: the same pour deck at np=1 and np=2 for 150 s each,
+               time per step over the steps both did, a quick stand-in)
 The machine is shared and noisy: ratios, not absolute times, are the result.
 """
 from __future__ import annotations
@@ -195,6 +197,43 @@ def bench_mpi(tmp: Path):
         f"{times[1]:.0f} s", times[2] / times[1], "0.5 would be ideal")
 
 
+def bench_mpi_pour(tmp: Path, seconds: float = 150.0):
+    """np=2 against np=1 on the pour of the same 20,000-sphere packing deck, each run for
+    `seconds` and then stopped: the time per step over the chunks (`run N` blocks) both
+    finished. A quick stand-in for `mpi` when no packing is at hand: the pour has fewer
+    contacts per sphere than a compression, so it says how the engine splits the work,
+    not what a test gains."""
+    deckset = render_pack(mpi_case())
+    chunks = {}
+    for np_ in (1, 2):
+        d = tmp / f"pour_np{np_}"
+        d.mkdir(parents=True, exist_ok=True)
+        for name, text in deckset.files.items():
+            (d / name).write_text(text)
+        prof = Profile()
+        prof.np = np_
+        proc = subprocess.Popen(prof.command(deckset.main), cwd=d, env=prof.environment(),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            proc.wait(timeout=seconds)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, 15)
+            proc.wait()
+        text = (d / "log.liggghts").read_text(errors="replace")
+        chunks[np_] = [(float(t), int(n)) for t, n in re.findall(
+            r"^Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps", text, re.M)]
+    k = min(len(chunks[1]), len(chunks[2]))
+    if k < 2:
+        raise SystemExit(f"mpi-pour: too few finished chunks in {seconds:g} s ({k})")
+    # the first chunk holds the insertion; both runs did the same k chunks
+    t1 = sum(t for t, _ in chunks[1][1:k])
+    t2 = sum(t for t, _ in chunks[2][1:k])
+    steps = sum(n for _, n in chunks[1][1:k])
+    row(f"mpi: pour loop time np=2 / np=1 (20,000 spheres, the same {steps:,} steps)",
+        f"{t2:.0f} s", f"{t1:.0f} s", t2 / t1, "0.5 would be ideal")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default="overhead,throughput,parse")
@@ -213,6 +252,8 @@ def main():
             tdir = bench_throughput(case, tmp, pdir)
         if "parse" in only:
             bench_parse(tdir, tmp)
+        if "mpi-pour" in only:
+            bench_mpi_pour(tmp)
         if "mpi-pack" in only:
             print(f"packed: {mpi_pack(tmp)}")
         if "mpi" in only:
