@@ -90,9 +90,15 @@ def minimal_deck(deck: str, steps: int, speed: float) -> str:
     return "\n".join(keep) + "\n"
 
 
+def loop_chunks(log: Path) -> list[tuple[float, int]]:
+    """(loop time, steps) of every `run` block in a LIGGGHTS log."""
+    return [(float(t), int(n)) for t, n in re.findall(
+        r"^Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps",
+        log.read_text(errors="replace"), re.M)]
+
+
 def loop_time(log: Path) -> float:
-    return sum(float(m.group(1)) for m in
-               re.finditer(r"^Loop time of ([0-9.eE+-]+)", log.read_text(errors="replace"), re.M))
+    return sum(t for t, _ in loop_chunks(log))
 
 
 def bench_throughput(case: Case, tmp: Path, pdir: Path):
@@ -220,9 +226,7 @@ def bench_mpi_pour(tmp: Path, seconds: float = 150.0):
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, 15)
             proc.wait()
-        text = (d / "log.liggghts").read_text(errors="replace")
-        chunks[np_] = [(float(t), int(n)) for t, n in re.findall(
-            r"^Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps", text, re.M)]
+        chunks[np_] = loop_chunks(d / "log.liggghts")
     k = min(len(chunks[1]), len(chunks[2]))
     if k < 2:
         raise SystemExit(f"mpi-pour: too few finished chunks in {seconds:g} s ({k})")

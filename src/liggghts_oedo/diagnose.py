@@ -106,6 +106,11 @@ class Candidate:
     views: dict = field(default_factory=dict)   # view -> (error before, error after)
     view: str = "measured"                      # the view it is scored in
 
+    def error_in(self, view: str) -> float | None:
+        """Its error after the fit in one view (error_after for the measured view when it
+        carries no views)."""
+        return self.views.get(view, (None, self.error_after if view == "measured" else None))[1]
+
     def to_json(self) -> dict:
         return {"effect": self.effect, "error_before": self.error_before,
                 "error_after": self.error_after, "parameters": self.parameters,
@@ -153,7 +158,7 @@ class Diagnosis:
                      f"  parameters")
 
         def cell(c, v, w):
-            e = c.views.get(v, (None, c.error_after if v == "measured" else None))[1]
+            e = c.error_in(v)
             return f"{e:>{w}.2%}" if e is not None and math.isfinite(e) else f"{'-':>{w}}"
         for c in self.ranking:
             mark = "*" if c.significant else " "
@@ -411,7 +416,7 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
     for c in cands:
         per_view = {}
         for v, b in e0s.items():
-            a = c.views.get(v, (None, c.error_after if v == "measured" else None))[1]
+            a = c.error_in(v)
             if a is None or not math.isfinite(a) or not math.isfinite(b):
                 continue
             f = floors[v]
@@ -550,7 +555,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         sigma_packs[v] = float(np.sqrt(np.mean(np.square(d))) / math.sqrt(2)) if d else 0.0
         floors[v] = math.hypot(sigma_lab, sigma_packs[v])
     sigma_pack, floor = sigma_packs["measured"], floors["measured"]
-    e0s = {"measured": e0, **{v: e for v, e in best_in_views(base_evs).items() if v != "measured"}}
+    e0s = best_in_views(base_evs)          # its "measured" entry is e0 (best_base's error)
     # feature scatter between packings: the scale of a clear signature residual
     feats = [curve_features(e.result.curve) for e in [best_base] + list(seed_evs)]
     scales = {}
