@@ -243,3 +243,19 @@ def test_timestep_is_a_fraction_of_the_critical_time(hertz_case, linear_case):
     # a timestep given in the case is used as given
     fixed = hertz_case.with_values({"timestep.value": "3e-8 s"})
     assert float(oedometer_context(fixed)["timestep"]) == pytest.approx(3e-8)
+
+
+def test_processor_grid_suits_the_specimen_shape(hertz_case):
+    """The pour is always cut across the axis; the test along it only when the
+    specimen is taller than pi/4 of its diameter (the smaller face between ranks)."""
+    from liggghts_oedo.decks import geometry, processor_grid, render_pack, render_test
+    geo = geometry(hertz_case)
+    D = 2 * geo.radius
+    assert processor_grid("pack", geo) == "* * 1"
+    assert processor_grid("test", geo, 0.5 * D) == "* * 1"
+    assert processor_grid("test", geo, 0.8 * D) == "1 1 *"
+    assert "processors      * * 1" in render_pack(hertz_case).files["pack.in"]
+    tall = render_test(hertz_case, packed_zmax=2 * D).files["oedometer.in"]
+    assert "processors      1 1 *" in tall
+    # before the box exists, as LIGGGHTS requires
+    assert tall.index("processors") < tall.index("read_data")

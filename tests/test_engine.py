@@ -26,7 +26,8 @@ from liggghts_oedo.errors import LiggghtsError
 from liggghts_oedo.parse import (PACK_COLUMNS, TEST_COLUMNS, parse_log, parse_marker_fields,
                                  parse_table, read_data_file)
 from liggghts_oedo.runner import Profile, RunStore, execute
-from liggghts_oedo.simulation import check_test_table, compress, pack, run_case
+from liggghts_oedo.simulation import (check_test_table, compress, pack, parallel_insertion_band,
+                                      run_case)
 
 GRAVITY = 9.81
 liggghts = pytest.mark.liggghts
@@ -345,3 +346,47 @@ def test_exploding_kinetic_energy_fails_the_run(tmp_path):
     t.loc[5, "kinetic_energy_J"] = math.nan
     with pytest.raises(LiggghtsError, match="non-finite"):
         check_test_table(t, case, tmp_path)
+
+
+# ---- MPI ---------------------------------------------------------------------------
+
+def mpi_grid(log: Path) -> tuple[int, int, int]:
+    """The processor grid LIGGGHTS reports ("  2 by 1 by 1 MPI processor grid")."""
+    for line in log.read_text().splitlines():
+        if line.strip().endswith("MPI processor grid"):
+            a, _, b, _, c = line.split()[:5]
+            return int(a), int(b), int(c)
+    raise AssertionError(f"{log} names no processor grid")
+
+
+@liggghts
+def test_two_ranks_use_the_decks_grid_and_reproduce_the_curve(engine_run, tmp_path):
+    """--np 2 under mpirun. The pour is split across the cylinder (2 x 1 x 1, the
+    settling pack would leave the upper rank of a z split idle); the test on this
+    specimen, taller (5.8 mm) than pi/4 of its 6 mm diameter, is split along z. No
+    sphere is lost, and from the same packing the curve is the one-rank curve to
+    within the chaos of a changed summation order (measured: constrained modulus
+    327 against 337 MPa at 1 and 2 ranks, 3 %)."""
+    profile = Profile(np=2)
+    store = RunStore(tmp_path / "runs")
+    # insert/pack keeps a radius off the cut between ranks (15 % of this 6 mm ring):
+    # the one-rank cloud's 0.3 solid fraction leaves 26 of 500 spheres out at two
+    dilute = engine_run.case.with_values({"packing.insertion_volume_fraction": 0.22})
+    assert parallel_insertion_band(dilute, 2) == pytest.approx(0.7 * 6 / (math.pi * 9), rel=1e-6)
+    pack_dir = pack(dilute, store, profile, progress=False)
+    assert mpi_grid(pack_dir / "log.liggghts") == (2, 1, 1)
+    assert json.loads((pack_dir / "done.json").read_text())["particles"] == 500
+
+    case = engine_run.case.with_values({"test.stages": ["load to 5 MPa"]})
+    test_dir = compress(case, store, profile, progress=False, pack_dir=engine_run.pack_dir)
+    assert mpi_grid(test_dir / "log.liggghts") == (1, 1, 2)
+    two = simulation.analyse(case, test_dir, engine_run.pack_dir)
+    assert two.summary["particle_count"] == 500
+    one = engine_run.result.curve
+    first_load = one[one["step"] <= one["step"].iloc[int(np.argmax(one["axial_stress_MPa"].to_numpy() >= 5.0))]]
+    strain_one = np.interp(5.0 * 0.8, first_load["axial_stress_MPa"], first_load["axial_strain"])
+    c2 = two.curve
+    strain_two = np.interp(5.0 * 0.8, c2["axial_stress_MPa"], c2["axial_strain"])
+    assert strain_two == pytest.approx(strain_one, rel=0.08)
+    m1 = engine_run.result.summary["constrained_modulus_MPa"]
+    assert two.summary["constrained_modulus_MPa"] == pytest.approx(m1, rel=0.25)

@@ -314,8 +314,24 @@ def _pair_args(c: dict, keywords: bool = True) -> str:
 # ----------------------------------------------------------------------------
 # the two decks
 
-def _engine(hard: bool) -> dict:
-    return {"hard_particles": hard, "skin": None, "processors": None}
+def _engine(hard: bool, processors: str) -> dict:
+    return {"hard_particles": hard, "skin": None, "processors": processors}
+
+
+def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = None) -> str:
+    """The ``processors`` command's grid for this deck, good for any number of ranks
+    (at one rank it is a no-op, so the deck and its run hash do not depend on ``--np``).
+
+    The pour is always split across the cylinder (``* * 1``): the pack settles into
+    the lower part of the box, so LIGGGHTS' default split of a flat box along z leaves
+    the upper rank nearly empty (20,000 spheres, bench/RESULTS.md: np=2 took 1.10x the
+    np=1 time split along z, 0.77x split across). The test splits along the axis of a
+    tall specimen and across a flat one, whichever cut is the smaller face between the
+    ranks: a z cut has area pi D^2/4, a cut along the axis D h, so z wins when
+    h > (pi/4) D."""
+    if phase == "pack" or specimen_height is None:
+        return "* * 1"
+    return "1 1 *" if specimen_height > math.pi / 4 * 2 * geo.radius else "* * 1"
 
 
 def _walls(geo: Geometry, mat: dict, top_move: str | None) -> dict:
@@ -341,7 +357,7 @@ def pack_context(case: Case) -> dict:
     chunk = 2000
     max_time = case["packing.max_settle_time"]
     top = max(geo.cell_height, geo.insertion_zhi) + 2 * dmax
-    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9)
+    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9, processors=processor_grid("pack", geo))
     eng["skin"] = _fmt(0.25 * dmin)
     seeds = _seeds(case["packing.seed"], psd.n_classes + 2)
     return {
@@ -444,7 +460,9 @@ def test_context(case: Case, packing_file: str = "packed.data",
     snapshot_every = max(output_every,
                          int(steps_est / max(1, case["test.snapshots"] - 1) / output_every)
                          * output_every)
-    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9 or c["normal"] != "hertz")
+    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9 or c["normal"] != "hertz",
+                  processors=processor_grid(
+                      "test", geo, geo.fill_height_estimate if packed_zmax is None else packed_zmax))
     eng["skin"] = _fmt(0.25 * dmin)
     plate_gap = 0.02 * dmin
     return {

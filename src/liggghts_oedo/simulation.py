@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import shutil
 import time
 from dataclasses import dataclass
@@ -70,6 +71,19 @@ def test_definition(case: Case, pack_dir: Path) -> dict:
             "decks": _files_hash(render_test(case, packed_zmax=zmax).files)}
 
 
+def parallel_insertion_band(case: Case, ranks: int) -> float:
+    """Fraction of the cross-section LIGGGHTS' insert/pack leaves empty at ``ranks``
+    ranks: it rejects a position closer than the particle's radius to a sub-domain
+    border (fix_insert_pack.cpp, ``dist_subbox_borders(pos) < rbound``), a band of
+    2 r_max on each cut of the ``* * 1`` grid, whose px x py = ranks has the fewest cuts
+    (LIGGGHTS picks it for a square box). 15 % for 0.7 mm spheres in a 6 mm ring at
+    two ranks, 1 % in the study's 75 mm cell."""
+    px = max(p for p in range(1, int(math.isqrt(ranks)) + 1) if ranks % p == 0)
+    cuts = px - 1 + ranks // px - 1
+    D = case["specimen.cell_diameter"]
+    return min(1.0, cuts * 2 * case.psd.d.max() / 2 * D / (math.pi * D * D / 4))
+
+
 def pack(case: Case, store: RunStore | None = None, profile: Profile | None = None,
          progress: bool | None = None) -> Path:
     store = store or RunStore()
@@ -86,10 +100,19 @@ def pack(case: Case, store: RunStore | None = None, profile: Profile | None = No
             counts[int(f[1])] = (int(f[2]), int(f[4]))
         short = {t: c for t, c in counts.items() if c[0] < c[1]}
         if short:
+            fraction = case["packing.insertion_volume_fraction"]
+            hint = f"lower packing.insertion_volume_fraction (now {fraction:g})"
+            ranks = (profile or Profile()).np
+            if ranks > 1:
+                band = parallel_insertion_band(case, ranks)
+                hint += (f": at --np {ranks} each rank inserts only at least a radius away "
+                         f"from the cuts between ranks, {band:.0%} of this cell's cross-"
+                         f"section, so try {fraction * (1 - band):.2g}, or pack at --np 1 "
+                         "(the packing is reused by tests at any --np)")
             raise LiggghtsError(
                 "insertion placed fewer particles than asked: " + ", ".join(
                     f"class {t}: {a} of {b}" for t, (a, b) in short.items()) +
-                "; lower packing.insertion_volume_fraction or raise specimen.cell_height", d)
+                f"; {hint}, or raise specimen.cell_height", d)
         table = parse_table(d / "pack_table.txt", PACK_COLUMNS)
         if not np.all(np.isfinite(table["kinetic_energy_J"])):
             raise LiggghtsError("kinetic energy became non-finite while packing: the packing "
