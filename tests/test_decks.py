@@ -259,3 +259,11 @@ def test_processor_grid_suits_the_specimen_shape(hertz_case):
     assert "processors      1 1 *" in tall
     # before the box exists, as LIGGGHTS requires
     assert tall.index("processors") < tall.index("read_data")
+
+
+def test_the_processor_grid_is_not_part_of_a_runs_hash():
+    """Like the number of ranks, the grid splits the work and leaves the run as it is."""
+    from liggghts_oedo.simulation import _files_hash
+    deck = "units si\nprocessors      {}\nread_data packed.data\n"
+    assert _files_hash({"d.in": deck.format("* * 1")}) == _files_hash({"d.in": deck.format("1 1 *")})
+    assert _files_hash({"d.in": deck.format("* * 1")}) != _files_hash({"d.in": deck.format("* * 1") + "run 1\n"})

@@ -42,13 +42,16 @@ def templates_version() -> str:
 
 def _files_hash(files: dict) -> str:
     """Hash of deck files as LIGGGHTS reads them: comment lines (which name the case)
-    do not count, so two cases with one packing share it."""
+    do not count, so two cases with one packing share it; nor does the processor grid,
+    which like the number of ranks (not in the hash either) changes how the work is
+    split, not the run."""
     h = hashlib.sha256()
     for name in sorted(files):
         text = files[name]
         if isinstance(text, bytes):
             text = text.decode("utf-8", errors="replace")
-        body = "\n".join(l for l in text.splitlines() if not l.lstrip().startswith("#"))
+        body = "\n".join(l for l in text.splitlines()
+                         if not l.lstrip().startswith(("#", "processors ")))
         h.update(name.encode())
         h.update(body.encode())
     return h.hexdigest()[:16]
