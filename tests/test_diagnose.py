@@ -87,12 +87,18 @@ def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
     # scatter is 1 % and the same fit takes 5.3 -> 3.0 %
     e0 = {"measured": 0.050, "toe": 0.053}
     floor = {"measured": 0.026, "toe": 0.0105}
-    verdict, ranked = judge([viewed("contact_plasticity", 0.044, 0.030),
-                             viewed("wall_friction", 0.057, 0.044)], e0, floor, n_eff=200)
+    plastic = viewed("contact_plasticity", 0.044, 0.030)
+    key = "effects.contact_plasticity.plasticity_ratio"
+    plastic.fits = {"measured": {"parameters": {key: 0.2}, "comparison": None},
+                    "toe": {"parameters": {key: 0.5}, "comparison": None}}
+    verdict, ranked = judge([plastic, viewed("wall_friction", 0.057, 0.044)], e0, floor,
+                            n_eff=200)
     assert verdict == "contact_plasticity"
     best = ranked[0]
     assert best.view == "toe" and best.views["toe"] == (0.053, 0.030)
     assert (best.error_before, best.error_after) == (0.053, 0.030)   # the judged view's
+    assert best.parameters == {key: 0.5}                              # fitted in that view
+    assert best.to_json()["parameters_by_view"]["measured"] == {key: 0.2}
     assert best.views["measured"] == (0.050, 0.044)
     assert "toe view" in best.why
     assert not ranked[1].significant
@@ -117,6 +123,17 @@ def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
     z, _ = feature_evidence(eff, residual, scales, {"bottom_top_ratio": 1.0},
                             {"bottom_top_ratio": 0.95})          # the fit did not follow
     assert z == 0.0
+
+
+def test_a_modulus_on_its_search_bound_is_said_in_words():
+    from liggghts_oedo.calibrate import make_parameter
+    from liggghts_oedo.diagnose import E_KEY, modulus_at_bound
+    case = Case.load(SMALL_CASE)                      # 25 GPa: bounds 5-125 GPa
+    par = make_parameter(case, E_KEY)
+    low = modulus_at_bound(5.05e9, par, 25e9)
+    assert "lower search bound" in low and "5.05 GPa" in low and "0.2 x" in low
+    assert "upper search bound" in modulus_at_bound(124e9, par, 25e9)
+    assert modulus_at_bound(30e9, par, 25e9) is None
 
 
 def test_an_unknown_effect_names_the_closest(tmp_path):
@@ -206,14 +223,22 @@ HIDDEN = [
 @pytest.mark.parametrize("effect,params", HIDDEN + [(None, None)],
                          ids=[h[0] for h in HIDDEN] + ["control"])
 def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
-    """1,200 spheres; lab from another packing (seed 20011), E = 30 GPa, 0.4 % noise."""
+    """1,200 spheres; lab from another packing (seed 20011), E = 30 GPa, 0.4 % noise;
+    two compressions at a time, as `liggghts-oedo diagnose` runs by default. With
+    ``--basetemp DIR`` each set's lab, diagnosis.json and diagnosis.txt stay in DIR."""
+    from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
     root = tmp_path_factory.getbasetemp() / "diagnosis_runs"
-    out = tmp_path_factory.mktemp("lab")
+    out = tmp_path_factory.mktemp(f"set_{effect or 'control'}")
     lab = synth_lab(root, out / "lab", DIAGNOSIS_CASE, effect, params)
-    diag = diagnose(lab, None, [h[0] for h in HIDDEN], store=RunStore(root), profile=Profile(),
-                    seeds=2, log=lambda *a: None)
+    executor = make_executor(2)
+    try:
+        diag = diagnose(lab, None, [h[0] for h in HIDDEN], store=RunStore(root),
+                        profile=Profile(), executor=executor, seeds=2, log=lambda *a: None)
+    finally:
+        executor.close()
     (out / "diagnosis.json").write_text(json.dumps(diag.to_json(), indent=1, default=float))
+    (out / "diagnosis.txt").write_text(diag.describe() + "\n")
     if effect is None:
         assert diag.verdict == "none", diag.describe()
         return

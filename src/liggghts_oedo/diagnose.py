@@ -105,6 +105,7 @@ class Candidate:
     comparison: Comparison | None = None
     views: dict = field(default_factory=dict)   # view -> (error before, error after)
     view: str = "measured"                      # the view it is scored in
+    fits: dict = field(default_factory=dict)    # view -> {parameters, comparison} fitted in it
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -114,6 +115,7 @@ class Candidate:
     def to_json(self) -> dict:
         return {"effect": self.effect, "error_before": self.error_before,
                 "error_after": self.error_after, "parameters": self.parameters,
+                "parameters_by_view": {k: f["parameters"] for k, f in self.fits.items()},
                 "views": {k: {"error_before": a, "error_after": b}
                           for k, (a, b) in self.views.items()}, "scored_in_view": self.view,
                 "added_parameters": self.added_parameters, "aic": self.aic,
@@ -344,11 +346,16 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
             return Candidate(name, baseline_error, float("inf"), {E_KEY: E, key: theta}, 1,
                              runs=0, why="every run failed")
         final, theta_f = min(finals, key=lambda p: p[0].error)
+        fits = {}
+        for v in VIEWS:
+            run, th = min(finals, key=lambda p: view_error(p[0].comparison, v))
+            fits[v] = {"parameters": {E_KEY: run.values[E_KEY], key: th},
+                       "comparison": run.comparison}
         c = Candidate(name, baseline_error, final.error,
                       {E_KEY: final.values[E_KEY], key: theta_f},
                       1, runs=len(finals), comparison=final.comparison,
                       views={v: (float("nan"), e) for v, e in
-                             best_in_views([f[0] for f in finals]).items()})
+                             best_in_views([f[0] for f in finals]).items()}, fits=fits)
         log(f"  {name}: {pname} = {c.parameters[key]:.4g}, E = {c.parameters[E_KEY]:.4g}: "
             f"error {final.error:.2%} (predicted {err:.2%})")
         return c
@@ -358,34 +365,56 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     if not evs:
         return Candidate(name, baseline_error, float("inf"), {}, 1, runs=0,
                          why="every run failed")
-    prof = [_profile(ev, lab, exponent, E0, span=span) for ev in evs]
-    i = int(np.argmin([p[1] for p in prof]))
-    u_i = par.to_unit(evs[i].values[key])
+
+    # each view gets its own fit, so the error a candidate is judged by belongs to the
+    # strength and modulus fitted in that view (a strength fitted with the toe mapped
+    # can move the seating and spoil the curve as measured); the runs are shared
+    def best_fit(view, pool):
+        """(error, strength, modulus) of the pool's best run in a view, modulus profiled."""
+        fits = [(_profile(ev, lab, exponent, E0, toe=(view == "toe"), span=span), ev)
+                for ev in pool]
+        (E, err), ev = min(fits, key=lambda f: f[0][1])
+        return err, ev.values[key], tidy(E)
+
     step = (GRID[1] - GRID[0]) / 2
-    more = [u for u in (u_i - step, u_i + step) if 0.0 <= u <= 1.0]
-    evs2 = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
-    evs += evs2
-    prof += [_profile(ev, lab, exponent, E0, span=span) for ev in evs2]
-    j = int(np.argmin([p[1] for p in prof]))
-    theta = evs[j].values[key]
-    E_best = tidy(prof[j][0])
+    tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
+    more = sorted({round(u, 6) for v in VIEWS
+                   for u0 in [par.to_unit(best_fit(v, evs)[1])]
+                   for u in (u0 - step, u0 + step) if 0.0 <= u <= 1.0} - tried)
+    evs += _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
     pool = list(evs)
-    for _ in range(2):      # run the fitted pair; re-anchor the modulus on that run
-        got = _evaluate(obj, [{E_KEY: E_best, key: theta}], log)
+    targets = {v: best_fit(v, evs)[1:] for v in VIEWS}
+    for _ in range(2):      # run each view's fitted pair; re-anchor its modulus on that run
+        pairs = sorted(set(targets.values()))
+        got = _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
         if not got:
             break
         pool += got
-        E_next = tidy(_profile(got[0], lab, exponent, E_best, span=span)[0])
-        if math.isclose(E_next, E_best, rel_tol=0.01):
+        moved = {}
+        for v, (th, E) in targets.items():
+            run = next((g for g in got if g.values[key] == th and g.values[E_KEY] == E), None)
+            if run is None:
+                continue
+            E_next = tidy(_profile(run, lab, exponent, E, toe=(v == "toe"), span=span)[0])
+            if not math.isclose(E_next, E, rel_tol=0.01):
+                moved[v] = (th, E_next)
+        if not moved:
             break
-        E_best = E_next
+        targets = moved
+    fits = {}
+    for v in VIEWS:
+        run = min(pool, key=lambda e: view_error(e.comparison, v))
+        fits[v] = {"parameters": {E_KEY: run.values[E_KEY], key: run.values[key]},
+                   "comparison": run.comparison}
     best = min(pool, key=lambda e: e.error)
     log(f"  {name}: {pname} = {best.values[key]:.4g}, E = {best.values[E_KEY]:.4g}: error "
-        f"{best.error:.2%} ({obj.compressions} runs)")
+        f"{best.error:.2%}; toe view: {pname} = {fits['toe']['parameters'][key]:.4g}, error "
+        f"{view_error(fits['toe']['comparison'], 'toe'):.2%} ({obj.compressions} runs)")
     return Candidate(name, baseline_error, best.error,
                      {E_KEY: best.values[E_KEY], key: best.values[key]}, 1,
                      runs=obj.compressions, comparison=best.comparison,
-                     views={v: (float("nan"), e) for v, e in best_in_views(pool).items()})
+                     views={v: (float("nan"), e) for v, e in best_in_views(pool).items()},
+                     fits=fits)
 
 
 def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict):
@@ -436,6 +465,9 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
         # the candidate's errors are those of the view it is judged in (both views are
         # kept in c.views): a fit judged with the toe mapped may leave another toe
         c.error_before, c.error_after = d["before"], d["after"]
+        if c.view in c.fits:     # and so are its parameters and its curve
+            c.parameters = dict(c.fits[c.view]["parameters"])
+            c.comparison = c.fits[c.view]["comparison"] or c.comparison
         by_features = c.feature_evidence >= FEATURE_Z and d["after"] <= 0.75 * d["before"]
         reasons = []
         if not (clear or by_features):
@@ -462,6 +494,23 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
 
 # ---------------------------------------------------------------------------
 # plain words
+
+def modulus_at_bound(E: float, par, E_start: float, rel: float = 0.03) -> str | None:
+    """A plain-words note when the calibrated modulus sits on its search bound: no
+    particle stiffness then gives the lab's curve, which is itself a finding (a frame
+    or bedding that gives, or contacts that yield, make the particles look soft)."""
+    if E <= par.lo * (1 + rel):
+        return (f"the calibrated modulus sits on its lower search bound ({_show(par.key, E)}, "
+                f"{E / E_start:.2g} x the starting {_show(par.key, E_start)}): no stiffness of "
+                "the particles alone makes the model as soft as the lab, so the missing "
+                "compliance lies elsewhere (frame and bedding, yielding or breaking contacts)")
+    if E >= par.hi / (1 + rel):
+        return (f"the calibrated modulus sits on its upper search bound ({_show(par.key, E)}, "
+                f"{E / E_start:.2g} x the starting {_show(par.key, E_start)}): no stiffness of "
+                "the particles alone makes the model as stiff as the lab (interlocking, "
+                "rolling resistance or wall friction would add stiffness)")
+    return None
+
 
 def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
                       floor: float) -> list[str]:
@@ -571,6 +620,9 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
              "seed_errors": [float(e.error) for e in seed_evs], "n_eff": n_eff,
              "lab_noise_autocorrelation": rho}
     failures = failures_in_words(best_base.comparison, lab, best_base.result.curve, floor)
+    at_bound = modulus_at_bound(base_case[E_KEY], make_parameter(case, E_KEY), E_start)
+    if at_bound:
+        failures.insert(0, at_bound)
     log(f"baseline error {e0:.2%}; noise floor {floor:.2%} (lab {sigma_lab:.2%}, packing "
         f"{sigma_pack:.2%}); toe view: error {e0s['toe']:.2%}, floor {floors['toe']:.2%} "
         f"(packing {sigma_packs['toe']:.2%})")
