@@ -125,6 +125,23 @@ def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
     assert z == 0.0
 
 
+def test_feature_misfit_counts_the_effects_features_in_packing_scatters():
+    from liggghts_oedo.diagnose import feature_misfit
+    from liggghts_oedo.effects.signatures import curve_features
+    lab = stand_in_curve(30e9)
+    lab["bottom_stress_MPa"] = 0.6 * lab["axial_stress_MPa"]
+    model = stand_in_curve(30e9)
+    model["bottom_stress_MPa"] = 0.8 * model["axial_stress_MPa"]
+    lab_feats, scales = curve_features(lab), {"bottom_top_ratio": 0.02}
+    wall = CATALOGUE["wall_friction"]
+    assert feature_misfit(wall, lab_feats, scales, model) == pytest.approx(10.0 ** 2)
+    model["bottom_stress_MPa"] = 0.6 * model["axial_stress_MPa"]
+    assert feature_misfit(wall, lab_feats, scales, model) == pytest.approx(0.0, abs=1e-12)
+    # an effect that declares no feature, or a lab that lacks it, adds nothing
+    assert feature_misfit(CATALOGUE["size_dependent_stiffness"], lab_feats, scales, model) == 0.0
+    assert feature_misfit(wall, curve_features(stand_in_curve(30e9)), scales, model) == 0.0
+
+
 def test_a_modulus_on_its_search_bound_is_said_in_words():
     from liggghts_oedo.calibrate import make_parameter
     from liggghts_oedo.diagnose import E_KEY, modulus_at_bound

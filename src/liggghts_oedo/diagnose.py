@@ -273,15 +273,34 @@ def _profile(ev, lab, exponent, E_ref, postprocess=None, toe: bool = True,
     return float(math.exp(res.x)), float(res.fun)
 
 
+def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
+    """Mean square of (lab - model) / packing scatter over the features the effect is
+    declared to move and the lab shows (0 when none can be measured)."""
+    if not eff.signature_features or model_curve is None:
+        return 0.0
+    mf = curve_features(model_curve)
+    z = [(lab_feats[f] - mf[f]) / scales[f] for f in eff.signature_features
+         if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
+         and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])]
+    return float(np.mean(np.square(z))) if z else 0.0
+
+
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                store, profile, executor, pack_dir: Path, E_start: float | None = None,
-               log=print) -> Candidate:
+               features: dict | None = None, log=print) -> Candidate:
     """Calibrate the effect's strength together with the modulus (module doc, step 3).
 
     The modulus is looked for within E_SPAN of both the baseline's and ``E_start`` (the
     case's modulus before calibration): a baseline without the effect may have bent its
     modulus far to mimic it (a compliant frame makes the particles look soft), and the
-    modulus that goes with the effect can lie beyond E_SPAN of it."""
+    modulus that goes with the effect can lie beyond E_SPAN of it.
+
+    ``features`` ({"lab": features of the lab curve, "scales": their packing scatter,
+    "floors": view -> noise floor}): a DEM candidate's strength is then chosen by the
+    curve error together with the features the effect is declared to move, each
+    feature's miss in units of its packing scatter costing as much as the noise floor
+    per unit (a wall friction is pinned by the bottom/top stress ratio, which one
+    packing's rearrangements hardly move, where the curve alone is chaotic)."""
     eff = CATALOGUE[name]
     pname = next(iter(eff.parameters))
     key = f"effects.{name}.{pname}"
@@ -369,12 +388,20 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     # each view gets its own fit, so the error a candidate is judged by belongs to the
     # strength and modulus fitted in that view (a strength fitted with the toe mapped
     # can move the seating and spoil the curve as measured); the runs are shared
+    def objective(view, err, ev):
+        if not features:
+            return err
+        miss = feature_misfit(eff, features["lab"], features["scales"], ev.result.curve)
+        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * miss)
+
     def best_fit(view, pool):
-        """(error, strength, modulus) of the pool's best run in a view, modulus profiled."""
-        fits = [(_profile(ev, lab, exponent, E0, toe=(view == "toe"), span=span), ev)
-                for ev in pool]
-        (E, err), ev = min(fits, key=lambda f: f[0][1])
-        return err, ev.values[key], tidy(E)
+        """(objective, strength, modulus) of the pool's best run in a view, modulus
+        profiled."""
+        fits = []
+        for ev in pool:
+            E, err = _profile(ev, lab, exponent, E0, toe=(view == "toe"), span=span)
+            fits.append((objective(view, err, ev), ev.values[key], tidy(E)))
+        return min(fits)
 
     step = (GRID[1] - GRID[0]) / 2
     tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
@@ -403,18 +430,17 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         targets = moved
     fits = {}
     for v in VIEWS:
-        run = min(pool, key=lambda e: view_error(e.comparison, v))
+        run = min(pool, key=lambda e: objective(v, view_error(e.comparison, v), e))
         fits[v] = {"parameters": {E_KEY: run.values[E_KEY], key: run.values[key]},
-                   "comparison": run.comparison}
-    best = min(pool, key=lambda e: e.error)
+                   "comparison": run.comparison, "error": view_error(run.comparison, v)}
+    best = min(pool, key=lambda e: objective("measured", e.error, e))
     log(f"  {name}: {pname} = {best.values[key]:.4g}, E = {best.values[E_KEY]:.4g}: error "
         f"{best.error:.2%}; toe view: {pname} = {fits['toe']['parameters'][key]:.4g}, error "
         f"{view_error(fits['toe']['comparison'], 'toe'):.2%} ({obj.compressions} runs)")
     return Candidate(name, baseline_error, best.error,
                      {E_KEY: best.values[E_KEY], key: best.values[key]}, 1,
                      runs=obj.compressions, comparison=best.comparison,
-                     views={v: (float("nan"), e) for v, e in best_in_views(pool).items()},
-                     fits=fits)
+                     views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits)
 
 
 def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict):
@@ -639,7 +665,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         log(f"candidate {name}")
         c = fit_effect(name, base_case, lab, base_evs if not CATALOGUE[name].needs_dem
                        else [best_base], store=store, profile=profile, executor=executor,
-                       pack_dir=pack_dir, E_start=E_start, log=log)
+                       pack_dir=pack_dir, E_start=E_start, log=log,
+                       features={"lab": lab_feats, "scales": scales, "floors": floors})
         c.error_before = e0
         c.signature_score = float(CATALOGUE[name].signature_score(residual, scales))
         c.feature_evidence, c.feature_note = feature_evidence(
