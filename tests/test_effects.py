@@ -623,3 +623,17 @@ def test_apparatus_compliance_on_a_real_curve_needs_no_rerun(engine_run):
     np.testing.assert_array_equal(res.curve["porosity"], base["porosity"])
     score, moved, wrong = declared_signature_holds("apparatus_compliance", res, engine_run.result)
     assert not wrong and score > 0.3, moved
+
+
+def test_an_edit_of_the_crushing_step_re_keys_the_runs(tmp_path, monkeypatch):
+    """The crushing step is Python a deck runs mid-run: its code defines a run as much as
+    the templates do."""
+    import liggghts_oedo.effects as effects
+    from liggghts_oedo.effects.particle_crushing import SCRIPT
+    from liggghts_oedo.simulation import templates_version
+    assert SCRIPT in effects.ENGINE_SCRIPTS
+    before = templates_version()
+    edited = tmp_path / SCRIPT.name
+    edited.write_text(SCRIPT.read_text() + "\n# a changed rule\n")
+    monkeypatch.setattr(effects, "ENGINE_SCRIPTS", (edited,))
+    assert templates_version() != before

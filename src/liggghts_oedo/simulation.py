@@ -33,8 +33,11 @@ KE_EXPLOSION_FACTOR = 1e4   # kinetic energy above this x (pack weight x d) is a
 
 
 def templates_version() -> str:
+    """Hash of what renders and drives the decks: the templates, and the scripts a deck
+    runs mid-run (the crushing step), so an edit of either re-keys the runs."""
+    from .effects import ENGINE_SCRIPTS
     h = hashlib.sha256()
-    for p in sorted(templates_dir().rglob("*.j2")):
+    for p in sorted(templates_dir().rglob("*.j2")) + sorted(ENGINE_SCRIPTS):
         h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:12]

@@ -9,3 +9,7 @@ from . import (apparatus_compliance, contact_plasticity, particle_crushing,  # n
                rolling_resistance,
                size_dependent_stiffness, wall_friction)
 from .signatures import FEATURES, curve_features, residual_features  # noqa: F401
+
+# Python scripts a rendered deck runs mid-run (``shell``); their code is part of a run's
+# definition as much as the templates are (simulation.templates_version hashes them)
+ENGINE_SCRIPTS = (particle_crushing.SCRIPT,)
