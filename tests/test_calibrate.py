@@ -281,3 +281,14 @@ def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
     assert cal.parameters["packing.friction"] == pytest.approx(0.5, abs=0.25)
     assert cal.packings <= 4
     assert KEY in cal.parameters and cal.runs <= 5 + 3
+
+
+def test_a_rise_of_the_measured_error_is_said_and_explained():
+    from types import SimpleNamespace as NS
+    from liggghts_oedo.calibrate import rise_note
+
+    def ev(err, toe):
+        return NS(error=err, comparison=NS(toe_corrected_error=toe))
+    note = rise_note(ev(0.0694, 0.0549), ev(0.1797, 0.0175))
+    assert "6.94% -> 17.97%" in note and "5.49% -> 1.75%" in note and "toe" in note
+    assert rise_note(ev(0.09, 0.08), ev(0.01, 0.01)) is None

@@ -883,6 +883,9 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     if packing is not None:
         values = {"packing.friction": packing.value, **values}
     calibrated = case.with_values(values) if values else case
+    rose = rise_note(before, after)
+    if rose:
+        notes.append(rose)
     sensitivity = _sensitivity(objective, after, values, modulus, sensitivity_runs)
     packings = len({str(e.pack_dir) for e in objective.history})
     return Calibration(
@@ -891,6 +894,22 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         executed=objective.executed, liggghts_wall_s=objective.liggghts_wall_s,
         wall_s=time.time() - t0, sensitivity=sensitivity, modulus=modulus, packing=packing,
         general=general, notes=notes)
+
+
+def rise_note(before: Evaluation, after: Evaluation) -> str | None:
+    """Words for a calibration whose error as measured rose: the modulus search fits
+    the curve with the model's seating toe mapped onto the lab's, so a toe the modulus
+    cannot set (the seating of the particles, the lab's bedding) may grow."""
+    if not after.error > before.error:
+        return None
+    tb = before.comparison.toe_corrected_error
+    ta = after.comparison.toe_corrected_error
+    toe = (f"; with the seating toe mapped onto the lab's it fell {tb:.2%} -> {ta:.2%}"
+           if tb is not None and ta is not None and ta < tb else "")
+    return (f"the error as measured rose, {before.error:.2%} -> {after.error:.2%}{toe}: the "
+            "modulus fits the curve beyond the seating toe, and the toe (how the particles "
+            "seat, the lab's bedding) is what differs; `compare` shows it by region, "
+            "`diagnose` asks which effect is missing")
 
 
 def _sensitivity(objective, after, values, modulus, real_runs) -> dict:
