@@ -82,18 +82,25 @@ def cmd_case_from_lab(args):
           f"stages {', '.join(s.label() for s in case.stages)}")
 
 
-def cmd_compare(args):
+def _lab_and_case(args):
+    """The lab of --lab and the case of CASE with --set, on the lab's stages with
+    --use-lab-stages."""
     from .case import Case
-    from .compare import plot_comparison, same_stress_path
-    from .results import ResultFolder, write_json
-    from .simulation import run_case
     lab = _read_lab(args)
     _print_notes(lab)
     case = _set_values(Case.load(args.case), args.set)
     if args.use_lab_stages:
         case = case.with_values({"test.stages": lab.stage_labels(),
                                  "test.seating_stress": f"{lab.seating_stress / 1e3:g} kPa"})
-    elif not same_stress_path(case, lab):
+    return lab, case
+
+
+def cmd_compare(args):
+    from .compare import plot_comparison, same_stress_path
+    from .results import ResultFolder, write_json
+    from .simulation import run_case
+    lab, case = _lab_and_case(args)
+    if not args.use_lab_stages and not same_stress_path(case, lab):
         raise SystemExit(
             f"liggghts-oedo: error: {case.source}: the case's stages "
             f"({', '.join(s.label() for s in case.stages)}) are not the lab's "
@@ -125,15 +132,9 @@ def cmd_compare(args):
 
 def cmd_calibrate(args):
     from .calibrate import calibrate, make_parameter
-    from .case import Case
     from .compare import plot_comparison
     from .results import ResultFolder, write_json
-    lab = _read_lab(args)
-    _print_notes(lab)
-    case = _set_values(Case.load(args.case), args.set)
-    if args.use_lab_stages:
-        case = case.with_values({"test.stages": lab.stage_labels(),
-                                 "test.seating_stress": f"{lab.seating_stress / 1e3:g} kPa"})
+    lab, case = _lab_and_case(args)
     params = args.param or ["youngs_modulus"]
     bounds = {}
     for b in args.bounds or []:
