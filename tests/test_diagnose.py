@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -242,10 +243,14 @@ HIDDEN = [
 def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     """1,200 spheres; lab from another packing (seed 20011), E = 30 GPa, 0.4 % noise;
     two compressions at a time, as `liggghts-oedo diagnose` runs by default. With
-    ``--basetemp DIR`` each set's lab, diagnosis.json and diagnosis.txt stay in DIR."""
+    ``--basetemp DIR`` each set's lab, diagnosis.json and diagnosis.txt stay in DIR;
+    with $LIGGGHTS_OEDO_RUNS the runs go to that store, so an interrupted set resumes
+    (every finished run is found again by its hash)."""
+    import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
-    root = tmp_path_factory.getbasetemp() / "diagnosis_runs"
+    root = Path(os.environ.get("LIGGGHTS_OEDO_RUNS") or
+                tmp_path_factory.getbasetemp() / "diagnosis_runs")
     out = tmp_path_factory.mktemp(f"set_{effect or 'control'}")
     lab = synth_lab(root, out / "lab", DIAGNOSIS_CASE, effect, params)
     executor = make_executor(2)
@@ -264,3 +269,10 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     assert best.error_after * 3 <= best.error_before, diag.describe()
     floor = diag.noise["views"][best.view]["floor"]
     assert best.error_after <= 2 * max(floor, 0.01) * math.sqrt(2), diag.describe()
+
+
+def test_parabola_vertex():
+    from liggghts_oedo.diagnose import _parabola_vertex
+    assert _parabola_vertex([0.0, 0.25, 0.5], [(u - 0.3) ** 2 for u in (0.0, 0.25, 0.5)]) == \
+        pytest.approx(0.3)
+    assert _parabola_vertex([0.0, 0.25, 0.5], [1.0, 2.0, 1.0]) is None      # opens downward

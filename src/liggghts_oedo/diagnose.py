@@ -28,14 +28,22 @@
    over the parameter's bounds (log-spaced for log-scale parameters) are run
    at the baseline modulus, each run's error is minimised over the modulus at
    fixed fabric (strain ~ E^(-2/3), no extra run), the best bracket is refined
-   once, and the best pair is run. The candidate's error is the best *run*, in
-   each view; its ``error_before``/``error_after`` are those of the view it is judged in.
+   once, a parabola through the best run and its neighbours gives the strength
+   to run with its modulus, in each view. A DEM candidate's strength is chosen
+   by the curve error together with the features the effect declares (each
+   miss in packing scatters costing the noise floor per unit). The candidate's
+   error is that of its chosen *run* in each view; its
+   ``error_before``/``error_after`` are those of the view it is judged in.
    Effects that need no DEM run (apparatus compliance) are fitted on the
    baseline runs alone.
-4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k, k the parameters the effect
-   adds, n_eff the number of lab points reduced for the correlation of the lab
-   noise (AR(1): n (1 - rho)/(1 + rho)), relative to the baseline's AIC in the
-   same view; a candidate is scored in the view most favourable to it. Each candidate is checked against its
+4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k + chi2_features, k the
+   parameters the effect adds, n_eff the number of lab points reduced for the
+   correlation of the lab noise (AR(1): n (1 - rho)/(1 + rho)), chi2_features
+   the sum over every curve feature the lab shows of ((lab - model) / packing
+   scatter)^2 (the same features for every candidate: a lab whose bottom plate
+   carries 2/3 of the top's load is a 30-scatter miss no fit of the curve
+   alone makes up), relative to the baseline's AIC in the same view; a
+   candidate is scored in the view most favourable to it. Each candidate is checked against its
    signature (the lab-minus-baseline curve features must go the way the
    effect moves them: ``Effect.signature_score``).
 5. **Verdict.** The best-ranked candidate counts when, in one view, the
@@ -106,6 +114,7 @@ class Candidate:
     views: dict = field(default_factory=dict)   # view -> (error before, error after)
     view: str = "measured"                      # the view it is scored in
     fits: dict = field(default_factory=dict)    # view -> {parameters, comparison} fitted in it
+    feature_chi2: dict = field(default_factory=dict)  # view -> chi2_features after - baseline's
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -121,6 +130,7 @@ class Candidate:
                 "added_parameters": self.added_parameters, "aic": self.aic,
                 "signature_score": self.signature_score, "significant": self.significant,
                 "feature_evidence": self.feature_evidence, "feature_note": self.feature_note,
+                "feature_chi2_change": self.feature_chi2,
                 "runs": self.runs, "why": self.why}
 
 
@@ -285,6 +295,31 @@ def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
     return float(np.mean(np.square(z))) if z else 0.0
 
 
+def feature_chi2(lab_feats: dict, scales: dict, model_curve) -> float:
+    """Sum over the features the lab and the model both show of ((lab - model) /
+    packing scatter)^2."""
+    if model_curve is None:
+        return 0.0
+    mf = curve_features(model_curve)
+    return float(sum(((lab_feats[f] - mf[f]) / scales[f]) ** 2 for f in scales
+                     if lab_feats.get(f) is not None and mf.get(f) is not None
+                     and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])))
+
+
+def _parabola_vertex(us, ys):
+    """The vertex of the parabola through three (u, y) points, or None if it opens
+    downward or the points are degenerate."""
+    (u0, u1, u2), (y0, y1, y2) = us, ys
+    d = (u0 - u1) * (u0 - u2) * (u1 - u2)
+    if abs(d) < 1e-12:
+        return None
+    a = (u2 * (y1 - y0) + u1 * (y0 - y2) + u0 * (y2 - y1)) / d
+    b = (u2 ** 2 * (y0 - y1) + u1 ** 2 * (y2 - y0) + u0 ** 2 * (y1 - y2)) / d
+    if a <= 0:
+        return None
+    return -b / (2 * a)
+
+
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                store, profile, executor, pack_dir: Path, E_start: float | None = None,
                features: dict | None = None, log=print) -> Candidate:
@@ -394,14 +429,43 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         miss = feature_misfit(eff, features["lab"], features["scales"], ev.result.curve)
         return math.sqrt(err ** 2 + features["floors"][view] ** 2 * miss)
 
-    def best_fit(view, pool):
-        """(objective, strength, modulus) of the pool's best run in a view, modulus
-        profiled."""
-        fits = []
+    def scored(view, pool):
+        """(objective, unit strength, strength, modulus) of each run in a view, the
+        modulus profiled, sorted by strength."""
+        out = []
         for ev in pool:
             E, err = _profile(ev, lab, exponent, E0, toe=(view == "toe"), span=span)
-            fits.append((objective(view, err, ev), ev.values[key], tidy(E)))
-        return min(fits)
+            out.append((objective(view, err, ev), par.to_unit(ev.values[key]), ev.values[key],
+                        tidy(E)))
+        return sorted(out, key=lambda r: r[1])
+
+    def best_fit(view, pool):
+        """(objective, strength, modulus) of the pool's best run in a view."""
+        r = min(scored(view, pool))
+        return r[0], r[2], r[3]
+
+    def vertex_fit(view, pool):
+        """(strength, modulus) to run: the vertex of the parabola through the best run
+        (in objective, at its strength) and its neighbours in strength, kept between
+        them; the best run's own pair when no parabola opens upward there. The
+        modulus is interpolated in log between the neighbours' profiled moduli."""
+        rows = scored(view, pool)
+        by_u = {}
+        for r in rows:                 # one run per strength: the best there
+            if r[1] not in by_u or r[0] < by_u[r[1]][0]:
+                by_u[r[1]] = r
+        rows = [by_u[u] for u in sorted(by_u)]
+        i = min(range(len(rows)), key=lambda j: rows[j][0])
+        if 0 < i < len(rows) - 1:
+            tri = rows[i - 1:i + 2]
+            u = _parabola_vertex([r[1] for r in tri], [r[0] for r in tri])
+            if u is not None and tri[0][1] < u < tri[2][1] and \
+                    abs(u - rows[i][1]) > 0.02 * (tri[2][1] - tri[0][1]):
+                j = 0 if u < rows[i][1] else 2
+                w = (u - rows[i][1]) / (tri[j][1] - rows[i][1])
+                E = math.exp((1 - w) * math.log(rows[i][3]) + w * math.log(tri[j][3]))
+                return tidy(par.from_unit(u)), tidy(E)
+        return rows[i][2], rows[i][3]
 
     step = (GRID[1] - GRID[0]) / 2
     tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
@@ -410,7 +474,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                    for u in (u0 - step, u0 + step) if 0.0 <= u <= 1.0} - tried)
     evs += _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
     pool = list(evs)
-    targets = {v: best_fit(v, evs)[1:] for v in VIEWS}
+    targets = {v: vertex_fit(v, evs) for v in VIEWS}
     for _ in range(2):      # run each view's fitted pair; re-anchor its modulus on that run
         pairs = sorted(set(targets.values()))
         got = _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
@@ -476,7 +540,7 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
                 continue
             f = floors[v]
             aic = n_eff * math.log(max(a, 1e-12) ** 2) + 2 * c.added_parameters \
-                - n_eff * math.log(max(b, 1e-12) ** 2)
+                - n_eff * math.log(max(b, 1e-12) ** 2) + c.feature_chi2.get(v, 0.0)
             per_view[v] = {"before": b, "after": a, "floor": f, "aic": aic,
                            "clear": b > 2 * f and b - a > 2 * f and a <= 0.75 * b}
             c.views[v] = (b, a)
@@ -673,6 +737,11 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
             CATALOGUE[name], residual, scales, base_feats,
             curve_features(c.comparison.model_curve) if c.comparison is not None
             and c.comparison.model_curve is not None else {})
+        chi2_base = feature_chi2(lab_feats, scales, best_base.result.curve)
+        for v in VIEWS:
+            cmp_v = (c.fits.get(v) or {}).get("comparison") or c.comparison
+            if cmp_v is not None and cmp_v.model_curve is not None:
+                c.feature_chi2[v] = feature_chi2(lab_feats, scales, cmp_v.model_curve) - chi2_base
         runs += c.runs
         cands.append(c)
 
