@@ -245,7 +245,15 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     two compressions at a time, as `liggghts-oedo diagnose` runs by default. With
     ``--basetemp DIR`` each set's lab, diagnosis.json and diagnosis.txt stay in DIR;
     with $LIGGGHTS_OEDO_RUNS the runs go to that store, so an interrupted set resumes
-    (every finished run is found again by its hash)."""
+    (every finished run is found again by its hash).
+
+    Measured 2026-12-15 (commit 161839a, 2 cores, one set at a time):
+    - wall_friction 0.3: verdict wall_friction (friction 0.2755), measured 4.23 % ->
+      1.45 % (2.9-fold: fails the 3-fold rule narrowly), 49 compressions, 26.3 min;
+    - contact_plasticity 0.6: verdict contact_plasticity (ratio 0.613), toe view
+      5.80 % -> 3.53 % (1.6-fold: fails; the floor there is 2.17 %), 45 runs, 18.4 min;
+    - control: verdict none (both views within twice their floors), 46 runs, 26.6 min;
+    - apparatus_compliance, particle_crushing, rolling_resistance: see the closing note."""
     import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
