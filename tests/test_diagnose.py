@@ -279,6 +279,19 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     assert best.error_after <= 2 * max(floor, 0.01) * math.sqrt(2), diag.describe()
 
 
+def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
+    """1,200-sphere compliance set: wall friction fitted to 0 (the baseline at another
+    modulus) fell 7.74 -> 2.82 % on a luckier realisation and was named."""
+    e0 = {"measured": 0.0774, "toe": 0.0155}
+    floor = {"measured": 0.0113, "toe": 0.0098}
+    wall = viewed("wall_friction", 0.0282, 0.0209)
+    wall.parameters = {"effects.wall_friction.friction": 0.0}
+    verdict, ranked = judge([wall], e0, floor, n_eff=200)
+    assert verdict == "none" and "off value" in ranked[0].why
+    wall.parameters = {"effects.wall_friction.friction": 0.2755}
+    assert judge([wall], e0, floor, n_eff=200)[0] == "wall_friction"
+
+
 def test_parabola_vertex():
     from liggghts_oedo.diagnose import _parabola_vertex
     assert _parabola_vertex([0.0, 0.25, 0.5], [(u - 0.3) ** 2 for u in (0.0, 0.25, 0.5)]) == \

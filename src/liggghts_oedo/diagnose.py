@@ -524,6 +524,27 @@ def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict
     return float(best), note
 
 
+def fitted_off(c) -> str | None:
+    """Words when the candidate's fitted strength is the value at which its effect does
+    nothing: it is then the baseline at another modulus, and whatever it gains is
+    another realisation of the same model (a chaotic packing), not the effect."""
+    eff = CATALOGUE.get(c.effect)
+    if eff is None or not eff.parameters:
+        return None
+    pname, spec = next(iter(eff.parameters.items()))
+    value = c.parameters.get(f"effects.{c.effect}.{pname}")
+    if spec.off is None or value is None:
+        return None
+    if spec.log_scale:
+        near = abs(math.log(value / spec.off)) <= 0.01 * math.log(spec.hi / spec.lo)
+    else:
+        near = abs(value - spec.off) <= 0.01 * (spec.hi - spec.lo)
+    if not near:
+        return None
+    return (f"fitted to its off value ({pname} = {_show(pname, value)}): it is the baseline "
+            "at another modulus, and what it gains is another realisation of the same model")
+
+
 def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
     """Rank the candidates and give the verdict (module doc, steps 4 and 5).
 
@@ -575,6 +596,9 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
                            + (f" ({c.feature_note})" if c.feature_note else ""))
         if c.signature_score < -0.2:
             reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
+        off = fitted_off(c)
+        if off:
+            reasons.append(off)
         c.significant = not reasons
         c.why = "; ".join(reasons) if reasons else f"significant in the {c.view} view"
     cands = sorted(cands, key=lambda c: (not c.significant, c.aic))

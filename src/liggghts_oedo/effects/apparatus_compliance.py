@@ -42,7 +42,7 @@ EFFECT = register(Effect(
               "stresses, recovered on unloading (less permanent strain as a fraction, unload "
               "less stiff against loading)",
     parameters={
-        "modulus": Param("pressure", 2e9, 5e7, 1e12, unit="MPa", log_scale=True,
+        "modulus": Param("pressure", 2e9, 5e7, 1e12, unit="MPa", log_scale=True, off=1e12,
                          doc="compliance modulus M_c: frame strain = (sigma - sigma_seat) / M_c"),
     },
     needs_dem=False,

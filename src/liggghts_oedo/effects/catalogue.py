@@ -30,6 +30,7 @@ class Param:
     log_scale: bool = False
     doc: str = ""
     fit: bool = True     # False: a convention or numerical setting, not calibrated
+    off: float | None = None   # the value at which the effect does nothing (SI), if any
 
 
 @dataclass(frozen=True)

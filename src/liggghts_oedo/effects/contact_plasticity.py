@@ -98,7 +98,7 @@ EFFECT = register(Effect(
     signature="more permanent strain after unloading, an unload much stiffer than the loading, "
               "a wider unload-reload loop, slightly softer virgin loading",
     parameters={
-        "plasticity_ratio": Param("float", 0.5, 0.0, 0.95,
+        "plasticity_ratio": Param("float", 0.5, 0.0, 0.95, off=0.0,
                                   doc="lambda_p = 1 - k1/k2 (0: elastic Hertz); a contact keeps "
                                       "lambda_p^(2/3) of its peak overlap when unloaded"),
     },

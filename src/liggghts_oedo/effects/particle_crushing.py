@@ -110,7 +110,7 @@ EFFECT = register(Effect(
               "permanent strain and a stiff unload; fines rise, Cu grows, permeability falls "
               "faster than porosity alone explains",
     parameters={
-        "strength": Param("pressure", 100e6, 1e6, 5e9, unit="MPa", log_scale=True,
+        "strength": Param("pressure", 100e6, 1e6, 5e9, unit="MPa", log_scale=True, off=5e9,
                           doc="characteristic particle strength sigma0 at the reference size "
                               "(mean particle stress with 1/e survival)"),
         "weibull_modulus": Param("float", 5.0, 1.0, 30.0,

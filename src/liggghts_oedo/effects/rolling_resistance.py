@@ -29,7 +29,7 @@ EFFECT = register(Effect(
     signature="looser packing (higher initial porosity), softer overall, and a modulus that "
               "grows faster with stress",
     parameters={
-        "coefficient": Param("float", 0.1, 0.0, 0.5,
+        "coefficient": Param("float", 0.1, 0.0, 0.5, off=0.0,
                              doc="rolling friction coefficient mu_r (torque <= mu_r R F_n)"),
     },
     affects_packing=True,

@@ -27,7 +27,7 @@ EFFECT = register(Effect(
     signature="part of the load goes into the ring: bottom stress below top stress, a stiffer "
               "apparent loading and a wider unload-reload loop",
     parameters={
-        "friction": Param("float", 0.3, 0.0, 1.5, doc="particle-wall sliding friction coefficient"),
+        "friction": Param("float", 0.3, 0.0, 1.5, off=0.0, doc="particle-wall sliding friction coefficient"),
     },
     materials=apply,
     # loop_width is left out: on another packing of the same case it moved the other way
