@@ -253,7 +253,10 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     - contact_plasticity 0.6: verdict contact_plasticity (ratio 0.613), toe view
       5.80 % -> 3.53 % (1.6-fold: fails; the floor there is 2.17 %), 45 runs, 18.4 min;
     - control: verdict none (both views within twice their floors), 46 runs, 26.6 min;
-    - apparatus_compliance, particle_crushing, rolling_resistance: see the closing note."""
+    - apparatus_compliance 800 MPa: verdict wall_friction at friction 0 (wrong: the baseline
+      on a luckier realisation, 7.74 -> 2.82 %), 47 runs, 18.1 min; since then an off-value
+      fit is no verdict, and the stored diagnosis re-judged names particle_crushing (wrong);
+    - particle_crushing, rolling_resistance: not rerun."""
     import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
