@@ -283,27 +283,29 @@ def _profile(ev, lab, exponent, E_ref, postprocess=None, toe: bool = True,
     return float(math.exp(res.x)), float(res.fun)
 
 
-def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
-    """Mean square of (lab - model) / packing scatter over the features the effect is
-    declared to move and the lab shows (0 when none can be measured)."""
-    if not eff.signature_features or model_curve is None:
-        return 0.0
+def feature_misses(lab_feats: dict, scales: dict, model_curve, names=None) -> list:
+    """(lab - model) / packing scatter for each feature in ``names`` (default: every
+    feature with a scatter) that the lab and the model both show."""
+    if model_curve is None:
+        return []
     mf = curve_features(model_curve)
-    z = [(lab_feats[f] - mf[f]) / scales[f] for f in eff.signature_features
-         if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
-         and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])]
+    return [(lab_feats[f] - mf[f]) / scales[f] for f in (scales if names is None else names)
+            if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
+            and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])]
+
+
+def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
+    """Mean square of the misses over the features the effect is declared to move and
+    the lab shows (0 when none can be measured)."""
+    if not eff.signature_features:
+        return 0.0
+    z = feature_misses(lab_feats, scales, model_curve, eff.signature_features)
     return float(np.mean(np.square(z))) if z else 0.0
 
 
 def feature_chi2(lab_feats: dict, scales: dict, model_curve) -> float:
-    """Sum over the features the lab and the model both show of ((lab - model) /
-    packing scatter)^2."""
-    if model_curve is None:
-        return 0.0
-    mf = curve_features(model_curve)
-    return float(sum(((lab_feats[f] - mf[f]) / scales[f]) ** 2 for f in scales
-                     if lab_feats.get(f) is not None and mf.get(f) is not None
-                     and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])))
+    """Sum of the squared misses over every feature the lab and the model both show."""
+    return float(np.sum(np.square(feature_misses(lab_feats, scales, model_curve))))
 
 
 def _parabola_vertex(us, ys):
@@ -423,11 +425,15 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     # each view gets its own fit, so the error a candidate is judged by belongs to the
     # strength and modulus fitted in that view (a strength fitted with the toe mapped
     # can move the seating and spoil the curve as measured); the runs are shared
+    misfits = {}         # run directory -> feature misfit (the same in both views)
+
     def objective(view, err, ev):
         if not features:
             return err
-        miss = feature_misfit(eff, features["lab"], features["scales"], ev.result.curve)
-        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * miss)
+        if ev.run_dir not in misfits:
+            misfits[ev.run_dir] = feature_misfit(eff, features["lab"], features["scales"],
+                                                 ev.result.curve)
+        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * misfits[ev.run_dir])
 
     def scored(view, pool):
         """(objective, unit strength, strength, modulus) of each run in a view, the
@@ -614,16 +620,16 @@ def modulus_at_bound(E: float, par, E_start: float, rel: float = 0.03) -> str | 
     particle stiffness then gives the lab's curve, which is itself a finding (a frame
     or bedding that gives, or contacts that yield, make the particles look soft)."""
     if E <= par.lo * (1 + rel):
-        return (f"the calibrated modulus sits on its lower search bound ({_show(par.key, E)}, "
-                f"{E / E_start:.2g} x the starting {_show(par.key, E_start)}): no stiffness of "
-                "the particles alone makes the model as soft as the lab, so the missing "
-                "compliance lies elsewhere (frame and bedding, yielding or breaking contacts)")
-    if E >= par.hi / (1 + rel):
-        return (f"the calibrated modulus sits on its upper search bound ({_show(par.key, E)}, "
-                f"{E / E_start:.2g} x the starting {_show(par.key, E_start)}): no stiffness of "
-                "the particles alone makes the model as stiff as the lab (interlocking, "
-                "rolling resistance or wall friction would add stiffness)")
-    return None
+        side, as_, why = ("lower", "soft", ", so the missing compliance lies elsewhere (frame and "
+                          "bedding, yielding or breaking contacts)")
+    elif E >= par.hi / (1 + rel):
+        side, as_, why = ("upper", "stiff", " (interlocking, rolling resistance or wall friction "
+                          "would add stiffness)")
+    else:
+        return None
+    return (f"the calibrated modulus sits on its {side} search bound ({_show(par.key, E)}, "
+            f"{E / E_start:.2g} x the starting {_show(par.key, E_start)}): no stiffness of the "
+            f"particles alone makes the model as {as_} as the lab{why}")
 
 
 def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
@@ -748,6 +754,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     base_feats = curve_features(best_base.result.curve)
     residual = {k: (None if lab_feats.get(k) is None or base_feats.get(k) is None
                     else lab_feats[k] - base_feats[k]) for k in lab_feats}
+    chi2_base = feature_chi2(lab_feats, scales, best_base.result.curve)
     cands = []
     for name in names:
         log(f"candidate {name}")
@@ -761,7 +768,6 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
             CATALOGUE[name], residual, scales, base_feats,
             curve_features(c.comparison.model_curve) if c.comparison is not None
             and c.comparison.model_curve is not None else {})
-        chi2_base = feature_chi2(lab_feats, scales, best_base.result.curve)
         for v in VIEWS:
             cmp_v = (c.fits.get(v) or {}).get("comparison") or c.comparison
             if cmp_v is not None and cmp_v.model_curve is not None:
