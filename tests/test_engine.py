@@ -233,6 +233,25 @@ def test_failed_run_is_kept_and_never_becomes_the_result(tmp_path):
     assert ok == final and store.is_done(final)
 
 
+def test_a_run_that_ends_without_a_curve_is_remembered_not_run_again(tmp_path):
+    """A deck that reports its physical outcome (a stage not reached by the strain
+    limit) gives it again for the same definition: the store says so at once."""
+    store = RunStore(tmp_path)
+    calls = []
+
+    def collapses(d):
+        calls.append(d)
+        raise LiggghtsError("LIGGGHTS run failed: stage 1 not reached", d, outcome=True)
+    with pytest.raises(LiggghtsError):
+        store.run("x", {"a": 4}, collapses)
+    with pytest.raises(LiggghtsError) as exc:
+        store.run("x", {"a": 4}, collapses)
+    assert len(calls) == 1 and exc.value.outcome and "recorded before" in str(exc.value)
+    assert Path(exc.value.run_dir).name.startswith("failed-x-")
+    # another definition still runs
+    assert store.run("x", {"a": 5}, lambda d: {"ok": True}).name.startswith("x-")
+
+
 def test_unfinished_directory_is_not_trusted(tmp_path):
     store = RunStore(tmp_path)
     final = store.path("x", {"a": 3})

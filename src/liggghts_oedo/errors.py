@@ -26,8 +26,12 @@ class ParseError(OedoError, ValueError):
 class LiggghtsError(OedoError, RuntimeError):
     """LIGGGHTS failed: an ERROR line, lost particles, a stage never reached..."""
 
-    def __init__(self, message: str, run_dir=None):
+    def __init__(self, message: str, run_dir=None, outcome: bool = False):
         self.run_dir = run_dir
+        # outcome: the deck ran to its end and reported a physical result that is not a
+        # curve (a stage never reached within the strain limit): the same definition
+        # gives it again, so a run store remembers it instead of running it twice
+        self.outcome = outcome
         if run_dir is not None:
             message = f"{message}\n  run directory kept for inspection: {run_dir}"
         super().__init__(message)

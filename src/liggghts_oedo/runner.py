@@ -155,7 +155,7 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
         raise LiggghtsError(f"LIGGGHTS stopped with: {info.errors[0]}", workdir)
     fails = info.marker("OEDO_FAIL")
     if fails:
-        raise LiggghtsError(f"LIGGGHTS run failed: {fails[0]}", workdir)
+        raise LiggghtsError(f"LIGGGHTS run failed: {fails[0]}", workdir, outcome=True)
     if rc != 0:
         raise LiggghtsError(f"LIGGGHTS exited with code {rc}; see {workdir/'screen.txt'}", workdir)
     if not info.done:
@@ -200,6 +200,7 @@ class RunStore:
         with self._lock(final.name):
             if self.is_done(final):
                 return final
+            self._raise_known_outcome(final)
             if final.exists():   # a directory without done.json: never ours to trust
                 final.rename(self.root / f"stale-{final.name}-{int(time.time())}")
             tmp = self.root / f".tmp-{final.name}-{os.getpid()}-{int(time.time()*1e3)}"
@@ -227,5 +228,23 @@ class RunStore:
                 if isinstance(exc, LiggghtsError) and exc.run_dir is not None \
                         and Path(exc.run_dir) == tmp:
                     exc.run_dir = failed
+                if isinstance(exc, LiggghtsError) and exc.outcome:
+                    message = str(exc.args[0]).split("\n  run directory kept")[0]
+                    self._outcome_file(final).write_text(json.dumps(
+                        {"message": message, "run_dir": failed.name}, indent=1))
                 raise
             return final
+
+    def _outcome_file(self, final: Path) -> Path:
+        return self.root / f"{final.name}.outcome.json"
+
+    def _raise_known_outcome(self, final: Path):
+        """Raise again the recorded outcome of a definition that ran to its end without
+        a curve (LiggghtsError.outcome): an interrupted sweep that resumes does not
+        spend a run to learn it twice."""
+        f = self._outcome_file(final)
+        if not f.exists():
+            return
+        rec = json.loads(f.read_text())
+        raise LiggghtsError(f"{rec['message']} (recorded before; delete {f} to run it again)",
+                            self.root / rec["run_dir"], outcome=True)
