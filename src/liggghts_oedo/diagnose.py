@@ -10,9 +10,19 @@
      self (Savitzky-Golay per branch), the error a perfect model would leave;
    - packing scatter ``sigma_pack``: the calibrated baseline on other packings
      (other seeds, as the study's Fig. 8), each given its own best modulus at
-     fixed fabric (the calibration absorbs a stiffer or softer packing); the
-     misfit left between two packings' curves is sqrt(2) sigma_pack.
+     fixed fabric (the calibration absorbs a stiffer or softer packing), pooled
+     with the baseline's own reruns at moduli within 25 % of each other (a
+     rerun at another modulus rearranges otherwise: another realisation, at no
+     extra cost); the misfit left between two realisations' curves is
+     sqrt(2) sigma_pack.
    The noise floor is ``sqrt(sigma_lab^2 + sigma_pack^2)``.
+   Every error the diagnosis judges by, the baseline's as much as a
+   candidate's, is of the kind the floor is measured in: a run's error at its
+   best modulus at fixed fabric (:class:`Profiles`), the best such run of its
+   pool. A run's own error at the modulus it was run at is a draw from the
+   rearrangement lottery (1,200 spheres, one packing: 2.9 % at 15.0 GPa,
+   8.4 % at 16.2 GPa against one lab), which a floor of profiled misfits does
+   not hold; it is reported beside (``run_error``).
    Both are measured in two *views* of the curve: ``measured`` (the headline
    error) and ``toe`` (the model's seating toe mapped onto the lab's,
    ``compare.align_toe``: seating is the least reproducible part of a packing,
@@ -29,13 +39,16 @@
    at the baseline modulus, each run's error is minimised over the modulus at
    fixed fabric (strain ~ E^(-2/3), no extra run), the best bracket is refined
    once, a parabola through the best run and its neighbours gives the strength
-   to run with its modulus, in each view. A DEM candidate's strength is chosen
+   to run with its modulus, in each view (one run each: its own profile places
+   the modulus). A DEM candidate's strength is chosen
    by the curve error together with the features the effect declares (each
    miss in packing scatters costing the noise floor per unit). The candidate's
-   error is that of its chosen *run* in each view; its
-   ``error_before``/``error_after`` are those of the view it is judged in.
-   Effects that need no DEM run (apparatus compliance) are fitted on the
-   baseline runs alone.
+   error in each view is that of its best run there, at that run's best
+   modulus; its ``error_before``/``error_after`` are those of the view it is
+   judged in. Effects that need no DEM run (apparatus compliance) are fitted on
+   the baseline runs alone, and one run at the fitted modulus joins them. A
+   candidate whose signature contradicts the lab (score below
+   ``SIGNATURE_VETO``) is not fitted: the verdict rule would refuse it anyway.
 4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k + chi2_features, k the
    parameters the effect adds, n_eff the number of lab points reduced for the
    correlation of the lab noise (AR(1): n (1 - rho)/(1 + rho)), chi2_features
@@ -65,7 +78,7 @@ import pandas as pd
 from .calibrate import (LabObjective, Surrogate, make_parameter, modulus_exponent,
                         scaled_curve, search_modulus, search_packing_friction, tidy)
 from .case import Case
-from .compare import Comparison, compare, plot_comparison
+from .compare import Comparison, compare, plot_comparison, toe_reference
 from .effects import CATALOGUE
 from .effects.signatures import FEATURE_SCALES, curve_features
 from .errors import OedoError
@@ -76,6 +89,7 @@ GRID = (0.125, 0.375, 0.625, 0.875)      # strengths tried, in [0, 1] scaled coo
 E_SPAN = 3.0                             # the modulus profile looks within E/3 .. 3E
 FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
 VIEWS = ("measured", "toe")              # the two views of the curve (module doc, step 2)
+SIGNATURE_VETO = -0.2                    # a signature score below this contradicts the lab
 
 
 def view_error(comparison: Comparison | None, view: str) -> float:
@@ -84,12 +98,6 @@ def view_error(comparison: Comparison | None, view: str) -> float:
         return float("inf")
     e = comparison.error if view == "measured" else comparison.toe_corrected_error
     return float(e) if e is not None and math.isfinite(e) else float("inf")
-
-
-def best_in_views(evs) -> dict:
-    """The smallest error of a set of runs in each view."""
-    return {v: min((view_error(e.comparison, v) for e in evs), default=float("inf"))
-            for v in VIEWS}
 
 
 class DiagnosisError(OedoError, ValueError):
@@ -115,6 +123,7 @@ class Candidate:
     view: str = "measured"                      # the view it is scored in
     fits: dict = field(default_factory=dict)    # view -> {parameters, comparison} fitted in it
     feature_chi2: dict = field(default_factory=dict)  # view -> chi2_features after - baseline's
+    skipped: str = ""                           # why it was not fitted (no runs spent)
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -131,7 +140,9 @@ class Candidate:
                 "signature_score": self.signature_score, "significant": self.significant,
                 "feature_evidence": self.feature_evidence, "feature_note": self.feature_note,
                 "feature_chi2_change": self.feature_chi2,
-                "runs": self.runs, "why": self.why}
+                "run_errors": {k: {"error": f.get("run_error"), "modulus": f.get("run_modulus")}
+                               for k, f in self.fits.items()},
+                "runs": self.runs, "why": self.why, "skipped": bool(self.skipped)}
 
 
 @dataclass
@@ -155,12 +166,14 @@ class Diagnosis:
 
     def describe(self) -> str:
         b = self.baseline
-        lines = [f"baseline (no effect): error {b['error']:.2%} with "
+        lines = [f"baseline (no effect): error {b['error']:.2%} at its best modulus on its "
+                 f"packing (the run itself {b.get('run_error', b['error']):.2%}) with "
                  + ", ".join(f"{k} = {_show(k, v)}" for k, v in b["parameters"].items())]
         lines += [f"  - {f}" for f in self.failures]
         n = self.noise
         lines.append(f"noise floor {n['floor']:.2%} (lab noise {n['lab']:.2%}, packing scatter "
-                     f"{n['packing']:.2%} from {n['seeds']} other packings)")
+                     f"{n['packing']:.2%} from {n['seeds']} other packings and "
+                     f"{n.get('rerun_pairs', 0)} pairs of reruns)")
         t = n.get("views", {}).get("toe")
         if t:
             lines.append(f"toe view (the model's seating toe mapped onto the lab's): baseline "
@@ -277,10 +290,70 @@ def _profile(ev, lab, exponent, E_ref, postprocess=None, toe: bool = True,
 
     def err(logE):
         c = scaled_curve(ev.result.curve, math.exp(logE) / E_run, exponent)
-        return compare(postprocess(c), lab).error
+        return view_error(compare(postprocess(c), lab, toe_corrected=toe),
+                          "toe" if toe else "measured")
     res = minimize_scalar(err, bounds=(math.log(lo), math.log(hi)),
                           method="bounded", options={"xatol": 1e-3})
     return float(math.exp(res.x)), float(res.fun)
+
+
+class Profiles:
+    """A run's error at its best modulus at fixed fabric, in a view (cached).
+
+    This is the error the diagnosis judges by, for the baseline and every
+    candidate alike, and the one its noise floor is measured in: a run at
+    another modulus is another realisation of the packing's rearrangements (on
+    1,200 spheres the same packing run at 15.0 and 16.2 GPa missed one lab by
+    2.9 % and 8.4 %), so a run's own error is a draw from a lottery whose spread
+    the floor does not hold; its profiled error is what that realisation can do
+    at its best modulus, the quantity the packing scatter is measured in."""
+
+    def __init__(self, lab, exponent, span):
+        self.lab, self.exponent, self.span = lab, exponent, span
+        self._cache = {}
+
+    def __call__(self, ev, view: str) -> tuple[float, float]:
+        """(modulus, error) of run ``ev`` in ``view``."""
+        k = (str(ev.run_dir), view)
+        if k not in self._cache:
+            if ev.result is None or self.exponent is None:
+                self._cache[k] = (ev.values.get(E_KEY), view_error(ev.comparison, view))
+            else:
+                self._cache[k] = _profile(ev, self.lab, self.exponent, ev.values[E_KEY],
+                                          toe=(view == "toe"), span=self.span)
+        return self._cache[k]
+
+    def comparison(self, ev, view: str) -> Comparison | None:
+        """The comparison of run ``ev`` at its best modulus in ``view`` (the curve the
+        error belongs to, for the report and the picture)."""
+        if ev.result is None or self.exponent is None:
+            return ev.comparison
+        E, _ = self(ev, view)
+        toe = toe_reference(self.lab) if view == "toe" else None
+        return compare(scaled_curve(ev.result.curve, E / ev.values[E_KEY], self.exponent, toe),
+                       self.lab)
+
+
+def realisation_scatter(evs, lab, exponent, pairs_within: float = 1.25) -> dict:
+    """Profiled misfits between reruns of one packing at nearby moduli (within a
+    factor ``pairs_within``), each run posing as the lab for the other: view ->
+    list of misfits. A rerun at another modulus rearranges otherwise, and this is
+    scatter a calibration meets even on the lab's own packing."""
+    out = {v: [] for v in VIEWS}
+    if exponent is None:
+        return out
+    for i, a in enumerate(evs):
+        for b in evs[i + 1:]:
+            Ea, Eb = a.values.get(E_KEY), b.values.get(E_KEY)
+            if not Ea or not Eb or Ea == Eb or max(Ea, Eb) / min(Ea, Eb) > pairs_within \
+                    or str(a.pack_dir) != str(b.pack_dir):
+                continue
+            for x, y in ((a, b), (b, a)):
+                ref = curve_as_lab(x.result.curve, lab, "rerun")
+                for v in VIEWS:
+                    out[v].append(_profile(y, ref, exponent, x.values[E_KEY],
+                                           toe=(v == "toe"))[1])
+    return out
 
 
 def feature_misses(lab_feats: dict, scales: dict, model_curve, names=None) -> list:
@@ -324,7 +397,8 @@ def _parabola_vertex(us, ys):
 
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                store, profile, executor, pack_dir: Path, E_start: float | None = None,
-               features: dict | None = None, log=print) -> Candidate:
+               features: dict | None = None, profiles: Profiles | None = None,
+               log=print) -> Candidate:
     """Calibrate the effect's strength together with the modulus (module doc, step 3).
 
     The modulus is looked for within E_SPAN of both the baseline's and ``E_start`` (the
@@ -337,7 +411,10 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     curve error together with the features the effect is declared to move, each
     feature's miss in units of its packing scatter costing as much as the noise floor
     per unit (a wall friction is pinned by the bottom/top stress ratio, which one
-    packing's rearrangements hardly move, where the curve alone is chaotic)."""
+    packing's rearrangements hardly move, where the curve alone is chaotic).
+
+    Every error here is a run's error at its best modulus at fixed fabric
+    (:class:`Profiles`), in each view; the modulus reported is that best modulus."""
     eff = CATALOGUE[name]
     pname = next(iter(eff.parameters))
     key = f"effects.{name}.{pname}"
@@ -347,74 +424,12 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     E1 = E_start or E0
     span = (min(E0, E1) / E_SPAN, max(E0, E1) * E_SPAN)
     exponent = modulus_exponent(base_case, E_KEY)
-    baseline_error = min(e.error for e in baseline_evs)
+    profiles = profiles or Profiles(lab, exponent, span)
+    baseline_error = min(profiles(e, "measured")[1] for e in baseline_evs)
     if not eff.needs_dem:
-        # post-processing only: the baseline runs carry the whole fit
-        best = (float("inf"), None, None, None)
-        for ev in baseline_evs:
-            for u in np.linspace(0.02, 0.98, 25):
-                theta = tidy(par.from_unit(float(u)))
-                pp = lambda c, th=theta: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
-                E, err = _profile(ev, lab, exponent, E0, pp, span=span)
-                if err < best[0]:
-                    best = (err, theta, E, ev)
-        err, theta, E, ev = best
-        # refine the strength around the best grid point
-        from scipy.optimize import minimize_scalar
-        u0 = par.to_unit(theta)
-
-        def f(u):
-            th = par.from_unit(float(np.clip(u, 0, 1)))
-            pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
-            return _profile(ev, lab, exponent, E0, pp, span=span)[1]
-        res = minimize_scalar(f, bounds=(max(0.0, u0 - 0.04), min(1.0, u0 + 0.04)),
-                              method="bounded", options={"xatol": 1e-3})
-        if res.fun < err:
-            theta = tidy(par.from_unit(float(res.x)))
-            pp = lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})  # noqa: E731
-            E, err = _profile(ev, lab, exponent, E0, pp, span=span)
-        E = tidy(E)
-        # the candidate's error is measured, not predicted: runs at the fitted modulus,
-        # each re-anchoring the fixed-fabric fit on the newest run (two at most)
-        obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
-                           pack_dir=pack_dir)
-        finals = []
-        for _ in range(2):
-            got = _evaluate(obj, [{E_KEY: E}], log)
-            if not got:
-                break
-            finals.append((got[0], theta))
-            ev = got[0]
-            best = (float("inf"), theta, E)
-            for u in np.linspace(0.02, 0.98, 49):
-                th = tidy(par.from_unit(float(u)))
-                pp = lambda c, th=th: eff.postprocess(c, case, {**case.effects[name], pname: th})  # noqa: E731
-                E_u, err_u = _profile(ev, lab, exponent, E, pp, span=span)
-                if err_u < best[0]:
-                    best = (err_u, th, E_u)
-            _, th_new, E_new = best
-            if math.isclose(th_new, theta, rel_tol=0.01) and math.isclose(E_new, E, rel_tol=0.01):
-                break
-            theta, E = th_new, tidy(E_new)
-            obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
-                               pack_dir=pack_dir)
-        if not finals:
-            return Candidate(name, baseline_error, float("inf"), {E_KEY: E, key: theta}, 1,
-                             runs=0, why="every run failed")
-        final, theta_f = min(finals, key=lambda p: p[0].error)
-        fits = {}
-        for v in VIEWS:
-            run, th = min(finals, key=lambda p: view_error(p[0].comparison, v))
-            fits[v] = {"parameters": {E_KEY: run.values[E_KEY], key: th},
-                       "comparison": run.comparison}
-        c = Candidate(name, baseline_error, final.error,
-                      {E_KEY: final.values[E_KEY], key: theta_f},
-                      1, runs=len(finals), comparison=final.comparison,
-                      views={v: (float("nan"), e) for v, e in
-                             best_in_views([f[0] for f in finals]).items()}, fits=fits)
-        log(f"  {name}: {pname} = {c.parameters[key]:.4g}, E = {c.parameters[E_KEY]:.4g}: "
-            f"error {final.error:.2%} (predicted {err:.2%})")
-        return c
+        return _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, exponent,
+                                  baseline_error, store=store, profile=profile,
+                                  executor=executor, pack_dir=pack_dir, log=log)
     obj = LabObjective(case, lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
     evs = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in GRID], log)
@@ -427,7 +442,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     # can move the seating and spoil the curve as measured); the runs are shared
     misfits = {}         # run directory -> feature misfit (the same in both views)
 
-    def objective(view, err, ev):
+    def objective(view, ev):
+        err = profiles(ev, view)[1]
         if not features:
             return err
         if ev.run_dir not in misfits:
@@ -438,17 +454,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     def scored(view, pool):
         """(objective, unit strength, strength, modulus) of each run in a view, the
         modulus profiled, sorted by strength."""
-        out = []
-        for ev in pool:
-            E, err = _profile(ev, lab, exponent, E0, toe=(view == "toe"), span=span)
-            out.append((objective(view, err, ev), par.to_unit(ev.values[key]), ev.values[key],
-                        tidy(E)))
-        return sorted(out, key=lambda r: r[1])
-
-    def best_fit(view, pool):
-        """(objective, strength, modulus) of the pool's best run in a view."""
-        r = min(scored(view, pool))
-        return r[0], r[2], r[3]
+        return sorted(((objective(view, ev), par.to_unit(ev.values[key]), ev.values[key],
+                        tidy(profiles(ev, view)[0])) for ev in pool), key=lambda r: r[1])
 
     def vertex_fit(view, pool):
         """(strength, modulus) to run: the vertex of the parabola through the best run
@@ -476,40 +483,88 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     step = (GRID[1] - GRID[0]) / 2
     tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
     more = sorted({round(u, 6) for v in VIEWS
-                   for u0 in [par.to_unit(best_fit(v, evs)[1])]
+                   for u0 in [min(scored(v, evs))[1]]
                    for u in (u0 - step, u0 + step) if 0.0 <= u <= 1.0} - tried)
     evs += _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
-    pool = list(evs)
-    targets = {v: vertex_fit(v, evs) for v in VIEWS}
-    for _ in range(2):      # run each view's fitted pair; re-anchor its modulus on that run
-        pairs = sorted(set(targets.values()))
-        got = _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
-        if not got:
-            break
-        pool += got
-        moved = {}
-        for v, (th, E) in targets.items():
-            run = next((g for g in got if g.values[key] == th and g.values[E_KEY] == E), None)
-            if run is None:
-                continue
-            E_next = tidy(_profile(run, lab, exponent, E, toe=(v == "toe"), span=span)[0])
-            if not math.isclose(E_next, E, rel_tol=0.01):
-                moved[v] = (th, E_next)
-        if not moved:
-            break
-        targets = moved
+    # one run at each view's fitted pair: its own profile places the modulus, so no
+    # re-anchoring run is needed
+    pairs = sorted({vertex_fit(v, evs) for v in VIEWS})
+    pool = evs + _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
     fits = {}
     for v in VIEWS:
-        run = min(pool, key=lambda e: objective(v, view_error(e.comparison, v), e))
-        fits[v] = {"parameters": {E_KEY: run.values[E_KEY], key: run.values[key]},
-                   "comparison": run.comparison, "error": view_error(run.comparison, v)}
-    best = min(pool, key=lambda e: objective("measured", e.error, e))
-    log(f"  {name}: {pname} = {best.values[key]:.4g}, E = {best.values[E_KEY]:.4g}: error "
-        f"{best.error:.2%}; toe view: {pname} = {fits['toe']['parameters'][key]:.4g}, error "
-        f"{view_error(fits['toe']['comparison'], 'toe'):.2%} ({obj.compressions} runs)")
-    return Candidate(name, baseline_error, best.error,
-                     {E_KEY: best.values[E_KEY], key: best.values[key]}, 1,
-                     runs=obj.compressions, comparison=best.comparison,
+        run = min(pool, key=lambda e: objective(v, e))
+        E_v, err_v = profiles(run, v)
+        fits[v] = {"parameters": {E_KEY: tidy(E_v), key: run.values[key]},
+                   "comparison": profiles.comparison(run, v), "error": err_v,
+                   "run_error": view_error(run.comparison, v), "run_modulus": run.values[E_KEY]}
+    m = fits["measured"]
+    log(f"  {name}: {pname} = {m['parameters'][key]:.4g}, E = {m['parameters'][E_KEY]:.4g}: "
+        f"error {m['error']:.2%} (the run at {m['run_modulus']:.4g}: {m['run_error']:.2%}); "
+        f"toe view: {pname} = {fits['toe']['parameters'][key]:.4g}, error "
+        f"{fits['toe']['error']:.2%} ({obj.compressions} runs)")
+    return Candidate(name, baseline_error, m["error"], dict(m["parameters"]), 1,
+                     runs=obj.compressions, comparison=m["comparison"],
+                     views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits)
+
+
+def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, exponent,
+                       baseline_error, *, store, profile, executor, pack_dir, log) -> Candidate:
+    """A post-processing effect (apparatus compliance): its strength and the modulus
+    are fitted on the finished runs alone, in each view; one run at the fitted
+    modulus (another realisation) joins the pool."""
+    from scipy.optimize import minimize_scalar
+    pname = key.split(".")[-1]
+
+    def pp_for(theta):
+        return lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})
+
+    def fit(view, pool):
+        """(error, strength, modulus, run): the best over the pool's runs and a grid
+        of strengths, refined around the best."""
+        toe = view == "toe"
+        best = (float("inf"), None, None, None)
+        for ev in pool:
+            for u in np.linspace(0.02, 0.98, 25):
+                theta = tidy(par.from_unit(float(u)))
+                E, err = _profile(ev, lab, exponent, ev.values[E_KEY], pp_for(theta),
+                                  toe=toe, span=span)
+                if err < best[0]:
+                    best = (err, theta, E, ev)
+        err, theta, E, ev = best
+        u0 = par.to_unit(theta)
+
+        def f(u):
+            th = par.from_unit(float(np.clip(u, 0, 1)))
+            return _profile(ev, lab, exponent, ev.values[E_KEY], pp_for(th), toe=toe,
+                            span=span)[1]
+        res = minimize_scalar(f, bounds=(max(0.0, u0 - 0.04), min(1.0, u0 + 0.04)),
+                              method="bounded", options={"xatol": 1e-3})
+        if res.fun < err:
+            theta = tidy(par.from_unit(float(res.x)))
+            E, err = _profile(ev, lab, exponent, ev.values[E_KEY], pp_for(theta), toe=toe,
+                              span=span)
+        return err, theta, tidy(E), ev
+
+    first = {v: fit(v, baseline_evs) for v in VIEWS}
+    _, theta, E, _ = first["measured"]
+    obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
+                       pack_dir=pack_dir)
+    got = _evaluate(obj, [{E_KEY: E}], log)
+    pool = list(baseline_evs) + got
+    fits = {}
+    for v in VIEWS:
+        err, th, E_v, ev = fit(v, pool) if got else first[v]
+        c = compare(pp_for(th)(scaled_curve(ev.result.curve, E_v / ev.values[E_KEY], exponent)),
+                    lab)
+        fits[v] = {"parameters": {E_KEY: E_v, key: th}, "comparison": c, "error": err,
+                   "run_error": view_error(got[0].comparison, v) if got else float("nan"),
+                   "run_modulus": E}
+    m = fits["measured"]
+    log(f"  {name}: {pname} = {m['parameters'][key]:.4g}, E = {m['parameters'][E_KEY]:.4g}: "
+        f"error {m['error']:.2%}; toe view: {pname} = {fits['toe']['parameters'][key]:.4g}, "
+        f"error {fits['toe']['error']:.2%} ({len(got)} run)")
+    return Candidate(name, baseline_error, m["error"], dict(m["parameters"]), 1,
+                     runs=len(got), comparison=m["comparison"],
                      views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits)
 
 
@@ -560,6 +615,9 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
     e0s = e0 if isinstance(e0, dict) else {"measured": e0}
     floors = floor if isinstance(floor, dict) else {"measured": floor}
     for c in cands:
+        if c.skipped:
+            c.aic, c.significant, c.why = float("inf"), False, c.skipped
+            continue
         per_view = {}
         for v, b in e0s.items():
             a = c.error_in(v)
@@ -600,7 +658,7 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
                                    f"beyond twice the noise floor ({2 * d['floor']:.2%})")
             reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing scatter"
                            + (f" ({c.feature_note})" if c.feature_note else ""))
-        if c.signature_score < -0.2:
+        if c.signature_score < SIGNATURE_VETO:
             reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
         off = fitted_off(c)
         if off:
@@ -704,7 +762,12 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     pack_dir = best_base.pack_dir
     runs += obj.compressions
     packs |= {str(e.pack_dir) for e in obj.history}
-    e0 = best_base.error
+    exponent = modulus_exponent(base_case, E_KEY)
+    E0 = base_case[E_KEY]
+    profiles = Profiles(lab, exponent, (min(E0, E_start) / E_SPAN, max(E0, E_start) * E_SPAN))
+    # the baseline's error in each view: its best run at its best modulus (Profiles)
+    e0s = {v: min(profiles(e, v)[1] for e in base_evs) for v in VIEWS}
+    e0 = e0s["measured"]
 
     # 2. noise: lab, and packing scatter from other seeds at the baseline parameters
     sigma_lab, rho = lab_noise(lab)
@@ -715,16 +778,19 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     packs |= {str(e.pack_dir) for e in seed_evs}
     ref_lab = curve_as_lab(best_base.result.curve, lab, "baseline packing")
     # each other packing gets its own modulus (at fixed fabric, no extra run), as the
-    # calibration would give it: the scatter that calibration cannot absorb is the noise
-    exponent = modulus_exponent(base_case, E_KEY)
-    sigma_packs, floors = {}, {}
+    # calibration would give it: the scatter that calibration cannot absorb is the noise;
+    # the baseline's own reruns at nearby moduli (other realisations of one packing)
+    # are pooled with them, at no cost
+    reruns = realisation_scatter([e for e in base_evs if e.result is not None], lab, exponent)
+    sigma_packs, floors, sigma_seeds, sigma_reruns = {}, {}, {}, {}
     for v in VIEWS:
         d = [_profile(e, ref_lab, exponent, base_case[E_KEY], toe=(v == "toe"))[1]
              for e in seed_evs]
-        sigma_packs[v] = float(np.sqrt(np.mean(np.square(d))) / math.sqrt(2)) if d else 0.0
+        rms = lambda x: float(np.sqrt(np.mean(np.square(x))) / math.sqrt(2)) if x else 0.0  # noqa: E731
+        sigma_seeds[v], sigma_reruns[v] = rms(d), rms(reruns[v])
+        sigma_packs[v] = rms(d + reruns[v])
         floors[v] = math.hypot(sigma_lab, sigma_packs[v])
     sigma_pack, floor = sigma_packs["measured"], floors["measured"]
-    e0s = best_in_views(base_evs)          # its "measured" entry is e0 (best_base's error)
     # feature scatter between packings: the scale of a clear signature residual
     feats = [curve_features(e.result.curve) for e in [best_base] + list(seed_evs)]
     scales = {}
@@ -736,10 +802,16 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     n_eff = max(10.0, n * (1 - max(rho, 0.0)) / (1 + max(rho, 0.0)))
     noise = {"lab": sigma_lab, "packing": sigma_pack, "floor": floor, "seeds": len(seed_evs),
              "views": {v: {"baseline_error": e0s[v], "packing": sigma_packs[v],
-                           "floor": floors[v]} for v in VIEWS},
+                           "floor": floors[v], "other_packings": sigma_seeds[v],
+                           "reruns": sigma_reruns[v]} for v in VIEWS},
+             "rerun_pairs": len(reruns["measured"]) // 2,
+             "baseline_run_error": float(best_base.error),
              "seed_errors": [float(e.error) for e in seed_evs], "n_eff": n_eff,
              "lab_noise_autocorrelation": rho}
-    failures = failures_in_words(best_base.comparison, lab, best_base.result.curve, floor)
+    # the words and the picture: the baseline's best run at its best modulus
+    best_m = min(base_evs, key=lambda e: profiles(e, "measured")[1])
+    base_cmp = profiles.comparison(best_m, "measured")
+    failures = failures_in_words(base_cmp, lab, base_cmp.model_curve, floor)
     at_bound = modulus_at_bound(base_case[E_KEY], make_parameter(case, E_KEY), E_start)
     if at_bound:
         failures.insert(0, at_bound)
@@ -757,13 +829,23 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     chi2_base = feature_chi2(lab_feats, scales, best_base.result.curve)
     cands = []
     for name in names:
+        score = float(CATALOGUE[name].signature_score(residual, scales))
+        if score < SIGNATURE_VETO:
+            # the verdict rule would refuse it whatever its fit: no runs spent on it
+            log(f"candidate {name}: not fitted, its signature contradicts the lab "
+                f"(score {score:+.2f})")
+            c = Candidate(name, e0, float("inf"), {}, 1, signature_score=score,
+                          skipped=f"not fitted: its signature contradicts the lab "
+                                  f"(score {score:+.2f})")
+            cands.append(c)
+            continue
         log(f"candidate {name}")
         c = fit_effect(name, base_case, lab, base_evs if not CATALOGUE[name].needs_dem
                        else [best_base], store=store, profile=profile, executor=executor,
-                       pack_dir=pack_dir, E_start=E_start, log=log,
+                       pack_dir=pack_dir, E_start=E_start, log=log, profiles=profiles,
                        features={"lab": lab_feats, "scales": scales, "floors": floors})
         c.error_before = e0
-        c.signature_score = float(CATALOGUE[name].signature_score(residual, scales))
+        c.signature_score = score
         c.feature_evidence, c.feature_note = feature_evidence(
             CATALOGUE[name], residual, scales, base_feats,
             curve_features(c.comparison.model_curve) if c.comparison is not None
@@ -779,10 +861,12 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     verdict, cands = judge(cands, e0s, floors, n_eff)
     if verdict == "none" and cands:
         notes.append(cands[0].why)
-    return Diagnosis(verdict, {"error": e0, "error_toe_view": e0s["toe"], "parameters": {
+    return Diagnosis(verdict, {"error": e0, "error_toe_view": e0s["toe"],
+                               "run_error": float(best_base.error), "parameters": {
         **({"packing.friction": base_case["packing.friction"]} if packing_friction else {}),
-        E_KEY: base_case[E_KEY]}}, cands, noise, failures, runs,
-        len(packs), time.time() - t0, best_base.comparison, notes)
+        E_KEY: tidy(profiles(best_m, "measured")[0])}, "runs_at_modulus": base_case[E_KEY]},
+        cands, noise, failures, runs,
+        len(packs), time.time() - t0, base_cmp, notes)
 
 
 def plot_diagnosis(diag: Diagnosis, path, title: str = ""):
