@@ -26,6 +26,19 @@ def _branches(ax, curve, x, y, label, color=None, **kw):
     return line
 
 
+def finish(fig, ax, path, xlabel: str, ylabel: str, title: str = "", legend: float = 8):
+    """Label one set of axes (grid, legend) and write the figure as a PNG."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
+
+
 def stress_strain(curves: dict, path, title="", lab=None):
     """curves: label -> curve DataFrame. Optional lab curve (DataFrame) overlaid."""
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
@@ -34,14 +47,7 @@ def stress_strain(curves: dict, path, title="", lab=None):
                   "axial_strain_pct", "axial_stress_MPa", label)
     if lab is not None:
         ax.plot(lab["axial_strain"] * 100, lab["axial_stress_MPa"], "k.", ms=3, label="lab")
-    ax.set_xlabel("axial strain (%)")
-    ax.set_ylabel("axial stress (MPa)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    finish(fig, ax, path, "axial strain (%)", "axial stress (MPa)", title)
 
 
 def porosity_permeability(curve, path, title=""):

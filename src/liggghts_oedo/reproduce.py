@@ -566,6 +566,11 @@ def _mpl():
     return plt
 
 
+def finish(*args, **kw):
+    from .plots import finish as _finish
+    return _finish(*args, **kw)
+
+
 def figure_stress_strain(curves: dict, path, title: str):
     """Figs. 14-17 (and 8): label -> curve DataFrame."""
     from .plots import stress_strain
@@ -654,15 +659,8 @@ def figure_permeability(curves: dict, path, title: str):
             w = load[load["permeability_window_m2"].notna()]
             ax.plot(w["axial_stress_MPa"], w["permeability_window_m2"] / w["permeability_window_m2"].iloc[0],
                     "--", color=f"C{i}", label=f"{label}, window")
-    ax.set_xlabel("axial stress (MPa)")
-    ax.set_ylabel("K / K at seating (Kozeny-Carman)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return Path(path)
+    return finish(fig, ax, path, "axial stress (MPa)", "K / K at seating (Kozeny-Carman)", title,
+                  legend=7)
 
 
 # ---------------------------------------------------------------------------
@@ -720,15 +718,7 @@ def figure_calibration(lab, trials: list, path, title: str, key: str):
         ax.plot(load["axial_strain"] * 100, load["axial_stress_MPa"], color=f"C{i}",
                 lw=2.4 if v == best[0] else 1.1,
                 label=f"{key.split('.')[-1]} = {v / unit:.4g} GPa: error {err:.1%}")
-    ax.set_xlabel("axial strain (%)")
-    ax.set_ylabel("axial stress (MPa)")
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7.5)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return Path(path)
+    return finish(fig, ax, path, "axial strain (%)", "axial stress (MPa)", title, legend=7.5)
 
 
 # ---------------------------------------------------------------------------
