@@ -1214,9 +1214,13 @@ def readme(settings, runs, t3, found, rates, calib, figs, renders, full_cells, f
             slow_bad = t[~t["passes"]]
             if len(slow_bad):
                 v = float(slow_bad["plate_speed_mm_s"].min())
-                L.append(f"Dynamic effects (misfit above {settings.rate_tolerance:.0%}) appear "
-                         f"from {v:g} mm/s here, i.e. a strain rate of "
-                         f"{float(slow_bad['strain_rate_per_s'].min()):.3g} /s.\n")
+                L.append(f"The misfit exceeds {settings.rate_tolerance:.0%} from {v:g} mm/s "
+                         f"here, i.e. a strain rate of "
+                         f"{float(slow_bad['strain_rate_per_s'].min()):.3g} /s. This bounds the "
+                         "dynamic effect from above, it does not measure it: on a specimen this "
+                         "small a rerun of the same packing at any other speed rearranges "
+                         "otherwise (1,200 spheres run at two moduli 8 % apart already differ "
+                         "by a few % of the stress range, `liggghts_oedo.diagnose`).\n")
             else:
                 L.append("No speed run here departs from the slowest by more than the tolerance.\n")
             if f"rate_{model}" in figs:
