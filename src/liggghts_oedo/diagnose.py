@@ -90,6 +90,7 @@ E_SPAN = 3.0                             # the modulus profile looks within E/3 
 FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
 VIEWS = ("measured", "toe")              # the two views of the curve (module doc, step 2)
 SIGNATURE_VETO = -0.2                    # a signature score below this contradicts the lab
+PROFILE_LOCAL = 1.25                     # a judged run's modulus is profiled within this factor
 
 
 def view_error(comparison: Comparison | None, view: str) -> float:
@@ -308,9 +309,16 @@ class Profiles:
     the floor does not hold; its profiled error is what that realisation can do
     at its best modulus, the quantity the packing scatter is measured in."""
 
-    def __init__(self, lab, exponent, span):
-        self.lab, self.exponent, self.span = lab, exponent, span
+    def __init__(self, lab, exponent, span, local: float | None = None):
+        self.lab, self.exponent, self.span, self.local = lab, exponent, span, local
         self._cache = {}
+
+    def span_of(self, E_run: float) -> tuple[float, float]:
+        """The moduli a run at E_run is profiled over: ``span``, and with ``local``
+        within that factor of its own (fixed fabric holds near the run only)."""
+        if not self.local:
+            return self.span
+        return max(self.span[0], E_run / self.local), min(self.span[1], E_run * self.local)
 
     def __call__(self, ev, view: str) -> tuple[float, float]:
         """(modulus, error) of run ``ev`` in ``view``."""
@@ -320,7 +328,8 @@ class Profiles:
                 self._cache[k] = (ev.values.get(E_KEY), view_error(ev.comparison, view))
             else:
                 self._cache[k] = _profile(ev, self.lab, self.exponent, ev.values[E_KEY],
-                                          toe=(view == "toe"), span=self.span)
+                                          toe=(view == "toe"),
+                                          span=self.span_of(ev.values[E_KEY]))
         return self._cache[k]
 
     def comparison(self, ev, view: str) -> Comparison | None:
@@ -350,9 +359,10 @@ def realisation_scatter(evs, lab, exponent, pairs_within: float = 1.25) -> dict:
                 continue
             for x, y in ((a, b), (b, a)):
                 ref = curve_as_lab(x.result.curve, lab, "rerun")
+                Ey = y.values[E_KEY]
                 for v in VIEWS:
-                    out[v].append(_profile(y, ref, exponent, x.values[E_KEY],
-                                           toe=(v == "toe"))[1])
+                    out[v].append(_profile(y, ref, exponent, Ey, toe=(v == "toe"),
+                                           span=(Ey / PROFILE_LOCAL, Ey * PROFILE_LOCAL))[1])
     return out
 
 
@@ -424,11 +434,15 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     E1 = E_start or E0
     span = (min(E0, E1) / E_SPAN, max(E0, E1) * E_SPAN)
     exponent = modulus_exponent(base_case, E_KEY)
-    profiles = profiles or Profiles(lab, exponent, span)
+    # judged: each run at its best modulus near its own; choose: over the whole span, to
+    # place the next run (a grid run at the baseline's modulus may belong far from it)
+    profiles = profiles or Profiles(lab, exponent, span, local=PROFILE_LOCAL)
+    choose = Profiles(lab, exponent, span)
     baseline_error = min(profiles(e, "measured")[1] for e in baseline_evs)
     if not eff.needs_dem:
         return _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, exponent,
-                                  baseline_error, store=store, profile=profile,
+                                  baseline_error, local=profiles.local, store=store,
+                                  profile=profile,
                                   executor=executor, pack_dir=pack_dir, log=log)
     obj = LabObjective(case, lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
@@ -442,8 +456,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     # can move the seating and spoil the curve as measured); the runs are shared
     misfits = {}         # run directory -> feature misfit (the same in both views)
 
-    def objective(view, ev):
-        err = profiles(ev, view)[1]
+    def objective(view, ev, prof=choose):
+        err = prof(ev, view)[1]
         if not features:
             return err
         if ev.run_dir not in misfits:
@@ -455,7 +469,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         """(objective, unit strength, strength, modulus) of each run in a view, the
         modulus profiled, sorted by strength."""
         return sorted(((objective(view, ev), par.to_unit(ev.values[key]), ev.values[key],
-                        tidy(profiles(ev, view)[0])) for ev in pool), key=lambda r: r[1])
+                        tidy(choose(ev, view)[0])) for ev in pool), key=lambda r: r[1])
 
     def vertex_fit(view, pool):
         """(strength, modulus) to run: the vertex of the parabola through the best run
@@ -492,7 +506,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     pool = evs + _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
     fits = {}
     for v in VIEWS:
-        run = min(pool, key=lambda e: objective(v, e))
+        run = min(pool, key=lambda e: objective(v, e, profiles))
         E_v, err_v = profiles(run, v)
         fits[v] = {"parameters": {E_KEY: tidy(E_v), key: run.values[key]},
                    "comparison": profiles.comparison(run, v), "error": err_v,
@@ -508,7 +522,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
 
 
 def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, exponent,
-                       baseline_error, *, store, profile, executor, pack_dir, log) -> Candidate:
+                       baseline_error, *, local=None, store, profile, executor, pack_dir,
+                       log) -> Candidate:
     """A post-processing effect (apparatus compliance): its strength and the modulus
     are fitted on the finished runs alone, in each view; one run at the fitted
     modulus (another realisation) joins the pool."""
@@ -518,16 +533,22 @@ def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, expon
     def pp_for(theta):
         return lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})
 
-    def fit(view, pool):
+    def span_of(ev, judged):
+        E = ev.values[E_KEY]
+        return (max(span[0], E / local), min(span[1], E * local)) if judged and local else span
+
+    def fit(view, pool, judged=False):
         """(error, strength, modulus, run): the best over the pool's runs and a grid
-        of strengths, refined around the best."""
+        of strengths, refined around the best; judged: each run's modulus kept within
+        ``local`` of its own (the error it is judged by), else over the whole span (to
+        place the run)."""
         toe = view == "toe"
         best = (float("inf"), None, None, None)
         for ev in pool:
             for u in np.linspace(0.02, 0.98, 25):
                 theta = tidy(par.from_unit(float(u)))
                 E, err = _profile(ev, lab, exponent, ev.values[E_KEY], pp_for(theta),
-                                  toe=toe, span=span)
+                                  toe=toe, span=span_of(ev, judged))
                 if err < best[0]:
                     best = (err, theta, E, ev)
         err, theta, E, ev = best
@@ -536,29 +557,31 @@ def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, expon
         def f(u):
             th = par.from_unit(float(np.clip(u, 0, 1)))
             return _profile(ev, lab, exponent, ev.values[E_KEY], pp_for(th), toe=toe,
-                            span=span)[1]
+                            span=span_of(ev, judged))[1]
         res = minimize_scalar(f, bounds=(max(0.0, u0 - 0.04), min(1.0, u0 + 0.04)),
                               method="bounded", options={"xatol": 1e-3})
         if res.fun < err:
             theta = tidy(par.from_unit(float(res.x)))
             E, err = _profile(ev, lab, exponent, ev.values[E_KEY], pp_for(theta), toe=toe,
-                              span=span)
+                              span=span_of(ev, judged))
         return err, theta, tidy(E), ev
 
-    first = {v: fit(v, baseline_evs) for v in VIEWS}
-    _, theta, E, _ = first["measured"]
-    obj = LabObjective(case.with_values({key: theta}), lab, store, profile, executor,
-                       pack_dir=pack_dir)
+    _, theta, E, _ = fit("measured", baseline_evs)
+    # the run is of the bare model (the effect acts on its curve only, and every curve
+    # in the pool must be bare for the fit to apply it once)
+    bare = Case(values=dict(case.values), source=case.source,
+                effects={k: v for k, v in case.effects.items() if k != name})
+    obj = LabObjective(bare, lab, store, profile, executor, pack_dir=pack_dir)
     got = _evaluate(obj, [{E_KEY: E}], log)
     pool = list(baseline_evs) + got
+    run_cmp = compare(pp_for(theta)(got[0].result.curve), lab) if got else None
     fits = {}
     for v in VIEWS:
-        err, th, E_v, ev = fit(v, pool) if got else first[v]
+        err, th, E_v, ev = fit(v, pool, judged=True)
         c = compare(pp_for(th)(scaled_curve(ev.result.curve, E_v / ev.values[E_KEY], exponent)),
                     lab)
         fits[v] = {"parameters": {E_KEY: E_v, key: th}, "comparison": c, "error": err,
-                   "run_error": view_error(got[0].comparison, v) if got else float("nan"),
-                   "run_modulus": E}
+                   "run_error": view_error(run_cmp, v), "run_modulus": E}
     m = fits["measured"]
     log(f"  {name}: {pname} = {m['parameters'][key]:.4g}, E = {m['parameters'][E_KEY]:.4g}: "
         f"error {m['error']:.2%}; toe view: {pname} = {fits['toe']['parameters'][key]:.4g}, "
@@ -690,6 +713,19 @@ def modulus_at_bound(E: float, par, E_start: float, rel: float = 0.03) -> str | 
             f"particles alone makes the model as {as_} as the lab{why}")
 
 
+def porosity_unmatched(ps, tol: float = FEATURE_SCALES["initial_porosity"]) -> str | None:
+    """Plain words when no packing friction tried gave the lab's initial porosity."""
+    if ps is None or abs(ps.porosity - ps.target) <= tol:
+        return None
+    looser = ps.porosity < ps.target
+    return (f"initial porosity {ps.porosity:.4f} at packing friction {ps.value:.3g}, the closest "
+            f"of {len(ps.trials)} packings, lab {ps.target:.4f}: no packing friction tried "
+            + ("makes the pack as loose as the lab (angular grains, rolling resistance or "
+               "cohesion keep a real pack looser)" if looser else
+               "makes the pack as dense as the lab (it was placed denser: vibration, "
+               "pluviation)"))
+
+
 def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
                       floor: float) -> list[str]:
     out = []
@@ -748,6 +784,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     log("baseline: packing friction and modulus")
     obj = LabObjective(case, lab, store, profile, executor)
     first = obj.evaluate({})
+    ps = None
     if packing_friction and lab.initial_porosity is not None:
         ps = search_packing_friction(obj, lab.initial_porosity, first_porosity=float(
             first.result.summary["initial_porosity"]), log=log)
@@ -764,7 +801,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     packs |= {str(e.pack_dir) for e in obj.history}
     exponent = modulus_exponent(base_case, E_KEY)
     E0 = base_case[E_KEY]
-    profiles = Profiles(lab, exponent, (min(E0, E_start) / E_SPAN, max(E0, E_start) * E_SPAN))
+    profiles = Profiles(lab, exponent, (min(E0, E_start) / E_SPAN, max(E0, E_start) * E_SPAN),
+                        local=PROFILE_LOCAL)
     # the baseline's error in each view: its best run at its best modulus (Profiles)
     e0s = {v: min(profiles(e, v)[1] for e in base_evs) for v in VIEWS}
     e0 = e0s["measured"]
@@ -784,8 +822,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     reruns = realisation_scatter([e for e in base_evs if e.result is not None], lab, exponent)
     sigma_packs, floors, sigma_seeds, sigma_reruns = {}, {}, {}, {}
     for v in VIEWS:
-        d = [_profile(e, ref_lab, exponent, base_case[E_KEY], toe=(v == "toe"))[1]
-             for e in seed_evs]
+        d = [_profile(e, ref_lab, exponent, base_case[E_KEY], toe=(v == "toe"),
+                      span=(E0 / PROFILE_LOCAL, E0 * PROFILE_LOCAL))[1] for e in seed_evs]
         rms = lambda x: float(np.sqrt(np.mean(np.square(x))) / math.sqrt(2)) if x else 0.0  # noqa: E731
         sigma_seeds[v], sigma_reruns[v] = rms(d), rms(reruns[v])
         sigma_packs[v] = rms(d + reruns[v])
@@ -815,6 +853,9 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     at_bound = modulus_at_bound(base_case[E_KEY], make_parameter(case, E_KEY), E_start)
     if at_bound:
         failures.insert(0, at_bound)
+    loose = porosity_unmatched(ps)
+    if loose:
+        failures.insert(0, loose)
     log(f"baseline error {e0:.2%}; noise floor {floor:.2%} (lab {sigma_lab:.2%}, packing "
         f"{sigma_pack:.2%}); toe view: error {e0s['toe']:.2%}, floor {floors['toe']:.2%} "
         f"(packing {sigma_packs['toe']:.2%})")
@@ -827,18 +868,15 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     residual = {k: (None if lab_feats.get(k) is None or base_feats.get(k) is None
                     else lab_feats[k] - base_feats[k]) for k in lab_feats}
     chi2_base = feature_chi2(lab_feats, scales, best_base.result.curve)
-    cands = []
-    for name in names:
+    def fit_one(name) -> Candidate:
         score = float(CATALOGUE[name].signature_score(residual, scales))
         if score < SIGNATURE_VETO:
             # the verdict rule would refuse it whatever its fit: no runs spent on it
             log(f"candidate {name}: not fitted, its signature contradicts the lab "
                 f"(score {score:+.2f})")
-            c = Candidate(name, e0, float("inf"), {}, 1, signature_score=score,
-                          skipped=f"not fitted: its signature contradicts the lab "
-                                  f"(score {score:+.2f})")
-            cands.append(c)
-            continue
+            return Candidate(name, e0, float("inf"), {}, 1, signature_score=score,
+                             skipped=f"not fitted: its signature contradicts the lab "
+                                     f"(score {score:+.2f})")
         log(f"candidate {name}")
         c = fit_effect(name, base_case, lab, base_evs if not CATALOGUE[name].needs_dem
                        else [best_base], store=store, profile=profile, executor=executor,
@@ -854,8 +892,24 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
             cmp_v = (c.fits.get(v) or {}).get("comparison") or c.comparison
             if cmp_v is not None and cmp_v.model_curve is not None:
                 c.feature_chi2[v] = feature_chi2(lab_feats, scales, cmp_v.model_curve) - chi2_base
-        runs += c.runs
-        cands.append(c)
+        return c
+
+    # with a pool of K > 1 workers the candidates are fitted side by side: each one's
+    # batches (4 grid runs, then 1-4 refinements, then 1-2 final runs) queue in the one
+    # pool, which no longer idles between a candidate's phases; every run is the same
+    # as one after the other (the run store keys them), only the order they finish in
+    # changes
+    jobs = getattr(executor, "jobs", 1) if executor is not None else 1
+    if jobs > 1 and len(names) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(max_workers=len(names), thread_name_prefix="candidate")
+        try:
+            cands = list(pool.map(fit_one, names))
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+    else:
+        cands = [fit_one(n) for n in names]
+    runs += sum(c.runs for c in cands)
 
     # 4. ranking and 5. verdict
     verdict, cands = judge(cands, e0s, floors, n_eff)
