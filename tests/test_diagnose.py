@@ -313,6 +313,18 @@ def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
     assert judge([wall], e0, floor, n_eff=200)[0] == "wall_friction"
 
 
+def test_a_judged_profile_stays_near_its_run_and_says_when_it_hits_the_edge():
+    from types import SimpleNamespace
+    from liggghts_oedo.diagnose import E_KEY, Profiles
+    prof = Profiles(None, -2 / 3, (1e9, 1e11), local=1.25)
+    assert prof.span_of(20e9) == pytest.approx((16e9, 25e9))
+    assert prof.span_of(1.1e9) == pytest.approx((1e9, 1.375e9))
+    run = SimpleNamespace(values={E_KEY: 20e9})
+    assert prof.at_edge(run, 24.99e9) and prof.at_edge(run, 16.01e9)
+    assert not prof.at_edge(run, 22e9)
+    assert not Profiles(None, -2 / 3, (1e9, 1e11)).at_edge(run, 60e9)
+
+
 def test_parabola_vertex():
     from liggghts_oedo.diagnose import _parabola_vertex
     assert _parabola_vertex([0.0, 0.25, 0.5], [(u - 0.3) ** 2 for u in (0.0, 0.25, 0.5)]) == \

@@ -40,7 +40,8 @@
    fixed fabric (strain ~ E^(-2/3), no extra run), the best bracket is refined
    once, a parabola through the best run and its neighbours gives the strength
    to run with its modulus, in each view (one run each: its own profile places
-   the modulus). A DEM candidate's strength is chosen
+   the modulus, and one more where a judged run's best modulus lies on the edge
+   of the PROFILE_LOCAL span around its own). A DEM candidate's strength is chosen
    by the curve error together with the features the effect declares (each
    miss in packing scatters costing the noise floor per unit). The candidate's
    error in each view is that of its best run there, at that run's best
@@ -313,6 +314,11 @@ class Profiles:
         self.lab, self.exponent, self.span, self.local = lab, exponent, span, local
         self._cache = {}
 
+    def at_edge(self, ev, E: float) -> bool:
+        """Whether modulus E is on the edge of run ev's local span."""
+        return bool(self.local) and \
+            abs(math.log(E / ev.values[E_KEY])) >= 0.98 * math.log(self.local)
+
     def span_of(self, E_run: float) -> tuple[float, float]:
         """The moduli a run at E_run is profiled over: ``span``, and with ``local``
         within that factor of its own (fixed fabric holds near the run only)."""
@@ -504,6 +510,13 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     # re-anchoring run is needed
     pairs = sorted({vertex_fit(v, evs) for v in VIEWS})
     pool = evs + _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
+    # a view's best run whose best modulus sits on the edge of its local span wants one
+    # run at that modulus: its fixed-fabric profile reaches no further
+    again = sorted({(r.values[key], tidy(E)) for v in VIEWS
+                    for r in [min(pool, key=lambda e: objective(v, e, profiles))]
+                    for E in [profiles(r, v)[0]] if profiles.at_edge(r, E)})
+    if again:
+        pool += _evaluate(obj, [{E_KEY: E, key: th} for th, E in again], log)
     fits = {}
     for v in VIEWS:
         run = min(pool, key=lambda e: objective(v, e, profiles))
@@ -574,6 +587,12 @@ def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, expon
     obj = LabObjective(bare, lab, store, profile, executor, pack_dir=pack_dir)
     got = _evaluate(obj, [{E_KEY: E}], log)
     pool = list(baseline_evs) + got
+    if got and local:
+        # its best modulus on the edge of the run's local span: one run there
+        E_j = fit("measured", got, judged=True)[2]
+        if abs(math.log(E_j / E)) >= 0.98 * math.log(local):
+            got += _evaluate(obj, [{E_KEY: E_j}], log)
+            pool = list(baseline_evs) + got
     run_cmp = compare(pp_for(theta)(got[0].result.curve), lab) if got else None
     fits = {}
     for v in VIEWS:
