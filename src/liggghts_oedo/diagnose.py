@@ -480,7 +480,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     def vertex_fit(view, pool):
         """(strength, modulus) to run: the vertex of the parabola through the best run
         (in objective, at its strength) and its neighbours in strength, kept between
-        them; the best run's own pair when no parabola opens upward there. The
+        them; half-way to its one neighbour when the best run is the lowest or highest
+        strength run; the best run's own pair when no parabola opens upward. The
         modulus is interpolated in log between the neighbours' profiled moduli."""
         rows = scored(view, pool)
         by_u = {}
@@ -489,6 +490,14 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                 by_u[r[1]] = r
         rows = [by_u[u] for u in sorted(by_u)]
         i = min(range(len(rows)), key=lambda j: rows[j][0])
+        if len(rows) >= 2 and i in (0, len(rows) - 1):
+            # the best run is the lowest or highest strength that ran (a bound, or the
+            # runs beyond it failed): no parabola; the next run goes half-way to its
+            # neighbour, where the optimum lies if not beyond the bound
+            j = 1 if i == 0 else len(rows) - 2
+            u = 0.5 * (rows[i][1] + rows[j][1])
+            E = math.exp(0.5 * (math.log(rows[i][3]) + math.log(rows[j][3])))
+            return tidy(par.from_unit(u)), tidy(E)
         if 0 < i < len(rows) - 1:
             tri = rows[i - 1:i + 2]
             u = _parabola_vertex([r[1] for r in tri], [r[0] for r in tri])
