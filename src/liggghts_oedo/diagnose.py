@@ -478,11 +478,12 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                         tidy(choose(ev, view)[0])) for ev in pool), key=lambda r: r[1])
 
     def vertex_fit(view, pool):
-        """(strength, modulus) to run: the vertex of the parabola through the best run
+        """[(strength, modulus)] to run: the vertex of the parabola through the best run
         (in objective, at its strength) and its neighbours in strength, kept between
-        them; half-way to its one neighbour when the best run is the lowest or highest
-        strength run; the best run's own pair when no parabola opens upward. The
-        modulus is interpolated in log between the neighbours' profiled moduli."""
+        them; when the best run is the lowest or highest strength run, its own pair and
+        one half-way to its one neighbour; the best run's own pair when no parabola
+        opens upward. The modulus is interpolated in log between the neighbours'
+        profiled moduli."""
         rows = scored(view, pool)
         by_u = {}
         for r in rows:                 # one run per strength: the best there
@@ -492,12 +493,12 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         i = min(range(len(rows)), key=lambda j: rows[j][0])
         if len(rows) >= 2 and i in (0, len(rows) - 1):
             # the best run is the lowest or highest strength that ran (a bound, or the
-            # runs beyond it failed): no parabola; the next run goes half-way to its
-            # neighbour, where the optimum lies if not beyond the bound
+            # runs beyond it failed): no parabola; its own pair runs, and one half-way
+            # to its neighbour, where the optimum lies if not beyond the bound
             j = 1 if i == 0 else len(rows) - 2
             u = 0.5 * (rows[i][1] + rows[j][1])
             E = math.exp(0.5 * (math.log(rows[i][3]) + math.log(rows[j][3])))
-            return tidy(par.from_unit(u)), tidy(E)
+            return [(rows[i][2], rows[i][3]), (tidy(par.from_unit(u)), tidy(E))]
         if 0 < i < len(rows) - 1:
             tri = rows[i - 1:i + 2]
             u = _parabola_vertex([r[1] for r in tri], [r[0] for r in tri])
@@ -506,8 +507,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                 j = 0 if u < rows[i][1] else 2
                 w = (u - rows[i][1]) / (tri[j][1] - rows[i][1])
                 E = math.exp((1 - w) * math.log(rows[i][3]) + w * math.log(tri[j][3]))
-                return tidy(par.from_unit(u)), tidy(E)
-        return rows[i][2], rows[i][3]
+                return [(tidy(par.from_unit(u)), tidy(E))]
+        return [(rows[i][2], rows[i][3])]
 
     step = (GRID[1] - GRID[0]) / 2
     tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
@@ -517,7 +518,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     evs += _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
     # one run at each view's fitted pair: its own profile places the modulus, so no
     # re-anchoring run is needed
-    pairs = sorted({vertex_fit(v, evs) for v in VIEWS})
+    pairs = sorted({pair for v in VIEWS for pair in vertex_fit(v, evs)})
     pool = evs + _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
     # a view's best run whose best modulus sits on the edge of its local span wants one
     # run at that modulus: its fixed-fabric profile reaches no further
