@@ -10,7 +10,6 @@ data sets (1,200 spheres, one per catalogue effect plus a control) is slow:
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -258,16 +257,18 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     with $LIGGGHTS_OEDO_RUNS the runs go to that store, so an interrupted set resumes
     (every finished run is found again by its hash).
 
-    Measured 2026-12-15 (commit 161839a, 2 cores, one set at a time):
-    - wall_friction 0.3: verdict wall_friction (friction 0.2755), measured 4.23 % ->
-      1.45 % (2.9-fold: fails the 3-fold rule narrowly), 49 compressions, 26.3 min;
-    - contact_plasticity 0.6: verdict contact_plasticity (ratio 0.613), toe view
-      5.80 % -> 3.53 % (1.6-fold: fails; the floor there is 2.17 %), 45 runs, 18.4 min;
-    - control: verdict none (both views within twice their floors), 46 runs, 26.6 min;
-    - apparatus_compliance 800 MPa: verdict wall_friction at friction 0 (wrong: the baseline
-      on a luckier realisation, 7.74 -> 2.82 %), 47 runs, 18.1 min; since then an off-value
-      fit is no verdict, and the stored diagnosis re-judged names particle_crushing (wrong);
-    - particle_crushing, rolling_resistance: not rerun."""
+    Measured 2026-12-15 (commit bae1e4c, 2 cores, one set at a time; errors in the view
+    judged; bench/RESULTS.md has the minutes):
+    - wall_friction 0.3: wall_friction (0.2755), 3.64 -> 1.27 % measured, below its 2.73 %
+      floor: passes;
+    - contact_plasticity 0.6: contact_plasticity (0.613), 5.58 -> 1.16 % toe (4.8-fold): passes;
+    - particle_crushing 30 MPa: particle_crushing (24.4 MPa), 22.52 -> 8.50 % (2.65-fold):
+      named, falls short (at 60 MPa one grain of 1,200 broke: nothing was hidden);
+    - rolling_resistance 0.3: rolling_resistance (0.125 with the baseline's packing friction
+      1.1), 1.81 -> 1.17 % toe against a 1.03 % floor: named, falls short;
+    - apparatus_compliance 300 MPa: apparatus_compliance (281 MPa), 5.72 -> 0.67 % (8.5-fold):
+      passes (800 MPa is absorbed by a halved modulus: verdict none);
+    - control: none (both views within twice their floors): passes."""
     import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
