@@ -1,0 +1,110 @@
+#!/usr/bin/env python
+"""Diagnosis benchmark: the issue's speed target, one specimen, one hidden effect.
+
+    .venv/bin/python bench/bench_diagnose.py [--particles 2000] [--effect wall_friction]
+        [--set friction=0.3] [--jobs 2] [--work DIR]
+
+1. A lab set is made with `synth` from tests/data/diagnosis_case.toml with
+   ``--particles`` spheres (the ring as it is, the specimen taller), on another packing
+   (seed 20011) at E = 30 GPa with the effect hidden and 0.4 % noise.
+2. `diagnose` runs over the whole catalogue's five candidates for a 0.7 mm
+   single-size pack (size_dependent_stiffness needs several sizes) from the case's 25 GPa,
+   in a fresh run store, ``--jobs`` compressions at once.
+
+Printed: the verdict, compressions and packings, the wall time against the target
+(20 min for 2,000 spheres and 5 candidates on 2 cores) as a ratio, and the LIGGGHTS
+share: the summed wall time of the store's runs over jobs x the diagnosis wall time
+(what is not LIGGGHTS is Python: analysis, profiles, fits). The lab's own run is not
+counted. The machine is shared and noisy; the ratio is the result.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from liggghts_oedo.case import Case  # noqa: E402
+from liggghts_oedo.diagnose import diagnose  # noqa: E402
+from liggghts_oedo.executors import make_executor  # noqa: E402
+from liggghts_oedo.lab import read_lab  # noqa: E402
+from liggghts_oedo.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.synth import synth  # noqa: E402
+
+TARGET_MIN = 20.0
+CANDIDATES = ["wall_friction", "apparatus_compliance", "contact_plasticity", "particle_crushing",
+              "rolling_resistance"]
+
+
+def store_seconds(root: Path) -> tuple[float, int, int]:
+    """(summed wall time, compressions, packings) of the finished runs in a store."""
+    total, tests, packs = 0.0, 0, 0
+    for d in root.iterdir():
+        done = d / "done.json"
+        if d.name.startswith(("test-", "pack-")) and done.exists():
+            total += float(json.loads(done.read_text()).get("wall_time_s", 0.0))
+            tests += d.name.startswith("test-")
+            packs += d.name.startswith("pack-")
+    return total, tests, packs
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default=str(ROOT / "tests" / "data" / "diagnosis_case.toml"))
+    ap.add_argument("--particles", type=int, default=2000)
+    ap.add_argument("--effect", default="wall_friction")
+    ap.add_argument("--set", action="append", default=None,
+                    help="effect parameter, e.g. friction=0.3 (default friction=0.3)")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--work", help="folder to keep the lab, the stores and diagnosis.json")
+    args = ap.parse_args(argv)
+    params = {}
+    for kv in args.set or (["friction=0.3"] if args.effect == "wall_friction" else []):
+        k, v = kv.split("=", 1)
+        params[k] = float(v)
+    work = Path(args.work or tempfile.mkdtemp(prefix="bench_diagnose_"))
+    work.mkdir(parents=True, exist_ok=True)
+    base = Case.load(args.case).with_values({"specimen.particle_count": args.particles})
+    truth = base.with_values({"packing.seed": 20011, "youngs_modulus": "30 GPa"}) \
+        .with_effect(args.effect, params)
+    lab_dir = work / "lab"
+    if not (lab_dir / "meta.json").exists():
+        synth(truth, lab_dir, noise=0.004, seed=3, store=RunStore(work / "lab_runs"),
+              progress=False)
+    lab = read_lab(lab_dir)
+    store_root = work / "runs"
+    executor = make_executor(args.jobs)
+    t0 = time.time()
+    try:
+        diag = diagnose(lab, base, CANDIDATES, store=RunStore(store_root), profile=Profile(),
+                        executor=executor, seeds=2, log=lambda *a, **k: None)
+    finally:
+        executor.close()
+    wall = time.time() - t0
+    (work / "diagnosis.json").write_text(json.dumps(diag.to_json(), indent=1, default=float))
+    (work / "diagnosis.txt").write_text(diag.describe() + "\n")
+    liggghts_s, tests, packs = store_seconds(store_root)
+    print(f"command: .venv/bin/python bench/bench_diagnose.py "
+          + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])))
+    print(f"specimen: {args.particles} spheres, hidden {args.effect} {params}, "
+          f"{len(CANDIDATES)} candidates, {args.jobs} jobs")
+    print(f"verdict: {diag.verdict}")
+    if diag.ranking:
+        b = diag.ranking[0]
+        print(f"best: {b.effect} {b.error_before:.2%} -> {b.error_after:.2%} ({b.view} view)")
+    print(f"compressions {diag.runs} (store: {tests} finished, {packs} packings)")
+    print(f"diagnosis wall time {wall / 60:.1f} min; target {TARGET_MIN:g} min; "
+          f"ratio wall/target = {wall / 60 / TARGET_MIN:.2f}")
+    print(f"LIGGGHTS share: {liggghts_s:.0f} s of runs / ({args.jobs} x {wall:.0f} s) = "
+          f"{liggghts_s / (args.jobs * wall):.2f}")
+    print(f"kept in {work}")
+
+
+if __name__ == "__main__":
+    main()
