@@ -556,9 +556,10 @@ def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, expon
     def pp_for(theta):
         return lambda c: eff.postprocess(c, case, {**case.effects[name], pname: theta})
 
+    near = Profiles(lab, exponent, span, local=local)   # its spans and edges, no cache
+
     def span_of(ev, judged):
-        E = ev.values[E_KEY]
-        return (max(span[0], E / local), min(span[1], E * local)) if judged and local else span
+        return near.span_of(ev.values[E_KEY]) if judged else span
 
     def fit(view, pool, judged=False):
         """(error, strength, modulus, run): the best over the pool's runs and a grid
@@ -600,7 +601,7 @@ def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, expon
     if got and local:
         # its best modulus on the edge of the run's local span: one run there
         E_j = fit("measured", got, judged=True)[2]
-        if abs(math.log(E_j / E)) >= 0.98 * math.log(local):
+        if near.at_edge(got[0], E_j):
             got += _evaluate(obj, [{E_KEY: E_j}], log)
             pool = list(baseline_evs) + got
     run_cmp = compare(pp_for(theta)(got[0].result.curve), lab) if got else None
