@@ -340,6 +340,21 @@ def loaded_atoms(n, mean_stress, d=0.7e-3):
     return {i: (d / 2, s, s, s) for i in range(1, n + 1)}
 
 
+def test_a_crushing_strength_is_searched_where_the_lab_load_can_reveal_it():
+    """Far below the lab's peak stress the specimen collapses (a run that never reaches
+    its stages), far above nothing breaks: the search spans 1-10 x the peak, inside the
+    parameter's own bounds, and falls back on those without a lab stress."""
+    from liggghts_oedo.effects import CATALOGUE
+    p = CATALOGUE["particle_crushing"].parameters["strength"]
+    assert p.bounds_for(10e6) == pytest.approx((10e6, 100e6))
+    assert p.bounds_for(None) == (p.lo, p.hi)
+    assert p.bounds_for(2e9) == pytest.approx((2e9, p.hi))      # clipped at the top
+    assert p.bounds_for(1e3) == (p.lo, p.hi)     # a band below the bounds: the bounds
+    # an effect parameter without lab bounds keeps its own whatever the lab
+    w = CATALOGUE["wall_friction"].parameters["friction"]
+    assert w.bounds_for(10e6) == (w.lo, w.hi)
+
+
 def test_strengths_are_reproducible_and_larger_particles_are_weaker():
     u1 = [crushing_step.uniform(3, i, 0) for i in range(2000)]
     assert u1 == [crushing_step.uniform(3, i, 0) for i in range(2000)]

@@ -31,6 +31,18 @@ class Param:
     doc: str = ""
     fit: bool = True     # False: a convention or numerical setting, not calibrated
     off: float | None = None   # the value at which the effect does nothing (SI), if any
+    # bounds as multiples of the lab's peak stress when fitted against a lab (a
+    # strength far below it collapses the specimen, far above it nothing happens:
+    # only the band between says anything), kept inside lo..hi
+    lab_bounds: tuple[float, float] | None = None
+
+    def bounds_for(self, peak_stress: float | None) -> tuple[float, float]:
+        """(lo, hi) to search against a lab loaded to ``peak_stress`` (Pa)."""
+        if self.lab_bounds is None or not peak_stress or peak_stress <= 0:
+            return self.lo, self.hi
+        lo = min(max(self.lo, self.lab_bounds[0] * peak_stress), self.hi)
+        hi = max(min(self.hi, self.lab_bounds[1] * peak_stress), self.lo)
+        return (lo, hi) if lo < hi else (self.lo, self.hi)
 
 
 @dataclass(frozen=True)

@@ -111,8 +111,10 @@ EFFECT = register(Effect(
               "faster than porosity alone explains",
     parameters={
         "strength": Param("pressure", 100e6, 1e6, 5e9, unit="MPa", log_scale=True, off=5e9,
+                          lab_bounds=(1.0, 10.0),
                           doc="characteristic particle strength sigma0 at the reference size "
-                              "(mean particle stress with 1/e survival)"),
+                              "(mean particle stress with 1/e survival); fitted against a "
+                              "lab within 1-10 x its peak stress"),
         "weibull_modulus": Param("float", 5.0, 1.0, 30.0,
                                  doc="Weibull modulus m (scatter of strengths; size effect d^(-3/m))"),
         "reference_size": Param("length", 1e-3, 1e-6, 1.0, unit="mm", fit=False,
