@@ -126,6 +126,7 @@ class Candidate:
     fits: dict = field(default_factory=dict)    # view -> {parameters, comparison} fitted in it
     feature_chi2: dict = field(default_factory=dict)  # view -> chi2_features after - baseline's
     skipped: str = ""                           # why it was not fitted (no runs spent)
+    searched: dict = field(default_factory=dict)  # parameter key -> [lo, hi] (SI) searched
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -144,6 +145,7 @@ class Candidate:
                 "feature_chi2_change": self.feature_chi2,
                 "run_errors": {k: {"error": f.get("run_error"), "modulus": f.get("run_modulus")}
                                for k, f in self.fits.items()},
+                "searched_bounds": self.searched,
                 "runs": self.runs, "why": self.why, "skipped": bool(self.skipped)}
 
 
@@ -435,7 +437,13 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     pname = next(iter(eff.parameters))
     key = f"effects.{name}.{pname}"
     case = base_case.with_effect(name)
-    par = make_parameter(case, key)
+    # a strength that scales with the load is searched where the lab's stresses can
+    # reveal it (Param.lab_bounds), not where the specimen collapses or nothing happens
+    par = make_parameter(case, key, *eff.parameters[pname].bounds_for(
+        1e6 * float(lab.curve[STRESS].max())))
+    if (par.lo, par.hi) != (eff.parameters[pname].lo, eff.parameters[pname].hi):
+        log(f"  {name}: {pname} searched {_show(key, par.lo)} - {_show(key, par.hi)} "
+            f"(the lab is loaded to {lab.curve[STRESS].max():.4g} MPa)")
     E0 = base_case[E_KEY]
     E1 = E_start or E0
     span = (min(E0, E1) / E_SPAN, max(E0, E1) * E_SPAN)
@@ -512,10 +520,18 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
 
     step = (GRID[1] - GRID[0]) / 2
     tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
-    more = sorted({round(u, 6) for v in VIEWS
-                   for u0 in [min(scored(v, evs))[1]]
-                   for u in (u0 - step, u0 + step) if 0.0 <= u <= 1.0} - tried)
-    evs += _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in more], log)
+    # the refinements either side of each view's best grid run, at that run's profiled
+    # modulus: an effect that explains why the baseline bent its modulus (a softening,
+    # a frame) belongs at another modulus than the baseline's, and a strength run at a
+    # soft modulus can collapse where at its own it would not
+    more = {}
+    for v in VIEWS:
+        _, u0, _, E_best = min(scored(v, evs))
+        for u in (u0 - step, u0 + step):
+            if 0.0 <= u <= 1.0 and round(u, 6) not in tried:
+                more.setdefault(round(u, 6), E_best)
+    evs += _evaluate(obj, [{E_KEY: E, key: tidy(par.from_unit(u))}
+                           for u, E in sorted(more.items())], log)
     # one run at each view's fitted pair: its own profile places the modulus, so no
     # re-anchoring run is needed
     pairs = sorted({pair for v in VIEWS for pair in vertex_fit(v, evs)})
@@ -541,7 +557,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         f"{fits['toe']['error']:.2%} ({obj.compressions} runs)")
     return Candidate(name, baseline_error, m["error"], dict(m["parameters"]), 1,
                      runs=obj.compressions, comparison=m["comparison"],
-                     views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits)
+                     views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits,
+                     searched={key: [par.lo, par.hi]})
 
 
 def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, exponent,
@@ -821,6 +838,16 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         if ps.value != case["packing.friction"]:
             obj.rebase(ps.case, ps.pack_dir)
             first = None
+    # the modulus search runs one compression at a time: the other packings the noise
+    # needs (their seeds, not the modulus, define them) are packed meanwhile by idle workers
+    seed0 = obj.case["packing.seed"]
+    seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
+    prefetch = []
+    if getattr(obj.executor, "jobs", 1) > 1:
+        from .executors import PackJob, _call
+        prefetch = [obj.executor.submit(_call, PackJob(obj.case.with_values(s),
+                                                       str(obj.store.root), obj.profile))
+                    for s in seed_vals]
     mod = search_modulus(obj, E_KEY, max_runs=max_runs, first=first, log=log)
     base_case = obj.case.with_values({E_KEY: mod.value})
     base_evs = [e for e in mod.evaluations]
@@ -839,8 +866,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
 
     # 2. noise: lab, and packing scatter from other seeds at the baseline parameters
     sigma_lab, rho = lab_noise(lab)
-    seed0 = base_case["packing.seed"]
-    seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
+    for f in prefetch:
+        f.exception()       # waits; a failed packing fails again, with its message, below
     seed_evs = obj.evaluate_many([{E_KEY: base_case[E_KEY], **s} for s in seed_vals]) if seeds else []
     runs += len(seed_evs)
     packs |= {str(e.pack_dir) for e in seed_evs}
