@@ -92,6 +92,8 @@ FEATURE_Z = 4.0                          # a feature residual this many packing 
 VIEWS = ("measured", "toe")              # the two views of the curve (module doc, step 2)
 SIGNATURE_VETO = -0.2                    # a signature score below this contradicts the lab
 PROFILE_LOCAL = 1.25                     # a judged run's modulus is profiled within this factor
+STRAIN_LIMIT = 2.0                       # a candidate run stops at this x the lab's largest
+MIN_STRAIN_LIMIT = 0.05                  # strain (but not below this): it missed the lab anyway
 
 
 def view_error(comparison: Comparison | None, view: str) -> float:
@@ -458,6 +460,12 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                                   baseline_error, local=profiles.local, store=store,
                                   profile=profile,
                                   executor=executor, pack_dir=pack_dir, log=log)
+    # a run that needs several times the lab's strain to reach the lab's stresses misses it
+    # beyond any judging: it stops there (a crushing collapse ran 0.3 of strain, 8 x a
+    # plain run's cost) and is left out as a failure
+    limit = tidy(max(MIN_STRAIN_LIMIT, STRAIN_LIMIT * float(lab.curve[STRAIN].max())))
+    if limit < case["test.max_strain"]:
+        case = case.with_values({"test.max_strain": limit})
     obj = LabObjective(case, lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
     evs = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in GRID], log)
