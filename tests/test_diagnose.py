@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from conftest import ROOT, SMALL_CASE
@@ -298,7 +299,32 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     # three floors of the lab: no model falls below the floor (on 1,200 spheres 1-2 %, while
     # a moderate effect leaves the baseline 2-6 % off)
     floor = diag.noise["views"][best.view]["floor"]
-    assert best.error_after <= max(best.error_before / 3, floor), diag.describe()
+    truth = truth_on_the_diagnosis_packing(lab, effect, params, root, best.view)
+    (out / "truth.json").write_text(json.dumps(truth, indent=1))
+    assert best.error_after <= max(best.error_before / 3, floor, truth["error"]), (
+        diag.describe() + f"\ntruth model on the diagnosis's packing: {truth}")
+
+
+def truth_on_the_diagnosis_packing(lab, effect, params, root, view) -> dict:
+    """The error, at its best modulus near the truth's (diagnose.Profiles), of the truth
+    model (the hidden effect at its strength, E 30 GPa, the truth's packing friction) run
+    on the packing the diagnosis uses (another seed than the lab's): no calibration on
+    that packing can be expected to beat it. Measured 2026-12-15: crushing 30 MPa 9.65 %
+    (the baseline 22.5 %), while the baseline packings scatter by 0.8 %: a crushing
+    cascade differs from packing to packing far more than an elastic pack does."""
+    from liggghts_oedo.calibrate import LabObjective
+    from liggghts_oedo.diagnose import E_KEY, PROFILE_LOCAL, Profiles, modulus_exponent
+    from liggghts_oedo.lab import case_from_lab
+    from liggghts_oedo.runner import Profile, RunStore
+    E = 30e9
+    case = case_from_lab(lab).with_values({
+        "packing.friction": Case.load(DIAGNOSIS_CASE)["packing.friction"], E_KEY: E})
+    case = case.with_effect(effect, params)
+    ev = LabObjective(case, lab, RunStore(root), Profile()).evaluate({})
+    prof = Profiles(lab, modulus_exponent(case, E_KEY), (E / 3, E * 3), local=PROFILE_LOCAL)
+    E_best, err = prof(ev, view)
+    return {"effect": effect, "parameters": params, "view": view, "error": err,
+            "modulus": E_best, "run_error": float(ev.error), "run": str(ev.run_dir)}
 
 
 def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
@@ -331,3 +357,16 @@ def test_parabola_vertex():
     assert _parabola_vertex([0.0, 0.25, 0.5], [(u - 0.3) ** 2 for u in (0.0, 0.25, 0.5)]) == \
         pytest.approx(0.3)
     assert _parabola_vertex([0.0, 0.25, 0.5], [1.0, 2.0, 1.0]) is None      # opens downward
+
+
+def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_percent():
+    from types import SimpleNamespace
+    from liggghts_oedo.diagnose import with_strain_limit
+    case = Case.load(SMALL_CASE)
+    assert case["test.max_strain"] == pytest.approx(0.3)
+    lab = SimpleNamespace(curve=pd.DataFrame({"axial_strain": [0.0, 0.04, 0.0665, 0.05]}))
+    assert with_strain_limit(case, lab)["test.max_strain"] == pytest.approx(0.133)
+    lab.curve["axial_strain"] *= 0.1                       # a stiff lab: the floor holds
+    assert with_strain_limit(case, lab)["test.max_strain"] == pytest.approx(0.05)
+    lab.curve["axial_strain"] *= 100                       # a soft lab: the case's own limit
+    assert with_strain_limit(case, lab) is case

@@ -415,6 +415,16 @@ def _parabola_vertex(us, ys):
     return -b / (2 * a)
 
 
+def with_strain_limit(case: Case, lab: LabTest) -> Case:
+    """The case whose runs stop at STRAIN_LIMIT x the lab's largest strain (at least
+    MIN_STRAIN_LIMIT), if that is below its own limit: a run that needs more strain to
+    reach the lab's stresses misses it beyond any judging (a crushing collapse ran on to
+    0.3, 8 x a plain run's cost) and is left out as a failure."""
+    limit = tidy(max(MIN_STRAIN_LIMIT, STRAIN_LIMIT * float(lab.curve[STRAIN].max())))
+    return case.with_values({"test.max_strain": limit}) if limit < case["test.max_strain"] \
+        else case
+
+
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                store, profile, executor, pack_dir: Path, E_start: float | None = None,
                features: dict | None = None, profiles: Profiles | None = None,
@@ -460,13 +470,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                                   baseline_error, local=profiles.local, store=store,
                                   profile=profile,
                                   executor=executor, pack_dir=pack_dir, log=log)
-    # a run that needs several times the lab's strain to reach the lab's stresses misses it
-    # beyond any judging: it stops there (a crushing collapse ran 0.3 of strain, 8 x a
-    # plain run's cost) and is left out as a failure
-    limit = tidy(max(MIN_STRAIN_LIMIT, STRAIN_LIMIT * float(lab.curve[STRAIN].max())))
-    if limit < case["test.max_strain"]:
-        case = case.with_values({"test.max_strain": limit})
-    obj = LabObjective(case, lab, store, profile, executor,
+    obj = LabObjective(with_strain_limit(case, lab), lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
     evs = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in GRID], log)
     if not evs:
