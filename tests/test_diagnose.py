@@ -10,6 +10,7 @@ data sets (1,200 spheres, one per catalogue effect plus a control) is slow:
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -301,7 +302,10 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     floor = diag.noise["views"][best.view]["floor"]
     truth = truth_on_the_diagnosis_packing(lab, effect, params, root, best.view)
     (out / "truth.json").write_text(json.dumps(truth, indent=1))
-    assert best.error_after <= max(best.error_before / 3, floor, truth["error"]), (
+    # ... or to the truth model's own error on the diagnosis's packing, within the floor
+    # (added in quadrature, as the floor's parts are): the fit is then as good as the truth
+    reach = max(best.error_before / 3, math.hypot(truth["error"], floor))
+    assert best.error_after <= reach, (
         diag.describe() + f"\ntruth model on the diagnosis's packing: {truth}")
 
 
