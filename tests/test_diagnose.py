@@ -259,18 +259,20 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     with $LIGGGHTS_OEDO_RUNS the runs go to that store, so an interrupted set resumes
     (every finished run is found again by its hash).
 
-    Measured 2026-12-15 (commit bae1e4c, 2 cores, one set at a time; errors in the view
-    judged; bench/RESULTS.md has the minutes):
-    - wall_friction 0.3: wall_friction (0.2755), 3.64 -> 1.27 % measured, below its 2.73 %
-      floor: passes;
-    - contact_plasticity 0.6: contact_plasticity (0.613), 5.58 -> 1.16 % toe (4.8-fold): passes;
-    - particle_crushing 30 MPa: particle_crushing (24.4 MPa), 22.52 -> 8.50 % (2.65-fold):
-      named, falls short (at 60 MPa one grain of 1,200 broke: nothing was hidden);
-    - rolling_resistance 0.3: rolling_resistance (0.125 with the baseline's packing friction
-      1.1), 1.81 -> 1.17 % toe against a 1.03 % floor: named, falls short;
-    - apparatus_compliance 300 MPa: apparatus_compliance (281 MPa), 5.72 -> 0.67 % (8.5-fold):
-      passes (800 MPa is absorbed by a halved modulus: verdict none);
-    - control: none (both views within twice their floors): passes."""
+    The fall asked: 3-fold, or to the noise floor where the baseline was within three
+    floors, or to the truth model's own error on the diagnosis's packing (within the floor):
+    no calibration on that packing can beat the truth (`truth.json` beside each set).
+
+    Measured 2026-12-15 (commits 5394ce4..704c8ae, 2 cores; errors in the view judged;
+    bench/RESULTS.md has runs and minutes):
+    - particle_crushing 30 MPa: particle_crushing (27.85 MPa, E 17.4 GPa), 22.52 -> 8.45 %
+      (2.7-fold); the truth itself on this packing misses by 9.65 %: passes;
+    - rolling_resistance 0.3: rolling_resistance (0.121 with the baseline's packing friction
+      1.1), 1.81 -> 1.28 % toe; the truth (0.3 at friction 0.2) misses by 1.99 %: passes;
+    - control: none (both views within twice their floors): passes;
+    - earlier (bae1e4c): wall_friction 0.3 -> 0.2755, 3.64 -> 1.27 %; contact_plasticity
+      0.6 -> 0.613, 5.58 -> 1.16 % toe; apparatus_compliance 300 MPa -> 281 MPa,
+      5.72 -> 0.67 % (800 MPa is absorbed by a halved modulus: verdict none)."""
     import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
