@@ -270,9 +270,12 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     - rolling_resistance 0.3: rolling_resistance (0.121 with the baseline's packing friction
       1.1), 1.81 -> 1.28 % toe; the truth (0.3 at friction 0.2) misses by 1.99 %: passes;
     - control: none (both views within twice their floors): passes;
-    - earlier (bae1e4c): wall_friction 0.3 -> 0.2755, 3.64 -> 1.27 %; contact_plasticity
-      0.6 -> 0.613, 5.58 -> 1.16 % toe; apparatus_compliance 300 MPa -> 281 MPa,
-      5.72 -> 0.67 % (800 MPa is absorbed by a halved modulus: verdict none)."""
+    - wall_friction 0.3: wall_friction (0.375), 3.64 -> 2.30 %, below its 2.73 % floor: passes;
+    - contact_plasticity 0.6: contact_plasticity (0.594, a grid point), 5.58 -> 2.38 % toe
+      against 1.86 % asked (truth 1.10 %): FAILS (with bae1e4c 0.613, 1.16 %: its vertex run
+      at another modulus is another realisation);
+    - not rerun since bae1e4c: apparatus_compliance 300 MPa -> 281 MPa, 5.72 -> 0.67 %
+      (800 MPa is absorbed by a halved modulus: verdict none)."""
     import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
