@@ -272,8 +272,9 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     - control: none (both views within twice their floors): passes;
     - wall_friction 0.3: wall_friction (0.375), 3.64 -> 2.30 %, below its 2.73 % floor: passes;
     - contact_plasticity 0.6: contact_plasticity (0.594, a grid point), 5.58 -> 2.38 % toe
-      against 1.86 % asked (truth 1.10 %): FAILS (with bae1e4c 0.613, 1.16 %: its vertex run
-      at another modulus is another realisation);
+      against 1.86 % asked (truth 1.10 %): FAILS (with bae1e4c 0.613, 1.16 %; now the
+      refinement and vertex runs near 0.6 at their profiled moduli scored worse than the
+      grid run at the baseline's: cause not yet found);
     - not rerun since bae1e4c: apparatus_compliance 300 MPa -> 281 MPa, 5.72 -> 0.67 %
       (800 MPa is absorbed by a halved modulus: verdict none)."""
     import os
