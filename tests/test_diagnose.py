@@ -275,8 +275,8 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
       against 1.86 % asked (truth 1.10 %): FAILS (with bae1e4c 0.613, 1.16 %; now the
       refinement and vertex runs near 0.6 at their profiled moduli scored worse than the
       grid run at the baseline's: cause not yet found);
-    - not rerun since bae1e4c: apparatus_compliance 300 MPa -> 281 MPa, 5.72 -> 0.67 %
-      (800 MPa is absorbed by a halved modulus: verdict none)."""
+    - apparatus_compliance 300 MPa: apparatus_compliance (281 MPa), 5.72 -> 0.67 % (8.5-fold):
+      passes (800 MPa is absorbed by a halved modulus: verdict none)."""
     import os
     from liggghts_oedo.executors import make_executor
     from liggghts_oedo.runner import Profile, RunStore
