@@ -328,7 +328,7 @@ def truth_on_the_diagnosis_packing(lab, effect, params, root, view) -> dict:
     from liggghts_oedo.runner import Profile, RunStore
     E = 30e9
     case = case_from_lab(lab).with_values({
-        "packing.friction": Case.load(DIAGNOSIS_CASE)["packing.friction"], E_KEY: E})
+        "packing.friction": Case.load(DIAGNOSIS_CASE)["packing.friction"]})
     case = case.with_effect(effect, params)
     ev = LabObjective(case, lab, RunStore(root), Profile()).evaluate({E_KEY: E})
     prof = Profiles(lab, modulus_exponent(case, E_KEY), (E / 3, E * 3), local=PROFILE_LOCAL)

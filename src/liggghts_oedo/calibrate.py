@@ -200,6 +200,16 @@ class LabObjective:
             self.pack_dir = Path(res.pack_dir)
         return Path(res.pack_dir)
 
+    def pack_ahead(self, batch: list[dict]) -> list:
+        """Start the packings of ``batch`` (values that change the packing) on idle
+        workers and return at once (futures; none with one worker, where it would only
+        serialise the same work): a later evaluation finds them in the run store."""
+        from .executors import PackJob, _call
+        if getattr(self.executor, "jobs", 1) <= 1:
+            return []
+        return [self.executor.submit(_call, PackJob(self.case_for(v), str(self.store.root),
+                                                    self.profile)) for v in batch]
+
     def rebase(self, case: Case, pack_dir: Path | None = None):
         """Use another base case (e.g. the calibrated packing friction) from now on."""
         self.case = case

@@ -451,11 +451,11 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     case = base_case.with_effect(name)
     # a strength that scales with the load is searched where the lab's stresses can
     # reveal it (Param.lab_bounds), not where the specimen collapses or nothing happens
-    par = make_parameter(case, key, *eff.parameters[pname].bounds_for(
-        1e6 * float(lab.curve[STRESS].max())))
-    if (par.lo, par.hi) != (eff.parameters[pname].lo, eff.parameters[pname].hi):
+    spec, peak_MPa = eff.parameters[pname], float(lab.curve[STRESS].max())
+    par = make_parameter(case, key, *spec.bounds_for(1e6 * peak_MPa))
+    if (par.lo, par.hi) != (spec.lo, spec.hi):
         log(f"  {name}: {pname} searched {_show(key, par.lo)} - {_show(key, par.hi)} "
-            f"(the lab is loaded to {lab.curve[STRESS].max():.4g} MPa)")
+            f"(the lab is loaded to {peak_MPa:.4g} MPa)")
     E0 = base_case[E_KEY]
     E1 = E_start or E0
     span = (min(E0, E1) / E_SPAN, max(E0, E1) * E_SPAN)
@@ -854,12 +854,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     # needs (their seeds, not the modulus, define them) are packed meanwhile by idle workers
     seed0 = obj.case["packing.seed"]
     seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
-    prefetch = []
-    if getattr(obj.executor, "jobs", 1) > 1:
-        from .executors import PackJob, _call
-        prefetch = [obj.executor.submit(_call, PackJob(obj.case.with_values(s),
-                                                       str(obj.store.root), obj.profile))
-                    for s in seed_vals]
+    prefetch = obj.pack_ahead(seed_vals)
     mod = search_modulus(obj, E_KEY, max_runs=max_runs, first=first, log=log)
     base_case = obj.case.with_values({E_KEY: mod.value})
     base_evs = [e for e in mod.evaluations]
