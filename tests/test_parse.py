@@ -276,7 +276,9 @@ def check_table(original: Path, required, kind: str, arg):
         return
     # faithful: finite, the header's columns, every row a complete line read literally
     assert np.all(np.isfinite(got.to_numpy(dtype=float)))
-    assert bad.endswith(b"\n"), "a line without its end-of-line was read as data"
+    # (a cut-off last line that is only blanks holds no data: nothing of it can be read)
+    assert bad.endswith(b"\n") or not bad.rsplit(b"\n", 1)[-1].strip(), \
+        "a line without its end-of-line was read as data"
     lit = literal_table(bad)
     assert list(got.columns) == list(lit.columns)
     np.testing.assert_array_equal(got.to_numpy(dtype=float), lit.to_numpy(dtype=float))
@@ -449,3 +451,13 @@ def test_truncated_marker_is_not_read(tmp_path):
     p.write_text("OEDO_STAGE_DONE 0 step 5\nOEDO_STAGE_DONE 3 step 346")
     info = parse_log(p)
     assert info.marker("OEDO_STAGE_DONE") == ["0 step 5"] and info.truncated
+
+
+def test_a_cut_off_blank_last_line_is_accepted_and_reads_as_nothing():
+    """The example hypothesis found (CI, 2026-12-15): blanks appended after the last
+    newline. The parser is right to accept it; the fuzz check had called any accepted file
+    without a final newline a cut-off line read as data."""
+    check_table(TEST_TABLE, TEST_COLUMNS, "insert", [(7812499, "   ")])
+    got = parse_table(write_scratch("blank_tail.txt", TEST_TABLE.read_bytes() + b"   "),
+                      TEST_COLUMNS)
+    assert len(got) == len(parse_table(TEST_TABLE, TEST_COLUMNS))
