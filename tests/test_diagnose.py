@@ -362,11 +362,58 @@ def test_a_judged_profile_stays_near_its_run_and_says_when_it_hits_the_edge():
     assert not Profiles(None, -2 / 3, (1e9, 1e11)).at_edge(run, 60e9)
 
 
-def test_parabola_vertex():
-    from liggghts_oedo.diagnose import _parabola_vertex
-    assert _parabola_vertex([0.0, 0.25, 0.5], [(u - 0.3) ** 2 for u in (0.0, 0.25, 0.5)]) == \
-        pytest.approx(0.3)
-    assert _parabola_vertex([0.0, 0.25, 0.5], [1.0, 2.0, 1.0]) is None      # opens downward
+def flat(pairs):
+    return [x for p in pairs for x in p]
+
+
+def test_the_next_strength_is_the_predicted_minimum_with_the_modulus_there():
+    from liggghts_oedo.diagnose import GRID, next_strength
+    E = {GRID[0]: 10e9, GRID[1]: 20e9, GRID[2]: 40e9}
+    # the curve alone: error^2 a parabola with its minimum at 0.6
+    rows = [(u, math.sqrt(0.01 + (u - 0.6) ** 2), E[u], {}) for u in GRID]
+    [(u, E_next)] = next_strength(rows, 0.0, 1 / 3)
+    assert u == pytest.approx(0.6, abs=0.005)
+    w = (u - GRID[1]) / (GRID[2] - GRID[1])                   # log-interpolated modulus
+    assert E_next == pytest.approx(20e9 * 2 ** w)
+    # a failed run (inf) is left out; a worse rerun at one strength does not count
+    rows2 = rows + [(0.9, float("inf"), 5e9, {}), (GRID[1], 1.0, 1e9, {})]
+    assert flat(next_strength(rows2, 0.0, 1 / 3)) == pytest.approx([u, E_next])
+
+
+def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_cannot():
+    """The 1,200-sphere plasticity set: the curve error is flat at the grid's middle
+    and both ends nearly equal, while the permanent strain ratio, moving steadily with
+    the strength, crosses the lab's value at 0.63: the prediction goes there."""
+    from liggghts_oedo.diagnose import GRID, next_strength
+    lab, scatter = 0.869, 0.025
+    psr = {GRID[0]: 0.676, GRID[1]: 0.808, GRID[2]: 0.924}
+    err = {GRID[0]: 0.058, GRID[1]: 0.036, GRID[2]: 0.034}
+    rows = [(u, err[u], 25e9, {"permanent_strain_ratio": (lab - psr[u]) / scatter})
+            for u in GRID]
+    [(u, _)] = next_strength(rows, 0.0117 ** 2, 1 / 3)
+    cross = GRID[1] + (lab - psr[GRID[1]]) / (psr[GRID[2]] - psr[GRID[1]]) * (1 / 3)
+    assert u == pytest.approx(cross, abs=0.01)
+
+
+def test_the_next_strength_looks_beyond_the_grid_and_stops_on_a_run():
+    from liggghts_oedo.diagnose import GRID, next_strength
+    # the feature crosses the lab beyond the lowest strength: up to one spacing beyond
+    rows = [(u, 0.02, 20e9, {"f": (u - 0.05) * 10}) for u in GRID]
+    [(u, E)] = next_strength(rows, 1.0, 1 / 3)
+    assert u == pytest.approx(0.05, abs=0.005) and E == pytest.approx(20e9)
+    # the predicted best on a run: nothing more to run
+    rows = [(u, 0.02, 20e9, {"f": (u - GRID[1]) * 10}) for u in GRID]
+    assert next_strength(rows, 1.0, 1 / 3) == []
+    assert next_strength([], 1.0, 1 / 3) == []
+    # one run: nowhere better to go
+    assert next_strength([(0.5, 0.02, 2e9, {})], 0.0, 1 / 3) == []
+
+
+def test_nearly_equal_runs_of_the_two_views_are_run_once():
+    from liggghts_oedo.diagnose import merged
+    out = merged([(0.60, 20e9), (0.62, 20e9 * 1.21), (0.9, 5e9)])
+    assert flat(out) == pytest.approx([0.61, 22e9, 0.9, 5e9])
+    assert merged([]) == []
 
 
 def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_percent():

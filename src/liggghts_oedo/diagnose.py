@@ -37,13 +37,17 @@
    parameters) is calibrated together with the modulus: a few strengths spread
    over the parameter's bounds (log-spaced for log-scale parameters) are run
    at the baseline modulus, each run's error is minimised over the modulus at
-   fixed fabric (strain ~ E^(-2/3), no extra run), the best bracket is refined
-   once, a parabola through the best run and its neighbours gives the strength
-   to run with its modulus, in each view (one run each: its own profile places
-   the modulus, and one more where a judged run's best modulus lies on the edge
-   of the PROFILE_LOCAL span around its own). A DEM candidate's strength is chosen
-   by the curve error together with the features the effect declares (each
-   miss in packing scatters costing the noise floor per unit). The candidate's
+   fixed fabric (strain ~ E^(-2/3), no extra run). A DEM candidate's strength
+   is chosen by the curve error together with the features the effect declares
+   (each miss in packing scatters costing the noise floor per unit); that
+   objective is predicted between the runs from its parts, each where it is
+   smooth (:func:`next_strength`), and its predicted minimum is run with its
+   modulus, in each view (one run for both views when they nearly agree: its
+   own profile places the modulus), twice (FIT_ROUNDS), and once more where a
+   judged run's best modulus lies on the edge of the PROFILE_LOCAL span around
+   its own. Three strengths, then up to one or two runs a round: 4-7
+   compressions a candidate (there were 8-10 with a 4-point grid and a
+   refinement either side of the best). The candidate's
    error in each view is that of its best run there, at that run's best
    modulus; its ``error_before``/``error_after`` are those of the view it is
    judged in. Effects that need no DEM run (apparatus compliance) are fitted on
@@ -86,7 +90,8 @@ from .errors import OedoError
 from .lab import STRAIN, STRESS, LabTest
 
 E_KEY = "particle.youngs_modulus"
-GRID = (0.125, 0.375, 0.625, 0.875)      # strengths tried, in [0, 1] scaled coordinates
+GRID = (1 / 6, 1 / 2, 5 / 6)             # strengths tried, in [0, 1] scaled coordinates
+FIT_ROUNDS = 2                           # rounds of runs at the parabola's vertex after them
 E_SPAN = 3.0                             # the modulus profile looks within E/3 .. 3E
 FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
 VIEWS = ("measured", "toe")              # the two views of the curve (module doc, step 2)
@@ -387,12 +392,21 @@ def feature_misses(lab_feats: dict, scales: dict, model_curve, names=None) -> li
             and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])]
 
 
+def feature_z(eff, lab_feats: dict, scales: dict, model_curve) -> dict:
+    """{feature: (lab - model) / packing scatter} over the features the effect is
+    declared to move that the lab and the model both show."""
+    if model_curve is None or not eff.signature_features:
+        return {}
+    mf = curve_features(model_curve)
+    return {f: (lab_feats[f] - mf[f]) / scales[f] for f in eff.signature_features
+            if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
+            and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])}
+
+
 def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
     """Mean square of the misses over the features the effect is declared to move and
     the lab shows (0 when none can be measured)."""
-    if not eff.signature_features:
-        return 0.0
-    z = feature_misses(lab_feats, scales, model_curve, eff.signature_features)
+    z = list(feature_z(eff, lab_feats, scales, model_curve).values())
     return float(np.mean(np.square(z))) if z else 0.0
 
 
@@ -401,18 +415,84 @@ def feature_chi2(lab_feats: dict, scales: dict, model_curve) -> float:
     return float(np.sum(np.square(feature_misses(lab_feats, scales, model_curve))))
 
 
-def _parabola_vertex(us, ys):
-    """The vertex of the parabola through three (u, y) points, or None if it opens
-    downward or the points are degenerate."""
-    (u0, u1, u2), (y0, y1, y2) = us, ys
-    d = (u0 - u1) * (u0 - u2) * (u1 - u2)
-    if abs(d) < 1e-12:
-        return None
-    a = (u2 * (y1 - y0) + u1 * (y0 - y2) + u0 * (y2 - y1)) / d
-    b = (u2 ** 2 * (y0 - y1) + u1 ** 2 * (y2 - y0) + u0 ** 2 * (y1 - y2)) / d
-    if a <= 0:
-        return None
-    return -b / (2 * a)
+def _extrapolated(x, xs, ys):
+    """Piecewise-linear interpolation through (xs, ys), continued beyond the ends along
+    the end segments (constant with one point)."""
+    xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+    y = np.interp(x, xs, ys)
+    if len(xs) >= 2:
+        lo, hi = x < xs[0], x > xs[-1]
+        y = np.where(lo, ys[0] + (x - xs[0]) * (ys[1] - ys[0]) / (xs[1] - xs[0]), y)
+        y = np.where(hi, ys[-1] + (x - xs[-1]) * (ys[-1] - ys[-2]) / (xs[-1] - xs[-2]), y)
+    return y
+
+
+def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
+                  points: int = 401) -> list:
+    """Where a candidate's next run goes, from its runs in one view: rows of (unit
+    strength, error at the profiled modulus, that modulus, {feature: miss in packing
+    scatters}) -> [(unit strength, modulus)], or [] when the best lies on a run.
+
+    The objective a candidate is chosen by, error^2 + weight x the mean squared feature
+    miss, is predicted between and up to ``spacing`` beyond the runs from its parts, each
+    where it is smooth: every feature miss interpolated linearly in strength (a feature
+    an effect moves changes steadily with its strength: measured, on 1,200 spheres, the
+    permanent strain ratio 0.68, 0.75, 0.81, 0.87, 0.92 at plasticity ratios 0.16-0.79,
+    while the curve error of reruns at one strength differed by 1 %) and the squared
+    error by a least-squares parabola (linear interpolation when it opens downward), at
+    least a quarter of the smallest measured. The predicted minimum is run, at the
+    modulus interpolated in log between the runs' profiled moduli, unless it lies within
+    ``min_move`` x ``spacing`` of a run: that run is the fit."""
+    rows = [r for r in rows if math.isfinite(r[1])]
+    if not rows:
+        return []
+    best = {}                      # one error and modulus per strength: its best run's
+    for u, err, E, _ in rows:
+        if u not in best or err < best[u][0]:
+            best[u] = (err, E)
+    us = np.array(sorted(best))
+    e2 = np.array([best[u][0] ** 2 for u in us])
+    logE = np.log([best[u][1] for u in us])
+    grid = np.linspace(max(0.0, us[0] - spacing), min(1.0, us[-1] + spacing), points)
+    e2_hat = np.interp(grid, us, e2)
+    if len(us) >= 3:
+        a, b, c = np.polyfit(us, e2, 2)
+        if a > 0:
+            e2_hat = a * grid ** 2 + b * grid + c
+    y = np.maximum(e2_hat, 0.25 * e2.min())
+    feats = sorted({k for r in rows for k in r[3]})
+    if feats:
+        z2 = np.zeros_like(grid)
+        for k in feats:
+            at = {}
+            for u, _, _, z in rows:
+                if k in z and math.isfinite(z[k]):
+                    at.setdefault(u, []).append(z[k])
+            uk = sorted(at)
+            z2 += _extrapolated(grid, uk, [np.mean(at[u]) for u in uk]) ** 2
+        y = y + weight * z2 / len(feats)
+    # a flat stretch (one run, or beyond the ends with no feature to extrapolate) says
+    # nothing: of equal predictions, the one nearest the best run
+    u_best = min(best, key=lambda v: best[v][0])
+    u = float(grid[int(np.argmin(y + 1e-12 * float(np.max(y)) * np.abs(grid - u_best)))])
+    if np.min(np.abs(us - u)) <= min_move * spacing:
+        return []
+    return [(u, float(np.exp(np.interp(u, us, logE))))]
+
+
+def merged(pairs, within: float = 0.05) -> list:
+    """[(unit strength, modulus)] with runs closer than ``within`` in unit strength
+    merged into one (mean strength, geometric-mean modulus): the two views often ask
+    for nearly the same run, and one realisation there serves both."""
+    out = []
+    for u, E in sorted(pairs):
+        if out and u - out[-1][0][-1] < within:
+            out[-1][0].append(u)
+            out[-1][1].append(E)
+        else:
+            out.append(([u], [E]))
+    return [(tidy(float(np.mean(us))), tidy(float(np.exp(np.mean(np.log(Es))))))
+            for us, Es in out]
 
 
 def with_strain_limit(case: Case, lab: LabTest) -> Case:
@@ -491,63 +571,31 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                                                  ev.result.curve)
         return math.sqrt(err ** 2 + features["floors"][view] ** 2 * misfits[ev.run_dir])
 
-    def scored(view, pool):
-        """(objective, unit strength, strength, modulus) of each run in a view, the
-        modulus profiled, sorted by strength."""
-        return sorted(((objective(view, ev), par.to_unit(ev.values[key]), ev.values[key],
-                        tidy(choose(ev, view)[0])) for ev in pool), key=lambda r: r[1])
+    def placed(view, pool):
+        """[(unit strength, modulus)] to run next in a view (:func:`next_strength`)."""
+        rows = []
+        for ev in pool:
+            E, err = choose(ev, view)
+            z = feature_z(eff, features["lab"], features["scales"], ev.result.curve) \
+                if features and ev.result is not None else {}
+            rows.append((par.to_unit(ev.values[key]), err, E, z))
+        w = features["floors"][view] ** 2 if features else 0.0
+        return next_strength(rows, w, GRID[1] - GRID[0])
 
-    def vertex_fit(view, pool):
-        """[(strength, modulus)] to run: the vertex of the parabola through the best run
-        (in objective, at its strength) and its neighbours in strength, kept between
-        them; when the best run is the lowest or highest strength run, its own pair and
-        one half-way to its one neighbour; the best run's own pair when no parabola
-        opens upward. The modulus is interpolated in log between the neighbours'
-        profiled moduli."""
-        rows = scored(view, pool)
-        by_u = {}
-        for r in rows:                 # one run per strength: the best there
-            if r[1] not in by_u or r[0] < by_u[r[1]][0]:
-                by_u[r[1]] = r
-        rows = [by_u[u] for u in sorted(by_u)]
-        i = min(range(len(rows)), key=lambda j: rows[j][0])
-        if len(rows) >= 2 and i in (0, len(rows) - 1):
-            # the best run is the lowest or highest strength that ran (a bound, or the
-            # runs beyond it failed): no parabola; its own pair runs, and one half-way
-            # to its neighbour, where the optimum lies if not beyond the bound
-            j = 1 if i == 0 else len(rows) - 2
-            u = 0.5 * (rows[i][1] + rows[j][1])
-            E = math.exp(0.5 * (math.log(rows[i][3]) + math.log(rows[j][3])))
-            return [(rows[i][2], rows[i][3]), (tidy(par.from_unit(u)), tidy(E))]
-        if 0 < i < len(rows) - 1:
-            tri = rows[i - 1:i + 2]
-            u = _parabola_vertex([r[1] for r in tri], [r[0] for r in tri])
-            if u is not None and tri[0][1] < u < tri[2][1] and \
-                    abs(u - rows[i][1]) > 0.02 * (tri[2][1] - tri[0][1]):
-                j = 0 if u < rows[i][1] else 2
-                w = (u - rows[i][1]) / (tri[j][1] - rows[i][1])
-                E = math.exp((1 - w) * math.log(rows[i][3]) + w * math.log(tri[j][3]))
-                return [(tidy(par.from_unit(u)), tidy(E))]
-        return [(rows[i][2], rows[i][3])]
-
-    step = (GRID[1] - GRID[0]) / 2
-    tried = {round(par.to_unit(ev.values[key]), 6) for ev in evs}
-    # the refinements either side of each view's best grid run, at that run's profiled
-    # modulus: an effect that explains why the baseline bent its modulus (a softening,
-    # a frame) belongs at another modulus than the baseline's, and a strength run at a
-    # soft modulus can collapse where at its own it would not
-    more = {}
-    for v in VIEWS:
-        _, u0, _, E_best = min(scored(v, evs))
-        for u in (u0 - step, u0 + step):
-            if 0.0 <= u <= 1.0 and round(u, 6) not in tried:
-                more.setdefault(round(u, 6), E_best)
-    evs += _evaluate(obj, [{E_KEY: E, key: tidy(par.from_unit(u))}
-                           for u, E in sorted(more.items())], log)
-    # one run at each view's fitted pair: its own profile places the modulus, so no
-    # re-anchoring run is needed
-    pairs = sorted({pair for v in VIEWS for pair in vertex_fit(v, evs)})
-    pool = evs + _evaluate(obj, [{E_KEY: E, key: th} for th, E in pairs], log)
+    # two rounds of one run at each view's fitted pair (one for both when they nearly
+    # agree): its own profile places the modulus, so no re-anchoring run is needed; the
+    # second parabola, through the first round's run, is the tighter one
+    pool = list(evs)
+    for k in range(FIT_ROUNDS):
+        pairs = merged([p for v in VIEWS for p in placed(v, pool)])
+        if not pairs:
+            log(f"    {name}: round {k + 1}: the predicted best lies on a run in both views")
+            break
+        log(f"    {name}: round {k + 1}: " + ", ".join(
+            f"{pname} {_show(key, tidy(par.from_unit(u)))} at E {E / 1e9:.4g} GPa"
+            for u, E in pairs))
+        pool += _evaluate(obj, [{E_KEY: E, key: tidy(par.from_unit(u))} for u, E in pairs],
+                          log)
     # a view's best run whose best modulus sits on the edge of its local span wants one
     # run at that modulus: its fixed-fabric profile reaches no further
     again = sorted({(r.values[key], tidy(E)) for v in VIEWS
@@ -959,8 +1007,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         return c
 
     # with a pool of K > 1 workers the candidates are fitted side by side: each one's
-    # batches (4 grid runs, then 1-4 refinements, then 1-2 final runs) queue in the one
-    # pool, which no longer idles between a candidate's phases; every run is the same
+    # batches (3 grid runs, twice 1-2 fitted runs, 0-2 at a profile's edge) queue in the
+    # one pool, which no longer idles between a candidate's phases; every run is the same
     # as one after the other (the run store keys them), only the order they finish in
     # changes
     jobs = getattr(executor, "jobs", 1) if executor is not None else 1
