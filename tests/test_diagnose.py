@@ -116,6 +116,24 @@ def test_no_view_clear_means_none_and_each_view_says_why():
     assert "measured view" in why and "toe view" in why
 
 
+def test_a_feature_match_counts_on_a_curve_at_its_noise_if_the_curve_stays_there():
+    """The 1,200-sphere rolling set: the baseline's curve is within twice its floors
+    (1.43 / 1.81 %), its pack 0.021 denser than the lab's (5 packing scatters); rolling
+    resistance at 0.16 matches the porosity and leaves the toe view at 1.87 %."""
+    e0 = {"measured": 0.0143, "toe": 0.0181}
+    floor = {"measured": 0.0173, "toe": 0.0103}
+    rolling = viewed("rolling_resistance", 0.0171, 0.0187)
+    rolling.feature_evidence, rolling.feature_note = 4.95, "initial_porosity: 5.0 x"
+    verdict, ranked = judge([rolling, viewed("particle_crushing", 0.0132, 0.0154)], e0, floor,
+                            n_eff=200)
+    assert verdict == "rolling_resistance"
+    # the same feature, but the curve spoiled by more than the floor: no verdict, and why
+    worse = viewed("rolling_resistance", 0.0400, 0.0320)
+    worse.feature_evidence, worse.feature_note = 4.95, "initial_porosity: 5.0 x"
+    verdict, ranked = judge([worse], e0, floor, n_eff=200)
+    assert verdict == "none" and "but the curve error went" in ranked[0].why
+
+
 def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
     eff = CATALOGUE["wall_friction"]             # declares bottom_top_ratio: -1
     residual = {"bottom_top_ratio": -0.40}
@@ -407,6 +425,20 @@ def test_the_next_strength_looks_beyond_the_grid_and_stops_on_a_run():
     assert next_strength([], 1.0, 1 / 3) == []
     # one run: nowhere better to go
     assert next_strength([(0.5, 0.02, 2e9, {})], 0.0, 1 / 3) == []
+
+
+def test_a_failed_run_keeps_the_next_strength_away_from_it():
+    """The 1,200-sphere crushing set: the lowest grid strength collapsed, the features of
+    the two that finished point below them; as a run twice as bad as the worst, the
+    collapse keeps the next run away from it, where before it was asked for again."""
+    from liggghts_oedo.diagnose import GRID, next_strength
+    done = [(u, err, 10e9, {"stiffness_growth": z}) for u, err, z in
+            [(GRID[1], 0.20, 4.0), (GRID[2], 0.22, 8.0)]]
+    [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3)
+    assert u < GRID[1] - 0.1                  # without the failure: toward the collapse
+    failed = (GRID[0], 2 * 0.22, 9e9, {})
+    [(u, _)] = next_strength(done + [failed], 0.02 ** 2, 1 / 3)
+    assert u > GRID[0] + 0.1
 
 
 def test_nearly_equal_runs_of_the_two_views_are_run_once():

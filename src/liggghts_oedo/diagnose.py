@@ -67,8 +67,11 @@
 5. **Verdict.** The best-ranked candidate counts when, in one view, the
    baseline error is above twice that view's noise floor, the candidate's error
    is at most 3/4 of the baseline's and the improvement exceeds twice the noise
-   floor (or a signature feature moved by the fit lies beyond FEATURE_Z packing
-   scatters), and its signature does not contradict the lab. Otherwise: "none".
+   floor, or a signature feature moved by the fit lies beyond FEATURE_Z packing
+   scatters and the curve error falls to 3/4 of the baseline's (where the baseline
+   is within twice the floor: does not rise by more than the floor, as a looser
+   pack matched by rolling resistance on a curve already at its noise), and its
+   signature does not contradict the lab. Otherwise: "none".
 """
 from __future__ import annotations
 
@@ -271,9 +274,11 @@ def curve_as_lab(curve: pd.DataFrame, like: LabTest, name: str) -> LabTest:
 # ---------------------------------------------------------------------------
 # the fits
 
-def _evaluate(obj: LabObjective, batch: list[dict], log=print) -> list:
+def _evaluate(obj: LabObjective, batch: list[dict], log=print,
+              failed: list | None = None) -> list:
     """Evaluate a batch in parallel; a run that fails (a pack that collapses past
-    test.max_strain, say) is left out with a note instead of ending the diagnosis."""
+    test.max_strain, say) is left out with a note instead of ending the diagnosis (its
+    values appended to ``failed``)."""
     from .errors import LiggghtsError
     try:
         return obj.evaluate_many(batch)
@@ -284,6 +289,8 @@ def _evaluate(obj: LabObjective, batch: list[dict], log=print) -> list:
                 out.append(obj.evaluate(vals))
             except LiggghtsError as exc:
                 log(f"    run at {vals} failed, left out: {str(exc).splitlines()[0]}")
+                if failed is not None:
+                    failed.append(vals)
         return out
 
 
@@ -442,7 +449,9 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
     error by a least-squares parabola (linear interpolation when it opens downward), at
     least a quarter of the smallest measured. The predicted minimum is run, at the
     modulus interpolated in log between the runs' profiled moduli, unless it lies within
-    ``min_move`` x ``spacing`` of a run: that run is the fit."""
+    ``min_move`` x ``spacing`` of a run: that run is the fit. A run that failed (a
+    collapse short of the lab's stresses) comes as a row with twice the worst error and
+    no features: nothing is asked there again."""
     rows = [r for r in rows if math.isfinite(r[1])]
     if not rows:
         return []
@@ -552,7 +561,17 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                                   executor=executor, pack_dir=pack_dir, log=log)
     obj = LabObjective(with_strain_limit(case, lab), lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
-    evs = _evaluate(obj, [{E_KEY: E0, key: tidy(par.from_unit(u))} for u in GRID], log)
+    # the grid's modulus: the baseline's, unless it bent beyond a local profile's reach
+    # from the case's own (a missing softening made the particles look soft: crushing
+    # hidden at 30 MPa bent 25 to 9.4 GPa, where its 15 MPa run collapses and the fit of
+    # a fixed-fabric profile climbs back only PROFILE_LOCAL a run); then half-way in log
+    E_grid = E0 if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL) else tidy(math.sqrt(E0 * E1))
+    if E_grid != E0:
+        log(f"  {name}: grid run at E {E_grid / 1e9:.4g} GPa, half-way between the baseline's "
+            f"{E0 / 1e9:.4g} and the case's {E1 / 1e9:.4g} GPa")
+    failed = []          # the values of runs that failed (a collapse before the lab's stress)
+    evs = _evaluate(obj, [{E_KEY: E_grid, key: tidy(par.from_unit(u))} for u in GRID], log,
+                    failed)
     if not evs:
         return Candidate(name, baseline_error, float("inf"), {}, 1, runs=0,
                          why="every run failed")
@@ -579,6 +598,9 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
             z = feature_z(eff, features["lab"], features["scales"], ev.result.curve) \
                 if features and ev.result is not None else {}
             rows.append((par.to_unit(ev.values[key]), err, E, z))
+        # a run that failed missed the lab by more than any that finished
+        worst = 2 * max([r[1] for r in rows if math.isfinite(r[1])] or [0.5])
+        rows += [(par.to_unit(f[key]), worst, f[E_KEY], {}) for f in failed]
         w = features["floors"][view] ** 2 if features else 0.0
         return next_strength(rows, w, GRID[1] - GRID[0])
 
@@ -595,14 +617,14 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
             f"{pname} {_show(key, tidy(par.from_unit(u)))} at E {E / 1e9:.4g} GPa"
             for u, E in pairs))
         pool += _evaluate(obj, [{E_KEY: E, key: tidy(par.from_unit(u))} for u, E in pairs],
-                          log)
+                          log, failed)
     # a view's best run whose best modulus sits on the edge of its local span wants one
     # run at that modulus: its fixed-fabric profile reaches no further
     again = sorted({(r.values[key], tidy(E)) for v in VIEWS
                     for r in [min(pool, key=lambda e: objective(v, e, profiles))]
                     for E in [profiles(r, v)[0]] if profiles.at_edge(r, E)})
     if again:
-        pool += _evaluate(obj, [{E_KEY: E, key: th} for th, E in again], log)
+        pool += _evaluate(obj, [{E_KEY: E, key: th} for th, E in again], log, failed)
     fits = {}
     for v in VIEWS:
         run = min(pool, key=lambda e: objective(v, e, profiles))
@@ -773,7 +795,13 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
         if c.view in c.fits:     # and so are its parameters and its curve
             c.parameters = dict(c.fits[c.view]["parameters"])
             c.comparison = c.fits[c.view]["comparison"] or c.comparison
-        by_features = c.feature_evidence >= FEATURE_Z and d["after"] <= 0.75 * d["before"]
+        # a feature the baseline cannot reach, matched by the fit without spoiling the
+        # curve beyond its noise floor: where the baseline's curve is already within the
+        # noise (a rolling resistance that loosens the pack), a fall of the curve error
+        # asked besides would ask for a lucky realisation
+        curve_kept = d["after"] <= (0.75 * d["before"] if d["before"] > 2 * d["floor"]
+                                    else d["before"] + d["floor"])
+        by_features = c.feature_evidence >= FEATURE_Z and curve_kept
         reasons = []
         if not (clear or by_features):
             for v, d in per_view.items():
@@ -786,8 +814,13 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
                 else:
                     reasons.append(f"{v} view: improvement {d['before'] - d['after']:.2%} not "
                                    f"beyond twice the noise floor ({2 * d['floor']:.2%})")
-            reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing scatter"
-                           + (f" ({c.feature_note})" if c.feature_note else ""))
+            if c.feature_evidence >= FEATURE_Z:
+                reasons.append(f"its signature feature moved ({c.feature_note}), but the curve "
+                               f"error went {d['before']:.2%} -> {d['after']:.2%} "
+                               f"({c.view} view)")
+            else:
+                reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing "
+                               "scatter" + (f" ({c.feature_note})" if c.feature_note else ""))
         if c.signature_score < SIGNATURE_VETO:
             reasons.append(f"its signature contradicts the lab (score {c.signature_score:+.2f})")
         off = fitted_off(c)
