@@ -36,8 +36,9 @@
 3. **Candidates.** For each effect, its strength parameter (the first of its
    parameters) is calibrated together with the modulus: a few strengths spread
    over the parameter's bounds (log-spaced for log-scale parameters) are run
-   at the baseline modulus, each run's error is minimised over the modulus at
-   fixed fabric (strain ~ E^(-2/3), no extra run). A DEM candidate's strength
+   at the baseline modulus (and at the case's own as well where the baseline
+   bent its modulus beyond PROFILE_LOCAL of it), each run's error is minimised
+   over the modulus at fixed fabric (strain ~ E^(-2/3), no extra run). A DEM candidate's strength
    is chosen by the curve error together with the features the effect declares
    (each miss in packing scatters costing the noise floor per unit); that
    objective is predicted between the runs from its parts, each where it is
@@ -561,17 +562,19 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                                   executor=executor, pack_dir=pack_dir, log=log)
     obj = LabObjective(with_strain_limit(case, lab), lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
-    # the grid's modulus: the baseline's, unless it bent beyond a local profile's reach
-    # from the case's own (a missing softening made the particles look soft: crushing
-    # hidden at 30 MPa bent 25 to 9.4 GPa, where its 15 MPa run collapses and the fit of
-    # a fixed-fabric profile climbs back only PROFILE_LOCAL a run); then half-way in log
-    E_grid = E0 if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL) else tidy(math.sqrt(E0 * E1))
-    if E_grid != E0:
-        log(f"  {name}: grid run at E {E_grid / 1e9:.4g} GPa, half-way between the baseline's "
-            f"{E0 / 1e9:.4g} and the case's {E1 / 1e9:.4g} GPa")
+    # the grid's modulus: the baseline's; and the case's own as well where the baseline
+    # bent its modulus beyond a local profile's reach (a missing softening made the
+    # particles look soft: crushing hidden at 30 MPa with E 30 GPa bent 25 to 9.4 GPa;
+    # a fixed-fabric profile, elastic scaling, does not bring a crushing run back from
+    # there: at 15 GPa half-way, the rounds' profiles went down to 8.5-11 GPa and the
+    # fit ended at 13.9 %, where the truth on this packing is 9.7 %)
+    E_grid = [E0] if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL) else [E0, tidy(E1)]
+    if len(E_grid) > 1:
+        log(f"  {name}: grid run at the baseline's E {E0 / 1e9:.4g} GPa and at the case's "
+            f"{E1 / 1e9:.4g} GPa (the baseline bent its modulus beyond a profile's reach)")
     failed = []          # the values of runs that failed (a collapse before the lab's stress)
-    evs = _evaluate(obj, [{E_KEY: E_grid, key: tidy(par.from_unit(u))} for u in GRID], log,
-                    failed)
+    evs = _evaluate(obj, [{E_KEY: E, key: tidy(par.from_unit(u))} for E in E_grid
+                          for u in GRID], log, failed)
     if not evs:
         return Candidate(name, baseline_error, float("inf"), {}, 1, runs=0,
                          why="every run failed")
