@@ -281,18 +281,19 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     floors, or to the truth model's own error on the diagnosis's packing (within the floor):
     no calibration on that packing can beat the truth (`truth.json` beside each set).
 
-    Measured 2026-12-15 (commits 5394ce4..704c8ae, 2 cores; errors in the view judged;
+    Measured 2026-12-16 (commits a4b3989..e1a6115: 3 grid strengths and up to two rounds
+    at the objective's predicted minimum; 2 cores; errors in the view judged;
     bench/RESULTS.md has runs and minutes):
-    - particle_crushing 30 MPa: particle_crushing (27.85 MPa, E 17.4 GPa), 22.52 -> 8.45 %
-      (2.7-fold); the truth itself on this packing misses by 9.65 %: passes;
-    - rolling_resistance 0.3: rolling_resistance (0.121 with the baseline's packing friction
-      1.1), 1.81 -> 1.28 % toe; the truth (0.3 at friction 0.2) misses by 1.99 %: passes;
-    - control: none (both views within twice their floors): passes;
-    - wall_friction 0.3: wall_friction (0.375), 3.64 -> 2.30 %, below its 2.73 % floor: passes;
-    - contact_plasticity 0.6: contact_plasticity (0.594, a grid point), 5.58 -> 2.38 % toe
-      against 1.86 % asked (truth 1.10 %): FAILS (with bae1e4c 0.613, 1.16 %; now the
-      refinement and vertex runs near 0.6 at their profiled moduli scored worse than the
-      grid run at the baseline's: cause not yet found);
+    - particle_crushing 30 MPa: particle_crushing (32.17 MPa, E 21.8 GPa), 22.52 -> 10.00 %
+      against 9.91 % asked (the truth itself on this packing misses by 9.65 %): FAILS by
+      0.09 points (with 704c8ae 27.85 MPa, 8.45 %: ten more runs climbed the modulus);
+    - rolling_resistance 0.3: rolling_resistance (0.164 with the baseline's packing
+      friction 1.1), 1.81 -> 1.87 % toe, named by the porosity it matches (5 packing
+      scatters) on a curve already at its noise; truth 1.99 %: passes;
+    - control: none (1.14 / 1.12 % within twice the floors 1.91 / 0.98 %): passes;
+    - wall_friction 0.3: wall_friction (0.25), 3.64 -> 1.48 % (floor 2.73 %): passes;
+    - contact_plasticity 0.6: contact_plasticity (0.585), 5.58 -> 1.71 % toe (truth 1.10 %,
+      asked 1.86 %): passes (the features, interpolated in strength, place it);
     - apparatus_compliance 300 MPa: apparatus_compliance (281 MPa), 5.72 -> 0.67 % (8.5-fold):
       passes (800 MPa is absorbed by a halved modulus: verdict none)."""
     import os
