@@ -95,7 +95,7 @@ from .lab import STRAIN, STRESS, LabTest
 
 E_KEY = "particle.youngs_modulus"
 GRID = (1 / 6, 1 / 2, 5 / 6)             # strengths tried, in [0, 1] scaled coordinates
-FIT_ROUNDS = 2                           # rounds of runs at the parabola's vertex after them
+FIT_ROUNDS = 2                           # rounds of runs at the predicted best after them
 E_SPAN = 3.0                             # the modulus profile looks within E/3 .. 3E
 FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
 VIEWS = ("measured", "toe")              # the two views of the curve (module doc, step 2)
@@ -389,26 +389,28 @@ def realisation_scatter(evs, lab, exponent, pairs_within: float = 1.25) -> dict:
     return out
 
 
+def _feature_z(lab_feats: dict, scales: dict, model_curve, names) -> dict:
+    """{feature: (lab - model) / packing scatter} for each feature in ``names`` that the
+    lab and the model both show."""
+    if model_curve is None:
+        return {}
+    mf = curve_features(model_curve)
+    return {f: (lab_feats[f] - mf[f]) / scales[f] for f in names
+            if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
+            and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])}
+
+
 def feature_misses(lab_feats: dict, scales: dict, model_curve, names=None) -> list:
     """(lab - model) / packing scatter for each feature in ``names`` (default: every
     feature with a scatter) that the lab and the model both show."""
-    if model_curve is None:
-        return []
-    mf = curve_features(model_curve)
-    return [(lab_feats[f] - mf[f]) / scales[f] for f in (scales if names is None else names)
-            if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
-            and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])]
+    return list(_feature_z(lab_feats, scales, model_curve,
+                           scales if names is None else names).values())
 
 
 def feature_z(eff, lab_feats: dict, scales: dict, model_curve) -> dict:
     """{feature: (lab - model) / packing scatter} over the features the effect is
     declared to move that the lab and the model both show."""
-    if model_curve is None or not eff.signature_features:
-        return {}
-    mf = curve_features(model_curve)
-    return {f: (lab_feats[f] - mf[f]) / scales[f] for f in eff.signature_features
-            if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
-            and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])}
+    return _feature_z(lab_feats, scales, model_curve, eff.signature_features)
 
 
 def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
@@ -582,25 +584,30 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     # each view gets its own fit, so the error a candidate is judged by belongs to the
     # strength and modulus fitted in that view (a strength fitted with the toe mapped
     # can move the seating and spoil the curve as measured); the runs are shared
-    misfits = {}         # run directory -> feature misfit (the same in both views)
+    zs = {}              # run directory -> its feature misses (the same in both views)
+
+    def misses(ev) -> dict:
+        if not features or ev.result is None:
+            return {}
+        if ev.run_dir not in zs:
+            zs[ev.run_dir] = feature_z(eff, features["lab"], features["scales"],
+                                       ev.result.curve)
+        return zs[ev.run_dir]
 
     def objective(view, ev, prof=choose):
         err = prof(ev, view)[1]
         if not features:
             return err
-        if ev.run_dir not in misfits:
-            misfits[ev.run_dir] = feature_misfit(eff, features["lab"], features["scales"],
-                                                 ev.result.curve)
-        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * misfits[ev.run_dir])
+        z = list(misses(ev).values())
+        misfit = float(np.mean(np.square(z))) if z else 0.0
+        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * misfit)
 
     def placed(view, pool):
         """[(unit strength, modulus)] to run next in a view (:func:`next_strength`)."""
         rows = []
         for ev in pool:
             E, err = choose(ev, view)
-            z = feature_z(eff, features["lab"], features["scales"], ev.result.curve) \
-                if features and ev.result is not None else {}
-            rows.append((par.to_unit(ev.values[key]), err, E, z))
+            rows.append((par.to_unit(ev.values[key]), err, E, misses(ev)))
         # a run that failed missed the lab by more than any that finished
         worst = 2 * max([r[1] for r in rows if math.isfinite(r[1])] or [0.5])
         rows += [(par.to_unit(f[key]), worst, f[E_KEY], {}) for f in failed]
