@@ -385,18 +385,25 @@ def flat(pairs):
     return [x for p in pairs for x in p]
 
 
-def test_the_next_strength_is_the_predicted_minimum_with_the_modulus_there():
+def test_the_next_strength_is_the_predicted_minimum_at_its_nearest_runs_modulus():
     from liggghts_oedo.diagnose import GRID, next_strength
     E = {GRID[0]: 10e9, GRID[1]: 20e9, GRID[2]: 40e9}
     # the curve alone: error^2 a parabola with its minimum at 0.6
     rows = [(u, math.sqrt(0.01 + (u - 0.6) ** 2), E[u], {}) for u in GRID]
     [(u, E_next)] = next_strength(rows, 0.0, 1 / 3)
     assert u == pytest.approx(0.6, abs=0.005)
-    w = (u - GRID[1]) / (GRID[2] - GRID[1])                   # log-interpolated modulus
-    assert E_next == pytest.approx(20e9 * 2 ** w)
+    assert E_next == 20e9                       # the modulus the run at 0.5 was made at
     # a failed run (inf) is left out; a worse rerun at one strength does not count
     rows2 = rows + [(0.9, float("inf"), 5e9, {}), (GRID[1], 1.0, 1e9, {})]
     assert flat(next_strength(rows2, 0.0, 1 / 3)) == pytest.approx([u, E_next])
+    # the crushing set: at the middle strength the run at the case's 25 GPa beat the
+    # one at the baseline's 9.2 GPa, at the top strength the other way round; the next
+    # run, just above the middle, goes at 25 GPa, not a modulus interpolated between
+    rows3 = [(GRID[1], 0.100, 25e9, {}), (GRID[1], 0.202, 9.17e9, {}),
+             (GRID[2], 0.232, 9.17e9, {}), (GRID[2], 0.411, 25e9, {}),
+             (GRID[0], 0.30, 25e9, {})]
+    [(u, E_next)] = next_strength(rows3, 0.0, 1 / 3)
+    assert GRID[1] + 0.03 < u < GRID[1] + 0.08 and E_next == 25e9
 
 
 def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_cannot():
@@ -428,18 +435,25 @@ def test_the_next_strength_looks_beyond_the_grid_and_stops_on_a_run():
     assert next_strength([(0.5, 0.02, 2e9, {})], 0.0, 1 / 3) == []
 
 
-def test_a_failed_run_keeps_the_next_strength_away_from_it():
+def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
     """The 1,200-sphere crushing set: the lowest grid strength collapsed, the features of
-    the two that finished point below them; as a run twice as bad as the worst, the
-    collapse keeps the next run away from it, where before it was asked for again."""
+    the two that finished point below them. The collapse owns the strengths nearer to it
+    than to a finished run: the next run goes to the edge of that, where before it was
+    asked for again."""
     from liggghts_oedo.diagnose import GRID, next_strength
     done = [(u, err, 10e9, {"stiffness_growth": z}) for u, err, z in
             [(GRID[1], 0.20, 4.0), (GRID[2], 0.22, 8.0)]]
     [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3)
     assert u < GRID[1] - 0.1                  # without the failure: toward the collapse
-    failed = (GRID[0], 2 * 0.22, 9e9, {})
-    [(u, _)] = next_strength(done + [failed], 0.02 ** 2, 1 / 3)
-    assert u > GRID[0] + 0.1
+    [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3, failed=[GRID[0]])
+    assert u == pytest.approx((GRID[0] + GRID[1]) / 2, abs=0.005)
+    # the curve alone, its best at the middle and a shallow rise above: with the
+    # failure made up as twice the worst error the parabola's minimum moved above the
+    # best run; left out, it stays there (a prediction on the run: nothing to run)
+    curve = [(GRID[1], 0.10, 25e9, {}), (GRID[2], 0.23, 25e9, {})]
+    assert next_strength(curve, 0.0, 1 / 3, failed=[GRID[0]]) == []
+    [(u, _)] = next_strength(curve + [(GRID[0], 0.46, 25e9, {})], 0.0, 1 / 3)
+    assert u > GRID[1] + 0.03
 
 
 def test_nearly_equal_runs_of_the_two_views_are_run_once():
@@ -447,6 +461,8 @@ def test_nearly_equal_runs_of_the_two_views_are_run_once():
     out = merged([(0.60, 20e9), (0.62, 20e9 * 1.21), (0.9, 5e9)])
     assert flat(out) == pytest.approx([0.61, 22e9, 0.9, 5e9])
     assert merged([]) == []
+    # asked at moduli beyond a profile's reach of each other: two runs
+    assert flat(merged([(0.5, 9.2e9), (0.52, 25e9)])) == pytest.approx([0.5, 9.2e9, 0.52, 25e9])
 
 
 def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_percent():
@@ -460,3 +476,4 @@ def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_perce
     assert with_strain_limit(case, lab)["test.max_strain"] == pytest.approx(0.05)
     lab.curve["axial_strain"] *= 100                       # a soft lab: the case's own limit
     assert with_strain_limit(case, lab) is case
+

@@ -42,11 +42,11 @@
    is chosen by the curve error together with the features the effect declares
    (each miss in packing scatters costing the noise floor per unit); that
    objective is predicted between the runs from its parts, each where it is
-   smooth (:func:`next_strength`), and its predicted minimum is run with its
-   modulus, in each view (one run for both views when they nearly agree: its
-   own profile places the modulus), twice (FIT_ROUNDS), and once more where a
-   judged run's best modulus lies on the edge of the PROFILE_LOCAL span around
-   its own. Three strengths, then up to one or two runs a round: 4-7
+   smooth (:func:`next_strength`), and its predicted minimum is run at the
+   modulus of the nearest strength's best run, in each view (one run for both
+   views when they nearly agree), twice (FIT_ROUNDS), and once more at a judged
+   run's best modulus where that lies on the edge of the PROFILE_LOCAL span
+   around its own: the modulus moves by profiles, the strength by runs. Three strengths, then up to one or two runs a round: 4-7
    compressions a candidate (there were 8-10 with a 4-point grid and a
    refinement either side of the best). The candidate's
    error in each view is that of its best run there, at that run's best
@@ -438,10 +438,11 @@ def _extrapolated(x, xs, ys):
 
 
 def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
-                  points: int = 401) -> list:
+                  points: int = 401, failed=()) -> list:
     """Where a candidate's next run goes, from its runs in one view: rows of (unit
-    strength, error at the profiled modulus, that modulus, {feature: miss in packing
-    scatters}) -> [(unit strength, modulus)], or [] when the best lies on a run.
+    strength, error at the profiled modulus, the modulus the run was made at, {feature:
+    miss in packing scatters}) -> [(unit strength, modulus)], or [] when the best lies on
+    a run.
 
     The objective a candidate is chosen by, error^2 + weight x the mean squared feature
     miss, is predicted between and up to ``spacing`` beyond the runs from its parts, each
@@ -451,10 +452,20 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
     while the curve error of reruns at one strength differed by 1 %) and the squared
     error by a least-squares parabola (linear interpolation when it opens downward), at
     least a quarter of the smallest measured. The predicted minimum is run, at the
-    modulus interpolated in log between the runs' profiled moduli, unless it lies within
-    ``min_move`` x ``spacing`` of a run: that run is the fit. A run that failed (a
-    collapse short of the lab's stresses) comes as a row with twice the worst error and
-    no features: nothing is asked there again."""
+    modulus the best run of the nearest strength was made at, unless it lies within
+    ``min_move`` x ``spacing`` of a run: that run is the fit. The modulus moves no
+    further here: each run's error is its profile's, within PROFILE_LOCAL of it, and a
+    profile's best modulus is no place to rerun where the effect's strain is not elastic
+    (crushing hidden at 30 MPa, E 30 GPa: the 32.17 MPa run at 25 GPa profiled to
+    21.7 GPa at 10.0 %, and reruns at 20 and 18.3 GPa missed by 14.6 and 22.9 %; the runs
+    placed at profiled moduli pulled the fit down to the baseline's 9.4 GPa).
+
+    ``failed``: the unit strengths of runs that failed (a collapse short of the lab's
+    stresses). A failure has no error to fit, and none is made up for it: it owns the
+    strengths nearer to it than to any run that finished, and no run is asked there.
+    (Counted as twice the worst error, as before, the collapse at the crushing set's
+    lowest strength tilted the parabola and sent both rounds above the best run, to 35
+    and 41 MPa, where the truth is 30 MPa.)"""
     rows = [r for r in rows if math.isfinite(r[1])]
     if not rows:
         return []
@@ -464,7 +475,6 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
             best[u] = (err, E)
     us = np.array(sorted(best))
     e2 = np.array([best[u][0] ** 2 for u in us])
-    logE = np.log([best[u][1] for u in us])
     grid = np.linspace(max(0.0, us[0] - spacing), min(1.0, us[-1] + spacing), points)
     e2_hat = np.interp(grid, us, e2)
     if len(us) >= 3:
@@ -472,6 +482,9 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
         if a > 0:
             e2_hat = a * grid ** 2 + b * grid + c
     y = np.maximum(e2_hat, 0.25 * e2.min())
+    for uf in failed:
+        y = np.where(np.abs(grid - uf) < np.min(np.abs(grid[:, None] - us[None, :]), axis=1),
+                     np.inf, y)
     feats = sorted({k for r in rows for k in r[3]})
     if feats:
         z2 = np.zeros_like(grid)
@@ -486,19 +499,24 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
     # a flat stretch (one run, or beyond the ends with no feature to extrapolate) says
     # nothing: of equal predictions, the one nearest the best run
     u_best = min(best, key=lambda v: best[v][0])
-    u = float(grid[int(np.argmin(y + 1e-12 * float(np.max(y)) * np.abs(grid - u_best)))])
-    if np.min(np.abs(us - u)) <= min_move * spacing:
+    top = float(np.max(y[np.isfinite(y)]))
+    u = float(grid[int(np.argmin(y + 1e-12 * top * np.abs(grid - u_best)))])
+    nearest = float(us[int(np.argmin(np.abs(us - u)))])
+    if abs(nearest - u) <= min_move * spacing:
         return []
-    return [(u, float(np.exp(np.interp(u, us, logE))))]
+    return [(u, float(best[nearest][1]))]
 
 
-def merged(pairs, within: float = 0.05) -> list:
-    """[(unit strength, modulus)] with runs closer than ``within`` in unit strength
-    merged into one (mean strength, geometric-mean modulus): the two views often ask
-    for nearly the same run, and one realisation there serves both."""
+def merged(pairs, within: float = 0.05, local: float = PROFILE_LOCAL) -> list:
+    """[(unit strength, modulus)] with runs closer than ``within`` in unit strength and
+    ``local`` in modulus merged into one (mean strength, geometric-mean modulus, within
+    a profile's reach of both): the two views often ask for nearly the same run, and one
+    realisation there serves both. Runs asked at moduli further apart stay two (at the
+    crushing set's 9.2 and 25 GPa, one run at 15 GPa would serve neither)."""
     out = []
     for u, E in sorted(pairs):
-        if out and u - out[-1][0][-1] < within:
+        if out and u - out[-1][0][-1] < within and \
+                max(E, *out[-1][1]) / min(E, *out[-1][1]) <= local:
             out[-1][0].append(u)
             out[-1][1].append(E)
         else:
@@ -515,6 +533,23 @@ def with_strain_limit(case: Case, lab: LabTest) -> Case:
     limit = tidy(max(MIN_STRAIN_LIMIT, STRAIN_LIMIT * float(lab.curve[STRAIN].max())))
     return case.with_values({"test.max_strain": limit}) if limit < case["test.max_strain"] \
         else case
+
+
+def strength_parameter(name: str, base_case: Case, lab: LabTest):
+    """(the case with the effect on, the key of its strength, the strength searched): a
+    strength that scales with the load is searched where the lab's stresses can reveal
+    it (Param.lab_bounds), not where the specimen collapses or nothing happens."""
+    eff = CATALOGUE[name]
+    pname = next(iter(eff.parameters))
+    key = f"effects.{name}.{pname}"
+    case = base_case.with_effect(name)
+    peak = 1e6 * float(lab.curve[STRESS].max())
+    return case, key, make_parameter(case, key, *eff.parameters[pname].bounds_for(peak))
+
+
+def grid_values(par, key) -> list[dict]:
+    """The strengths a candidate's grid runs (GRID, in the parameter's unit scale)."""
+    return [{key: tidy(par.from_unit(u))} for u in GRID]
 
 
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
@@ -538,13 +573,9 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     Every error here is a run's error at its best modulus at fixed fabric
     (:class:`Profiles`), in each view; the modulus reported is that best modulus."""
     eff = CATALOGUE[name]
-    pname = next(iter(eff.parameters))
-    key = f"effects.{name}.{pname}"
-    case = base_case.with_effect(name)
-    # a strength that scales with the load is searched where the lab's stresses can
-    # reveal it (Param.lab_bounds), not where the specimen collapses or nothing happens
-    spec, peak_MPa = eff.parameters[pname], float(lab.curve[STRESS].max())
-    par = make_parameter(case, key, *spec.bounds_for(1e6 * peak_MPa))
+    case, key, par = strength_parameter(name, base_case, lab)
+    pname, spec, peak_MPa = key.split(".")[-1], eff.parameters[key.split(".")[-1]], \
+        float(lab.curve[STRESS].max())
     if (par.lo, par.hi) != (spec.lo, spec.hi):
         log(f"  {name}: {pname} searched {_show(key, par.lo)} - {_show(key, par.hi)} "
             f"(the lab is loaded to {peak_MPa:.4g} MPa)")
@@ -575,8 +606,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         log(f"  {name}: grid run at the baseline's E {E0 / 1e9:.4g} GPa and at the case's "
             f"{E1 / 1e9:.4g} GPa (the baseline bent its modulus beyond a profile's reach)")
     failed = []          # the values of runs that failed (a collapse before the lab's stress)
-    evs = _evaluate(obj, [{E_KEY: E, key: tidy(par.from_unit(u))} for E in E_grid
-                          for u in GRID], log, failed)
+    evs = _evaluate(obj, [{E_KEY: E, **g} for E in E_grid for g in grid_values(par, key)],
+                    log, failed)
     if not evs:
         return Candidate(name, baseline_error, float("inf"), {}, 1, runs=0,
                          why="every run failed")
@@ -604,19 +635,15 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
 
     def placed(view, pool):
         """[(unit strength, modulus)] to run next in a view (:func:`next_strength`)."""
-        rows = []
-        for ev in pool:
-            E, err = choose(ev, view)
-            rows.append((par.to_unit(ev.values[key]), err, E, misses(ev)))
-        # a run that failed missed the lab by more than any that finished
-        worst = 2 * max([r[1] for r in rows if math.isfinite(r[1])] or [0.5])
-        rows += [(par.to_unit(f[key]), worst, f[E_KEY], {}) for f in failed]
+        rows = [(par.to_unit(ev.values[key]), choose(ev, view)[1], ev.values[E_KEY],
+                 misses(ev)) for ev in pool]
         w = features["floors"][view] ** 2 if features else 0.0
-        return next_strength(rows, w, GRID[1] - GRID[0])
+        return next_strength(rows, w, GRID[1] - GRID[0],
+                             failed=[par.to_unit(f[key]) for f in failed])
 
-    # two rounds of one run at each view's fitted pair (one for both when they nearly
-    # agree): its own profile places the modulus, so no re-anchoring run is needed; the
-    # second parabola, through the first round's run, is the tighter one
+    # two rounds of one run at each view's predicted best strength (one for both when
+    # they nearly agree), at a modulus a run was made at; the second parabola, through
+    # the first round's run, is the tighter one
     pool = list(evs)
     for k in range(FIT_ROUNDS):
         pairs = merged([p for v in VIEWS for p in placed(v, pool)])
