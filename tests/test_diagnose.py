@@ -477,3 +477,32 @@ def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_perce
     lab.curve["axial_strain"] *= 100                       # a soft lab: the case's own limit
     assert with_strain_limit(case, lab) is case
 
+
+def test_the_packings_a_candidate_grid_needs_are_packed_ahead_as_its_runs_will_ask():
+    """While the baseline's modulus search runs one compression at a time, an idle
+    worker packs the grids of the candidates that change the packing: those packings
+    must be the ones the candidate's runs look up later, at whatever modulus."""
+    from types import SimpleNamespace
+    from liggghts_oedo.calibrate import LabObjective
+    from liggghts_oedo.diagnose import GRID, grid_values, strength_parameter
+    from liggghts_oedo.simulation import pack_definition
+    from liggghts_oedo.calibrate import PACK_AHEAD_PRIORITY
+    submitted, priorities = [], []
+    executor = SimpleNamespace(jobs=2, submit=lambda fn, job, priority=0: (
+        submitted.append(job), priorities.append(priority)))
+    lab = SimpleNamespace(curve=pd.DataFrame({"axial_stress_MPa": [0.0, 12.0, 30.0]}))
+    case = Case.load(DIAGNOSIS_CASE)
+    obj = LabObjective(case, None, None, None, executor)
+    c, key, par = strength_parameter("rolling_resistance", case, lab)
+    obj.pack_ahead(grid_values(par, key), case=c)
+    assert len(submitted) == len(GRID)
+    assert priorities == [PACK_AHEAD_PRIORITY] * len(GRID) and PACK_AHEAD_PRIORITY < 0
+    # the candidate's grid: at the calibrated modulus, with its strain limit
+    later = c.with_values({"particle.youngs_modulus": 9.2e9, "test.max_strain": 0.07})
+    for job, g in zip(submitted, grid_values(par, key)):
+        assert job.case.effects["rolling_resistance"]["coefficient"] == g[key]
+        assert pack_definition(job.case) == pack_definition(later.with_values(g))
+    assert len({json.dumps(pack_definition(j.case), sort_keys=True) for j in submitted}) == 3
+    # with one worker nothing is packed ahead: it would only serialise the same work
+    assert LabObjective(case, None, None, None, SimpleNamespace(jobs=1)).pack_ahead(
+        grid_values(par, key), case=c) == []

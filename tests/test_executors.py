@@ -35,6 +35,24 @@ def test_errors_come_back_through_result():
         f.result()
 
 
+def test_a_pool_runs_the_waiting_job_of_highest_priority_first():
+    """One worker busy; three jobs wait, the last submitted with a higher priority: it
+    runs first, the others in the order they came. Errors still come back."""
+    import time
+    with LocalExecutor(1) as ex:
+        blocker = ex.submit(time.sleep, 0.5)
+        a, b = ex.submit(time.time), ex.submit(time.time)
+        c = ex.submit(time.time, priority=2)
+        bad = ex.submit(_fail, 3, priority=1)
+        assert blocker.result() is None
+        assert c.result() < a.result() < b.result()
+        with pytest.raises(ValueError, match="bad 3"):
+            bad.result()
+        assert ex.run([], priority=1) == []
+    with SerialExecutor() as ex:
+        assert ex.run([], priority=3) == [] and ex.submit(_square, 4, priority=9).result() == 16
+
+
 def test_make_executor_and_bad_jobs():
     assert isinstance(make_executor(1), SerialExecutor)
     ex = make_executor(2)

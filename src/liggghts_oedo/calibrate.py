@@ -165,14 +165,20 @@ class Evaluation:
     kind: str = "compression"     # or "probe" (short run to the seating point)
 
 
+PACK_AHEAD_PRIORITY = -1      # packings for later: only on a worker nothing else wants
+
+
 class LabObjective:
     """Runs compressions of ``case.with_values(values)`` and measures them against ``lab``.
 
     One packing serves every evaluation (``pack_dir``; packed on first use)
     unless a value changes the packing, in which case that evaluation packs
     its own (found again by hash next time). ``evaluate_many`` runs its
-    batch through the executor, in parallel.
+    batch through the executor, in parallel, at ``priority`` (of the jobs
+    waiting for a worker the highest goes first; packings ahead go at
+    PACK_AHEAD_PRIORITY, below everything that waits for its result).
     """
+    priority = 0
 
     def __init__(self, case: Case, lab, store=None, profile=None, executor=None,
                  pack_dir: Path | None = None, modulus_range=None):
@@ -193,22 +199,25 @@ class LabObjective:
     def ensure_packing(self, case: Case | None = None) -> Path:
         from .executors import PackJob
         res = self.executor.run([PackJob(case or self.case, str(self.store.root),
-                                         self.profile)])[0]
+                                         self.profile)], priority=self.priority)[0]
         self.packings.setdefault(res.pack_dir, res.pack_executed)
         self.liggghts_wall_s += res.liggghts_wall_s
         if case is None:
             self.pack_dir = Path(res.pack_dir)
         return Path(res.pack_dir)
 
-    def pack_ahead(self, batch: list[dict]) -> list:
-        """Start the packings of ``batch`` (values that change the packing) on idle
-        workers and return at once (futures; none with one worker, where it would only
-        serialise the same work): a later evaluation finds them in the run store."""
+    def pack_ahead(self, batch: list[dict], case: Case | None = None) -> list:
+        """Start the packings of ``batch`` (values that change the packing, on ``case``,
+        by default this objective's) on idle workers and return at once (futures; none
+        with one worker, where it would only serialise the same work): a later
+        evaluation finds them in the run store."""
         from .executors import PackJob, _call
         if getattr(self.executor, "jobs", 1) <= 1:
             return []
-        return [self.executor.submit(_call, PackJob(self.case_for(v), str(self.store.root),
-                                                    self.profile)) for v in batch]
+        base = case or self.case
+        return [self.executor.submit(_call, PackJob(base.with_values(v) if v else base,
+                                                    str(self.store.root), self.profile),
+                                     priority=PACK_AHEAD_PRIORITY) for v in batch]
 
     def rebase(self, case: Case, pack_dir: Path | None = None):
         """Use another base case (e.g. the calibrated packing friction) from now on."""
@@ -243,7 +252,7 @@ class LabObjective:
                                     None if own_pack else str(self.pack_dir)))
             todo.append(memo_key)
             cases.append((vals, case))
-        results = self.executor.run(jobs) if jobs else []
+        results = self.executor.run(jobs, priority=self.priority) if jobs else []
         for memo_key, (vals, case), res in zip(todo, cases, results):
             self.packings.setdefault(res.pack_dir, res.pack_executed)
             self.liggghts_wall_s += res.liggghts_wall_s

@@ -650,6 +650,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         if not pairs:
             log(f"    {name}: round {k + 1}: the predicted best lies on a run in both views")
             break
+        obj.priority = k + 1          # a later round waits for no other candidate's grid
         log(f"    {name}: round {k + 1}: " + ", ".join(
             f"{pname} {_show(key, tidy(par.from_unit(u)))} at E {E / 1e9:.4g} GPa"
             for u, E in pairs))
@@ -661,6 +662,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                     for r in [min(pool, key=lambda e: objective(v, e, profiles))]
                     for E in [profiles(r, v)[0]] if profiles.at_edge(r, E)})
     if again:
+        obj.priority = FIT_ROUNDS + 1
         pool += _evaluate(obj, [{E_KEY: E, key: th} for th, E in again], log, failed)
     fits = {}
     for v in VIEWS:
@@ -968,11 +970,17 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         if ps.value != case["packing.friction"]:
             obj.rebase(ps.case, ps.pack_dir)
             first = None
-    # the modulus search runs one compression at a time: the other packings the noise
-    # needs (their seeds, not the modulus, define them) are packed meanwhile by idle workers
+    # the modulus search runs one compression at a time: the packings that later steps
+    # need and the modulus does not define are packed meanwhile by idle workers: the
+    # other seeds' (the noise), then the grids of the candidates that change the packing
+    # (rolling resistance: at 2,000 spheres its packings were the diagnosis's last work)
     seed0 = obj.case["packing.seed"]
     seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
     prefetch = obj.pack_ahead(seed_vals)
+    for name in names:
+        if CATALOGUE[name].affects_packing:
+            c, key, par = strength_parameter(name, obj.case, lab)
+            obj.pack_ahead(grid_values(par, key), case=c)
     mod = search_modulus(obj, E_KEY, max_runs=max_runs, first=first, log=log)
     base_case = obj.case.with_values({E_KEY: mod.value})
     base_evs = [e for e in mod.evaluations]

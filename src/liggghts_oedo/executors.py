@@ -28,7 +28,10 @@ MPI runs give each worker ``--np`` cores (``cores=8, processes=2`` and ``--np 4`
 """
 from __future__ import annotations
 
+import heapq
+import itertools
 import json
+import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -112,19 +115,24 @@ def run_compress_job(job: CompressJob) -> JobResult:
 # ---------------------------------------------------------------------------
 
 class Executor:
-    """submit(fn, *args) -> Future; map(fn, items) -> results in order."""
+    """submit(fn, *args, priority=0) -> Future; map(fn, items) -> results in order.
+
+    ``priority``: of the jobs waiting for a worker, the highest goes first (ties in the
+    order submitted). A diagnosis gives a candidate's later rounds a higher one, so each
+    candidate's chain of dependent runs moves on as soon as its last batch is back,
+    instead of queueing behind every other candidate's first batch."""
     jobs = 1
 
-    def submit(self, fn: Callable, *args) -> Future:
+    def submit(self, fn: Callable, *args, priority: int = 0) -> Future:
         raise NotImplementedError
 
-    def map(self, fn: Callable, items: Iterable) -> list:
-        futures = [self.submit(fn, x) for x in items]
+    def map(self, fn: Callable, items: Iterable, priority: int = 0) -> list:
+        futures = [self.submit(fn, x, priority=priority) for x in items]
         return [f.result() for f in futures]
 
-    def run(self, jobs: Iterable) -> list:
+    def run(self, jobs: Iterable, priority: int = 0) -> list:
         """Run callable jobs (CompressJob, PackJob): results in order."""
-        return self.map(_call, list(jobs))
+        return self.map(_call, list(jobs), priority=priority)
 
     def close(self):
         pass
@@ -147,7 +155,7 @@ def _call(job):
 class SerialExecutor(Executor):
     """In this process, one job at a time."""
 
-    def submit(self, fn, *args) -> Future:
+    def submit(self, fn, *args, priority: int = 0) -> Future:
         f: Future = Future()
         try:
             f.set_result(fn(*args))
@@ -169,11 +177,57 @@ class LocalExecutor(Executor):
             raise ValueError(f"--jobs must be >= 1, got {jobs}")
         self.jobs = jobs
         self._pool = ProcessPoolExecutor(max_workers=jobs)
+        # the pool gets no more jobs than it has workers; the rest wait here, by priority
+        self._lock = threading.Lock()
+        self._waiting: list = []          # heap of (-priority, order, fn, args, future)
+        self._order = itertools.count()
+        self._busy = 0
 
-    def submit(self, fn, *args) -> Future:
-        return self._pool.submit(fn, *args)
+    def submit(self, fn, *args, priority: int = 0) -> Future:
+        f: Future = Future()
+        with self._lock:
+            heapq.heappush(self._waiting, (-priority, next(self._order), fn, args, f))
+        self._dispatch()
+        return f
+
+    def _dispatch(self):
+        while True:
+            with self._lock:
+                if self._busy >= self.jobs or not self._waiting:
+                    return
+                _, _, fn, args, f = heapq.heappop(self._waiting)
+                if not f.set_running_or_notify_cancel():
+                    continue                      # cancelled while it waited
+                self._busy += 1
+            try:
+                inner = self._pool.submit(fn, *args)
+            except BaseException as exc:          # a pool shut down or broken
+                with self._lock:
+                    self._busy -= 1
+                f.set_exception(exc)
+                continue
+            inner.add_done_callback(lambda done, f=f: self._finished(done, f))
+
+    def _finished(self, done: Future, f: Future):
+        # runs in the pool's thread: whatever happens, the caller's future is settled
+        # and the next waiting job goes to the worker just freed
+        with self._lock:
+            self._busy -= 1
+        try:
+            if done.cancelled():
+                f.set_exception(RuntimeError("the run was cancelled: the pool was shut down"))
+            elif done.exception() is not None:
+                f.set_exception(done.exception())
+            else:
+                f.set_result(done.result())
+        finally:
+            self._dispatch()
 
     def close(self):
+        with self._lock:
+            waiting, self._waiting = self._waiting, []
+        for *_, f in waiting:
+            f.cancel()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
     def describe(self):
@@ -195,9 +249,9 @@ class DaskExecutor(Executor):
         self.jobs = max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
         self.address = address or self.client.scheduler.address
 
-    def submit(self, fn, *args) -> Future:
+    def submit(self, fn, *args, priority: int = 0) -> Future:
         # pure=False: each submission is its own task (the run store does the caching)
-        return self.client.submit(fn, *args, pure=False)
+        return self.client.submit(fn, *args, pure=False, priority=priority)
 
     def close(self):
         if self._own:
