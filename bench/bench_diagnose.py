@@ -81,11 +81,16 @@ def main(argv=None):
     store_root = work / "runs"
     executor = make_executor(args.jobs)
     t0 = time.time()
-    try:
-        diag = diagnose(lab, base, CANDIDATES, store=RunStore(store_root), profile=Profile(),
-                        executor=executor, seeds=2, log=lambda *a, **k: None)
-    finally:
-        executor.close()
+    # the diagnosis's own log, each line with its time since the start: where it waited
+    with open(work / "diagnosis.log", "w") as fh:
+        def log(*a, **k):
+            fh.write(f"{time.time() - t0:7.1f} s  " + " ".join(map(str, a)) + "\n")
+            fh.flush()
+        try:
+            diag = diagnose(lab, base, CANDIDATES, store=RunStore(store_root),
+                            profile=Profile(), executor=executor, seeds=2, log=log)
+        finally:
+            executor.close()
     wall = time.time() - t0
     (work / "diagnosis.json").write_text(json.dumps(diag.to_json(), indent=1, default=float))
     (work / "diagnosis.txt").write_text(diag.describe() + "\n")

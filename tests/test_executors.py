@@ -35,6 +35,25 @@ def test_errors_come_back_through_result():
         f.result()
 
 
+def _span(seconds):
+    import time
+    t = time.time()
+    time.sleep(seconds)
+    return t, time.time()
+
+
+def test_background_jobs_leave_a_worker_for_the_job_somebody_waits_on():
+    """Two workers, two background jobs (priority < 0, packings for later): one runs, the
+    other waits, and a job submitted after them starts at once on the worker left."""
+    with LocalExecutor(2) as ex:
+        b1, b2 = (ex.submit(_span, 0.8, priority=-1) for _ in range(2))
+        f = ex.submit(_span, 0.0)
+        (f0, _), (s1, e1), (s2, _) = f.result(), b1.result(), b2.result()
+        assert s1 <= f0 < e1 and s2 >= f0
+    with LocalExecutor(1) as ex:                      # one worker: background still runs
+        assert ex.submit(_square, 3, priority=-1).result() == 9
+
+
 def test_a_pool_runs_the_waiting_job_of_highest_priority_first():
     """One worker busy; three jobs wait, the last submitted with a higher priority: it
     runs first, the others in the order they came. Errors still come back."""

@@ -120,7 +120,11 @@ class Executor:
     ``priority``: of the jobs waiting for a worker, the highest goes first (ties in the
     order submitted). A diagnosis gives a candidate's later rounds a higher one, so each
     candidate's chain of dependent runs moves on as soon as its last batch is back,
-    instead of queueing behind every other candidate's first batch."""
+    instead of queueing behind every other candidate's first batch. A job below 0 is
+    background work (a packing for later): at most jobs - 1 of them run at once, so a
+    worker is always left for the job somebody waits on (a one-at-a-time search submits its next run a
+    moment after the last one returned: at 2,000 spheres, with packings ahead allowed
+    on both workers, each baseline modulus run waited for one and took 80-110 s, not 40)."""
     jobs = 1
 
     def submit(self, fn: Callable, *args, priority: int = 0) -> Future:
@@ -182,6 +186,7 @@ class LocalExecutor(Executor):
         self._waiting: list = []          # heap of (-priority, order, fn, args, future)
         self._order = itertools.count()
         self._busy = 0
+        self._background = 0              # background jobs (priority < 0) running
 
     def submit(self, fn, *args, priority: int = 0) -> Future:
         f: Future = Future()
@@ -195,24 +200,33 @@ class LocalExecutor(Executor):
             with self._lock:
                 if self._busy >= self.jobs or not self._waiting:
                     return
+                # the best waiting job has priority below 0 (then all do): background,
+                # at most jobs - 1 at once, so one worker is always there for real work
+                background = self._waiting[0][0] > 0
+                if background and self._background >= max(1, self.jobs - 1):
+                    return
                 _, _, fn, args, f = heapq.heappop(self._waiting)
                 if not f.set_running_or_notify_cancel():
                     continue                      # cancelled while it waited
                 self._busy += 1
+                self._background += background
             try:
                 inner = self._pool.submit(fn, *args)
             except BaseException as exc:          # a pool shut down or broken
                 with self._lock:
                     self._busy -= 1
+                    self._background -= background
                 f.set_exception(exc)
                 continue
-            inner.add_done_callback(lambda done, f=f: self._finished(done, f))
+            inner.add_done_callback(
+                lambda done, f=f, b=background: self._finished(done, f, b))
 
-    def _finished(self, done: Future, f: Future):
+    def _finished(self, done: Future, f: Future, background: bool = False):
         # runs in the pool's thread: whatever happens, the caller's future is settled
         # and the next waiting job goes to the worker just freed
         with self._lock:
             self._busy -= 1
+            self._background -= background
         try:
             if done.cancelled():
                 f.set_exception(RuntimeError("the run was cancelled: the pool was shut down"))
