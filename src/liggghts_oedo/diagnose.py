@@ -138,6 +138,7 @@ class Candidate:
     feature_chi2: dict = field(default_factory=dict)  # view -> chi2_features after - baseline's
     skipped: str = ""                           # why it was not fitted (no runs spent)
     searched: dict = field(default_factory=dict)  # parameter key -> [lo, hi] (SI) searched
+    packings: tuple = ()                        # the packings its runs used
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -679,7 +680,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     return Candidate(name, baseline_error, m["error"], dict(m["parameters"]), 1,
                      runs=obj.compressions, comparison=m["comparison"],
                      views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits,
-                     searched={key: [par.lo, par.hi]})
+                     searched={key: [par.lo, par.hi]}, packings=tuple(obj.packings))
 
 
 def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, exponent,
@@ -756,7 +757,8 @@ def _fit_postprocessed(name, eff, case, key, par, lab, baseline_evs, span, expon
         f"error {fits['toe']['error']:.2%} ({len(got)} run)")
     return Candidate(name, baseline_error, m["error"], dict(m["parameters"]), 1,
                      runs=len(got), comparison=m["comparison"],
-                     views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits)
+                     views={v: (float("nan"), fits[v]["error"]) for v in VIEWS}, fits=fits,
+                     packings=tuple(obj.packings))
 
 
 def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict):
@@ -1100,6 +1102,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     else:
         cands = [fit_one(n) for n in names]
     runs += sum(c.runs for c in cands)
+    packs |= {str(p) for c in cands for p in c.packings}   # rolling resistance packs its own
 
     # 4. ranking and 5. verdict
     verdict, cands = judge(cands, e0s, floors, n_eff)
