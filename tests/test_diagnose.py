@@ -281,18 +281,19 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     floors, or to the truth model's own error on the diagnosis's packing (within the floor):
     no calibration on that packing can beat the truth (`truth.json` beside each set).
 
-    Measured 2026-12-16 (commits a4b3989..e1a6115: 3 grid strengths and up to two rounds
-    at the objective's predicted minimum; 2 cores; errors in the view judged;
+    Measured 2026-12-16 (commits 1bb3e97..d96baff: 3 grid strengths, then up to two
+    rounds at the objective's predicted minimum, at the modulus a run was made at; a
+    failed run bounds the prediction; 2 cores; errors in the view judged;
     bench/RESULTS.md has runs and minutes):
-    - particle_crushing 30 MPa: particle_crushing (32.17 MPa, E 21.8 GPa), 22.52 -> 10.00 %
-      against 9.91 % asked (the truth itself on this packing misses by 9.65 %): FAILS by
-      0.09 points (with 704c8ae 27.85 MPa, 8.45 %: ten more runs climbed the modulus);
-    - rolling_resistance 0.3: rolling_resistance (0.164 with the baseline's packing
-      friction 1.1), 1.81 -> 1.87 % toe, named by the porosity it matches (5 packing
-      scatters) on a curve already at its noise; truth 1.99 %: passes;
+    - particle_crushing 30 MPa: particle_crushing (26.68 MPa, E 27.7 GPa), 22.52 -> 8.26 %
+      against 9.91 % asked (the truth itself on this packing misses by 9.65 %): passes
+      (a4b3989: 32.17 MPa, 10.00 %, the rounds placed at profiled moduli down to 10 GPa);
+    - rolling_resistance 0.3: rolling_resistance (0.1125 with the baseline's packing
+      friction 1.1), 1.81 -> 1.14 % toe, named by the porosity it matches on a curve
+      already at its noise; truth 1.99 %: passes;
     - control: none (1.14 / 1.12 % within twice the floors 1.91 / 0.98 %): passes;
     - wall_friction 0.3: wall_friction (0.25), 3.64 -> 1.48 % (floor 2.73 %): passes;
-    - contact_plasticity 0.6: contact_plasticity (0.585), 5.58 -> 1.71 % toe (truth 1.10 %,
+    - contact_plasticity 0.6: contact_plasticity (0.622), 5.58 -> 1.38 % toe (truth 1.10 %,
       asked 1.86 %): passes (the features, interpolated in strength, place it);
     - apparatus_compliance 300 MPa: apparatus_compliance (281 MPa), 5.72 -> 0.67 % (8.5-fold):
       passes (800 MPa is absorbed by a halved modulus: verdict none)."""
