@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case import Case  # noqa: E402
-from liggghts_oedo.diagnose import diagnose  # noqa: E402
+from liggghts_oedo.diagnose import diagnose, timed_log  # noqa: E402
 from liggghts_oedo.executors import make_executor  # noqa: E402
 from liggghts_oedo.lab import read_lab  # noqa: E402
 from liggghts_oedo.runner import Profile, RunStore  # noqa: E402
@@ -83,12 +83,10 @@ def main(argv=None):
     t0 = time.time()
     # the diagnosis's own log, each line with its time since the start: where it waited
     with open(work / "diagnosis.log", "w") as fh:
-        def log(*a, **k):
-            fh.write(f"{time.time() - t0:7.1f} s  " + " ".join(map(str, a)) + "\n")
-            fh.flush()
         try:
             diag = diagnose(lab, base, CANDIDATES, store=RunStore(store_root),
-                            profile=Profile(), executor=executor, seeds=2, log=log)
+                            profile=Profile(), executor=executor, seeds=2,
+                            log=timed_log(fh, t0))
         finally:
             executor.close()
     wall = time.time() - t0

@@ -22,7 +22,7 @@ from conftest import ROOT, SMALL_CASE
 from liggghts_oedo.case import Case
 from liggghts_oedo.compare import compare
 from liggghts_oedo.diagnose import (Candidate, DiagnosisError, curve_as_lab, diagnose,
-                                    feature_evidence, judge, lab_noise)
+                                    feature_evidence, judge, lab_noise, timed_log)
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.lab import read_lab
 from test_calibrate import stand_in_curve, stand_in_lab
@@ -307,9 +307,7 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     executor = make_executor(2)
     t0 = time.time()
     with open(out / "diagnosis.log", "w") as fh:
-        def log(*a, **k):
-            fh.write(f"{time.time() - t0:7.1f} s  " + " ".join(map(str, a)) + "\n")
-            fh.flush()
+        log = timed_log(fh, t0)
         try:
             diag = diagnose(lab, None, [h[0] for h in HIDDEN], store=RunStore(root),
                             profile=Profile(), executor=executor, seeds=2, log=log)

@@ -55,6 +55,7 @@ import numpy as np
 from .case import PACKING_KEYS, Case, flat_defaults
 from .compare import Comparison, Toe, align_toe, compare, same_stress_path, toe_reference
 from .errors import OedoError
+from .executors import BACKGROUND as PACK_AHEAD_PRIORITY   # packings made for later
 
 MODULUS_EXPONENTS = {   # strain at a given stress ~ modulus ** exponent (fixed fabric)
     ("particle.youngs_modulus", "hertz"): -2.0 / 3.0,
@@ -163,9 +164,6 @@ class Evaluation:
     executed: bool                # LIGGGHTS ran (False: found in the run store)
     liggghts_wall_s: float
     kind: str = "compression"     # or "probe" (short run to the seating point)
-
-
-PACK_AHEAD_PRIORITY = -1      # packings for later: only on a worker nothing else wants
 
 
 class LabObjective:

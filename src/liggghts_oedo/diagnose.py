@@ -38,15 +38,16 @@
    over the parameter's bounds (log-spaced for log-scale parameters) are run
    at the baseline modulus (and at the case's own as well where the baseline
    bent its modulus beyond PROFILE_LOCAL of it), each run's error is minimised
-   over the modulus at fixed fabric (strain ~ E^(-2/3), no extra run). A DEM candidate's strength
-   is chosen by the curve error together with the features the effect declares
+   over the modulus at fixed fabric (strain ~ E^(-2/3), no extra run). A DEM
+   candidate's strength is chosen by the curve error together with the features the effect declares
    (each miss in packing scatters costing the noise floor per unit); that
    objective is predicted between the runs from its parts, each where it is
    smooth (:func:`next_strength`), and its predicted minimum is run at the
    modulus of the nearest strength's best run, in each view (one run for both
    views when they nearly agree), twice (FIT_ROUNDS), and once more at a judged
    run's best modulus where that lies on the edge of the PROFILE_LOCAL span
-   around its own: the modulus moves by profiles, the strength by runs. Three strengths, then up to one or two runs a round: 4-7
+   around its own: the modulus moves by profiles, the strength by runs. Three
+   strengths, then up to one or two runs a round: 4-7
    compressions a candidate (there were 8-10 with a 4-point grid and a
    refinement either side of the best). The candidate's
    error in each view is that of its best run there, at that run's best
@@ -103,6 +104,17 @@ SIGNATURE_VETO = -0.2                    # a signature score below this contradi
 PROFILE_LOCAL = 1.25                     # a judged run's modulus is profiled within this factor
 STRAIN_LIMIT = 2.0                       # a candidate run stops at this x the lab's largest
 MIN_STRAIN_LIMIT = 0.05                  # strain (but not below this): it missed the lab anyway
+
+
+def timed_log(fh, t0: float | None = None):
+    """A ``log`` for :func:`diagnose` that writes each line to ``fh`` with the seconds
+    since ``t0`` (default: now), flushed: where a diagnosis spends its time."""
+    t0 = time.time() if t0 is None else t0
+
+    def log(*a, **k):
+        fh.write(f"{time.time() - t0:7.1f} s  " + " ".join(map(str, a)) + "\n")
+        fh.flush()
+    return log
 
 
 def view_error(comparison: Comparison | None, view: str) -> float:
@@ -414,11 +426,15 @@ def feature_z(eff, lab_feats: dict, scales: dict, model_curve) -> dict:
     return _feature_z(lab_feats, scales, model_curve, eff.signature_features)
 
 
+def mean_square(z: dict) -> float:
+    """Mean square of feature misses ({feature: z}; 0 when none can be measured)."""
+    return float(np.mean(np.square(list(z.values())))) if z else 0.0
+
+
 def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
     """Mean square of the misses over the features the effect is declared to move and
     the lab shows (0 when none can be measured)."""
-    z = list(feature_z(eff, lab_feats, scales, model_curve).values())
-    return float(np.mean(np.square(z))) if z else 0.0
+    return mean_square(feature_z(eff, lab_feats, scales, model_curve))
 
 
 def feature_chi2(lab_feats: dict, scales: dict, model_curve) -> float:
@@ -575,11 +591,11 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
     (:class:`Profiles`), in each view; the modulus reported is that best modulus."""
     eff = CATALOGUE[name]
     case, key, par = strength_parameter(name, base_case, lab)
-    pname, spec, peak_MPa = key.split(".")[-1], eff.parameters[key.split(".")[-1]], \
-        float(lab.curve[STRESS].max())
+    pname = key.rsplit(".", 1)[1]
+    spec = eff.parameters[pname]
     if (par.lo, par.hi) != (spec.lo, spec.hi):
         log(f"  {name}: {pname} searched {_show(key, par.lo)} - {_show(key, par.hi)} "
-            f"(the lab is loaded to {peak_MPa:.4g} MPa)")
+            f"(the lab is loaded to {float(lab.curve[STRESS].max()):.4g} MPa)")
     E0 = base_case[E_KEY]
     E1 = E_start or E0
     span = (min(E0, E1) / E_SPAN, max(E0, E1) * E_SPAN)
@@ -630,9 +646,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         err = prof(ev, view)[1]
         if not features:
             return err
-        z = list(misses(ev).values())
-        misfit = float(np.mean(np.square(z))) if z else 0.0
-        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * misfit)
+        return math.sqrt(err ** 2 + features["floors"][view] ** 2 * mean_square(misses(ev)))
 
     def placed(view, pool):
         """[(unit strength, modulus)] to run next in a view (:func:`next_strength`)."""

@@ -38,6 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable
 
+BACKGROUND = -1       # the priority of background work: a job below 0 (Executor doc)
+
 
 @dataclass
 class CompressJob:
@@ -120,11 +122,12 @@ class Executor:
     ``priority``: of the jobs waiting for a worker, the highest goes first (ties in the
     order submitted). A diagnosis gives a candidate's later rounds a higher one, so each
     candidate's chain of dependent runs moves on as soon as its last batch is back,
-    instead of queueing behind every other candidate's first batch. A job below 0 is
-    background work (a packing for later): at most jobs - 1 of them run at once, so a
-    worker is always left for the job somebody waits on (a one-at-a-time search submits its next run a
-    moment after the last one returned: at 2,000 spheres, with packings ahead allowed
-    on both workers, each baseline modulus run waited for one and took 80-110 s, not 40)."""
+    instead of queueing behind every other candidate's first batch. A job below 0
+    (BACKGROUND) is background work, a packing for later: at most jobs - 1 of them run
+    at once, so a worker is always left for the job somebody waits on (a one-at-a-time
+    search submits its next run a moment after the last one returned: at 2,000 spheres,
+    with packings ahead allowed on both workers, each baseline modulus run waited for
+    one and took 80-110 s, not 40)."""
     jobs = 1
 
     def submit(self, fn: Callable, *args, priority: int = 0) -> Future:
