@@ -46,10 +46,12 @@ def test_background_jobs_leave_a_worker_for_the_job_somebody_waits_on():
     """Two workers, two background jobs (priority < 0, packings for later): one runs, the
     other waits, and a job submitted after them starts at once on the worker left."""
     with LocalExecutor(2) as ex:
-        b1, b2 = (ex.submit(_span, 0.8, priority=-1) for _ in range(2))
+        b1, b2 = (ex.submit(_span, 1.5, priority=-1) for _ in range(2))
         f = ex.submit(_span, 0.0)
-        (f0, _), (s1, e1), (s2, _) = f.result(), b1.result(), b2.result()
-        assert s1 <= f0 < e1 and s2 >= f0
+        (f0, _), (_, e1), (s2, _) = f.result(), b1.result(), b2.result()
+        # the job ran while the first background job did; the second one waited for it
+        # (which of the two that started together was first is the processes' business)
+        assert f0 < e1 <= s2
     with LocalExecutor(1) as ex:                      # one worker: background still runs
         assert ex.submit(_square, 3, priority=-1).result() == 9
 
