@@ -185,6 +185,11 @@ class Diagnosis:
     wall_s: float
     baseline_comparison: Comparison | None = None
     notes: list = field(default_factory=list)
+    # for a diagnosis across specimens (across.py): the baseline's runs, their Profiles,
+    # the baseline case (its PSD), not written to JSON
+    baseline_runs: list = field(default_factory=list, repr=False)
+    profiles: object = field(default=None, repr=False)
+    case: Case | None = field(default=None, repr=False)
 
     def to_json(self) -> dict:
         return {"verdict": self.verdict, "baseline": self.baseline,
@@ -1026,12 +1031,16 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     # the baseline's own reruns at nearby moduli (other realisations of one packing)
     # are pooled with them, at no cost
     reruns = realisation_scatter([e for e in base_evs if e.result is not None], lab, exponent)
-    sigma_packs, floors, sigma_seeds, sigma_reruns = {}, {}, {}, {}
+    sigma_packs, floors, sigma_seeds, sigma_reruns, sigma_lnE = {}, {}, {}, {}, {}
     for v in VIEWS:
-        d = [_profile(e, ref_lab, exponent, base_case[E_KEY], toe=(v == "toe"),
-                      span=(E0 / PROFILE_LOCAL, E0 * PROFILE_LOCAL))[1] for e in seed_evs]
+        fits = [_profile(e, ref_lab, exponent, base_case[E_KEY], toe=(v == "toe"),
+                         span=(E0 / PROFILE_LOCAL, E0 * PROFILE_LOCAL)) for e in seed_evs]
+        d = [err for _, err in fits]
         rms = lambda x: float(np.sqrt(np.mean(np.square(x))) / math.sqrt(2)) if x else 0.0  # noqa: E731
         sigma_seeds[v], sigma_reruns[v] = rms(d), rms(reruns[v])
+        # the modulus another packing calibrates to, against the baseline packing's: the
+        # scatter of a calibrated modulus (what specimens of one material are compared by)
+        sigma_lnE[v] = rms([math.log(E / E0) for E, _ in fits]) if exponent else 0.0
         sigma_packs[v] = rms(d + reruns[v])
         floors[v] = math.hypot(sigma_lab, sigma_packs[v])
     sigma_pack, floor = sigma_packs["measured"], floors["measured"]
@@ -1047,7 +1056,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     noise = {"lab": sigma_lab, "packing": sigma_pack, "floor": floor, "seeds": len(seed_evs),
              "views": {v: {"baseline_error": e0s[v], "packing": sigma_packs[v],
                            "floor": floors[v], "other_packings": sigma_seeds[v],
-                           "reruns": sigma_reruns[v]} for v in VIEWS},
+                           "reruns": sigma_reruns[v], "modulus_scatter": sigma_lnE[v]}
+                       for v in VIEWS},
              "rerun_pairs": len(reruns["measured"]) // 2,
              "baseline_run_error": float(best_base.error),
              "seed_errors": [float(e.error) for e in seed_evs], "n_eff": n_eff,
@@ -1075,6 +1085,12 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
                     else lab_feats[k] - base_feats[k]) for k in lab_feats}
     chi2_base = feature_chi2(lab_feats, scales, best_base.result.curve)
     def fit_one(name) -> Candidate:
+        if len(base_case.psd.d) < CATALOGUE[name].min_sizes:
+            why = (f"not fitted: it acts between size classes and this specimen has "
+                   f"{len(base_case.psd.d)}; across specimens of several sizes it shows in "
+                   "their calibrated moduli (diagnose several labs at once)")
+            log(f"candidate {name}: {why}")
+            return Candidate(name, e0, float("inf"), {}, 1, skipped=why)
         score = float(CATALOGUE[name].signature_score(residual, scales))
         if score < SIGNATURE_VETO:
             # the verdict rule would refuse it whatever its fit: no runs spent on it
@@ -1127,7 +1143,9 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         **({"packing.friction": base_case["packing.friction"]} if packing_friction else {}),
         E_KEY: tidy(profiles(best_m, "measured")[0])}, "runs_at_modulus": base_case[E_KEY]},
         cands, noise, failures, runs,
-        len(packs), time.time() - t0, base_cmp, notes)
+        len(packs), time.time() - t0, base_cmp, notes,
+        baseline_runs=[e for e in base_evs if e.result is not None], profiles=profiles,
+        case=base_case)
 
 
 def plot_diagnosis(diag: Diagnosis, path, title: str = ""):
@@ -1146,8 +1164,11 @@ def plot_diagnosis(diag: Diagnosis, path, title: str = ""):
 
 def add_commands(sub, common):
     p = sub.add_parser("diagnose", help="which physical effect the calibrated model lacks")
-    p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json)")
-    p.add_argument("--case", help="case file (default: built from the lab folder)")
+    p.add_argument("--lab", required=True, action="append",
+                   help="lab folder (curve.csv + meta.json); give it again for more specimens "
+                        "of one material, diagnosed together (across.py)")
+    p.add_argument("--case", help="case file (default: built from the lab folder; with several "
+                                  "labs the material's template, each lab giving its specimen)")
     p.add_argument("--effects", help="comma-separated candidates (default: the whole catalogue)")
     p.add_argument("--seeds", type=int, default=2,
                    help="other packings for the packing scatter (default 2)")
@@ -1165,14 +1186,18 @@ def cmd_diagnose(args):
     from .executors import make_executor
     from .lab import read_lab
     from .results import ResultFolder, write_json
-    lab = read_lab(args.lab)
+    labs = [read_lab(p) for p in args.lab]
     case = Case.load(args.case) if args.case else None
     effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
     executor = make_executor(args.jobs, args.scheduler)
+    kw = dict(store=args._store(args), profile=args._profile(args), executor=executor,
+              seeds=args.seeds, packing_friction=not args.no_packing_friction)
     try:
-        diag = diagnose(lab, case, effects, store=args._store(args), profile=args._profile(args),
-                        executor=executor, seeds=args.seeds,
-                        packing_friction=not args.no_packing_friction)
+        if len(labs) > 1:
+            from .across import diagnose_specimens
+            diag = diagnose_specimens(labs, case, effects, **kw)
+        else:
+            diag = diagnose(labs[0], case, effects, **kw)
     finally:
         executor.close()
     print(diag.describe())
@@ -1185,5 +1210,9 @@ def cmd_diagnose(args):
             write_json(d / "diagnosis.json", doc)
             pd.DataFrame([c.to_json() for c in diag.ranking]).to_csv(d / "ranking.csv",
                                                                       index=False)
-            plot_diagnosis(diag, d / "diagnosis.png")
+            if len(labs) > 1:
+                from .across import plot_specimens
+                plot_specimens(diag, d)
+            else:
+                plot_diagnosis(diag, d / "diagnosis.png")
             (d / "diagnosis.txt").write_text(diag.describe() + "\n")

@@ -53,6 +53,7 @@ class Effect:
     parameters: dict = field(default_factory=dict)   # name -> Param
     needs_dem: bool = True          # False: acts on the parsed curve only
     affects_packing: bool = False   # True: the packing must be redone
+    min_sizes: int = 1              # size classes a specimen needs for the effect to act
     # hooks, filled by the effect modules
     materials: Callable | None = None   # (ctx, case, params) -> None, edits deck context
     postprocess: Callable | None = None  # (curve, case, params) -> curve

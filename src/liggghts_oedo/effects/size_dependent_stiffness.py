@@ -74,5 +74,6 @@ EFFECT = register(Effect(
                                     "geometric mean diameter of the PSD"),
     },
     materials=apply,
+    min_sizes=2,
     signature_features={},
 ))

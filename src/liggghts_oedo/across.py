@@ -1,0 +1,346 @@
+"""One material, several specimens: the diagnosis across them.
+
+Some physics leaves no trace in one curve. A per-size modulus
+E_i = E (d_i / d_ref)^-alpha (``size_dependent_stiffness``) makes a one-size
+pack a pack of another modulus, which calibrating that specimen's modulus
+absorbs entirely (Hertz contacts of one exponent scale together). Its
+signature lies across specimens of one material: the moduli calibrated on
+packs of different sizes follow d^-alpha, beyond the scatter a calibrated
+modulus has from packing to packing.
+
+:func:`diagnose_specimens`:
+
+1. each specimen is diagnosed alone (:func:`diagnose.diagnose`): its own
+   baseline modulus, noise floor and candidates (``size_dependent_stiffness``
+   among them where a specimen has several sizes);
+2. the material's baseline is one modulus for every specimen: the E that
+   minimises the RMS over specimens of their errors, each specimen's error at E
+   that of its best baseline run scaled to E at fixed fabric (as
+   :class:`diagnose.Profiles` does);
+3. ``size_dependent_stiffness`` across the specimens: ln E_s = ln E - alpha
+   ln(d_s / d_ref) by weighted least squares, E_s each specimen's calibrated
+   modulus (its verdict's if it has one, else its baseline's), d_s its typical
+   size (mass-weighted geometric mean diameter, the size at which the effect
+   leaves the modulus of a several-size pack at E), d_ref the geometric mean
+   of the d_s, each weight the specimen's modulus scatter between packings
+   (``noise.views.<view>.modulus_scatter``, at least MIN_MODULUS_SCATTER). Its
+   error is the RMS of each specimen's error at E (d_s / d_ref)^-alpha. It is
+   judged by the single-specimen rule (:func:`diagnose.judge`) on these RMS
+   errors against the RMS of the floors, with the modulus trend as its
+   signature feature: alpha / se(alpha) must reach FEATURE_Z, and alpha must
+   lie within the effect's bounds (positive: smaller grains stiffer);
+4. an effect each specimen's diagnosis fitted is ranked with the RMS over
+   specimens of its errors before (each specimen's baseline at its own
+   modulus) and after; it counts when it is the verdict of at least half the
+   specimens;
+5. the verdict is the first significant candidate by AIC (the specimens' AICs
+   summed), else "none".
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .calibrate import scaled_curve, tidy
+from .compare import compare
+from .diagnose import (E_KEY, FEATURE_Z, VIEWS, Candidate, Diagnosis, DiagnosisError, _show,
+                       diagnose, judge, view_error)
+from .effects import CATALOGUE
+from .effects.size_dependent_stiffness import reference_diameter
+
+ACROSS = "size_dependent_stiffness"
+MIN_MODULUS_SCATTER = 0.02     # ln E: a calibrated modulus is never known better than 2 %
+
+
+def comparison_at(diag: Diagnosis, lab, E: float, view: str = "measured"):
+    """The comparison, in ``view``, of the specimen's best baseline run scaled to modulus
+    E at fixed fabric."""
+    exponent = diag.profiles.exponent
+    best = None
+    for ev in diag.baseline_runs:
+        c = scaled_curve(ev.result.curve, E / ev.values[E_KEY], exponent)
+        cmp = compare(c, lab, toe_corrected=(view == "toe"))
+        if best is None or view_error(cmp, view) < view_error(best, view):
+            best = cmp
+    return best
+
+
+def error_at(diag: Diagnosis, lab, E: float, view: str) -> float:
+    """The specimen's error at modulus E (:func:`comparison_at`)."""
+    return view_error(comparison_at(diag, lab, E, view), view)
+
+
+def shared_modulus(diags, labs, view: str, E_range) -> tuple[float, float]:
+    """(E, RMS error over specimens) of one modulus for every specimen."""
+    from scipy.optimize import minimize_scalar
+
+    def rms(logE):
+        return math.sqrt(np.mean([error_at(d, lab, math.exp(logE), view) ** 2
+                                  for d, lab in zip(diags, labs)]))
+    lo, hi = E_range
+    res = minimize_scalar(rms, bounds=(math.log(lo), math.log(hi)), method="bounded",
+                          options={"xatol": 1e-3})
+    return float(math.exp(res.x)), float(res.fun)
+
+
+def modulus_trend(lnd, lnE, sigma) -> tuple[float, float, float]:
+    """Weighted least squares of ln E = a - alpha ln d: (alpha, its standard error, a)."""
+    lnd, lnE, w = np.asarray(lnd), np.asarray(lnE), 1 / np.square(sigma)
+    X = np.column_stack([np.ones_like(lnd), -lnd])
+    cov = np.linalg.inv(X.T @ (w[:, None] * X))
+    a, alpha = cov @ (X.T @ (w * lnE))
+    return float(alpha), float(math.sqrt(cov[1, 1])), float(a)
+
+
+def specimen_modulus(d: Diagnosis) -> float:
+    """The specimen's calibrated modulus: its verdict's, else its baseline's."""
+    if d.verdict != "none" and d.ranking and E_KEY in d.ranking[0].parameters:
+        return float(d.ranking[0].parameters[E_KEY])
+    return float(d.baseline["parameters"][E_KEY])
+
+
+def rms(xs) -> float:
+    return float(math.sqrt(np.mean(np.square(xs))))
+
+
+def across_candidate(sizes, moduli, scatter, e0s: dict, errors_at) -> Candidate:
+    """The size-dependent modulus fitted across specimens (module doc, step 3).
+
+    sizes (m), moduli (Pa) and scatter (of ln E) per specimen; e0s: view -> the RMS
+    error of one modulus for all; errors_at(E_of_size) -> view -> the RMS error with
+    each specimen at E_of_size(its size). ``.trend`` holds alpha, its standard error
+    and z = alpha / se."""
+    sizes, moduli, scatter = (np.asarray(x, float) for x in (sizes, moduli, scatter))
+    d_ref = float(math.exp(np.mean(np.log(sizes))))
+    if float(np.ptp(np.log(sizes))) < 0.05:
+        c = Candidate(ACROSS, e0s["measured"], float("inf"), {}, 1, skipped=(
+            "not fitted: the specimens' typical sizes differ by less than 5 %"))
+        c.trend = {"alpha": float("nan"), "alpha_se": float("nan"), "z": 0.0,
+                   "reference_size_mm": d_ref * 1e3}
+        return c
+    alpha, se, _ = modulus_trend(np.log(sizes / d_ref), np.log(moduli), scatter)
+    spec = CATALOGUE[ACROSS].parameters["exponent"]
+    fit_alpha = min(max(alpha, spec.lo), spec.hi)
+    # the material modulus at the (bounded) exponent: the weighted mean of the
+    # specimens' moduli brought to d_ref
+    w = 1 / np.square(scatter)
+    E_mat = float(math.exp(np.sum(w * (np.log(moduli) + fit_alpha * np.log(sizes / d_ref)))
+                           / np.sum(w)))
+    z = alpha / se
+    c = Candidate(ACROSS, e0s["measured"], float("nan"), {
+        E_KEY: tidy(E_mat), f"effects.{ACROSS}.exponent": tidy(fit_alpha),
+        f"effects.{ACROSS}.reference_size": tidy(d_ref)}, 1,
+        signature_score=1.0 if alpha > 0 else -1.0)
+    after = errors_at(lambda s: E_mat * (s / d_ref) ** -fit_alpha)
+    c.views = {v: (e0s[v], after[v]) for v in e0s}
+    c.error_after = c.views["measured"][1]
+    c.feature_evidence = z
+    c.feature_note = f"modulus trend: alpha = {alpha:.3g} +- {se:.2g}, {z:.1f} standard errors"
+    c.trend = {"alpha": alpha, "alpha_se": se, "z": z, "reference_size_mm": d_ref * 1e3}
+    return c
+
+
+def judge_across(cands, e0s, floors, n_eff) -> list:
+    """:func:`diagnose.judge` on the RMS errors, and the modulus trend besides: it must
+    reach FEATURE_Z standard errors with an exponent within the effect's bounds."""
+    if not cands:
+        return []
+    _, judged = judge(cands, e0s, floors, n_eff)
+    spec = CATALOGUE[ACROSS].parameters["exponent"]
+    for c in judged:
+        if c.effect != ACROSS or c.skipped:
+            continue
+        alpha, z = c.trend["alpha"], c.trend["z"]
+        extra = []
+        if z < FEATURE_Z:
+            extra.append(f"the specimens' moduli follow their sizes by {z:.1f} standard "
+                         f"errors, under {FEATURE_Z:g}")
+        if not spec.lo <= alpha <= spec.hi:
+            extra.append(f"the exponent {alpha:.3g} lies outside the effect's bounds "
+                         f"{spec.lo:g}..{spec.hi:g}"
+                         + (" (the larger grains are the stiffer)" if alpha < spec.lo else ""))
+        if extra:
+            c.significant = False
+            c.why = "; ".join(([] if c.why.startswith("significant") else [c.why]) + extra)
+    return judged
+
+
+class SpecimensDiagnosis:
+    """The diagnosis across specimens: verdict, ranking, the material's baseline, and
+    each specimen's own diagnosis."""
+
+    def __init__(self, verdict, baseline, ranking, noise, specimens, names, trend, wall_s):
+        self.verdict, self.baseline, self.ranking, self.noise = verdict, baseline, ranking, noise
+        self.specimens, self.names, self.trend, self.wall_s = specimens, names, trend, wall_s
+
+    @property
+    def runs(self) -> int:
+        return sum(d.runs for d in self.specimens)
+
+    @property
+    def packings(self) -> int:
+        return sum(d.packings for d in self.specimens)
+
+    def to_json(self) -> dict:
+        return {"verdict": self.verdict, "baseline": self.baseline,
+                "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
+                "modulus_trend": self.trend, "runs": self.runs, "packings": self.packings,
+                "minutes": self.wall_s / 60,
+                "specimens": {n: d.to_json() for n, d in zip(self.names, self.specimens)}}
+
+    def describe(self) -> str:
+        lines = []
+        for n, d in zip(self.names, self.specimens):
+            lines += [f"== specimen {n} ==", d.describe(), ""]
+        b, t = self.baseline, self.trend
+        lines.append(f"== across {len(self.specimens)} specimens ==")
+        lines.append(f"one modulus for all (E = {b['parameters'][E_KEY] / 1e9:.4g} GPa): RMS "
+                     f"error {b['error']:.2%} (toe view {b['error_toe_view']:.2%}); noise floor "
+                     f"{self.noise['floor']:.2%}")
+        lines.append("calibrated moduli: " + ", ".join(
+            f"{n} (d = {s['typical_size_mm']:.4g} mm) {s['modulus_GPa']:.4g} GPa "
+            f"+- {s['modulus_scatter']:.1%}" for n, s in zip(self.names, t["specimens"])))
+        if "alpha" in t:
+            lines.append(f"modulus trend E ~ d^-alpha: alpha = {t['alpha']:.3g} +- "
+                         f"{t['alpha_se']:.2g} ({t['z']:.1f} standard errors), d_ref "
+                         f"{t['reference_size_mm']:.4g} mm")
+        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'AIC':>10}  why")
+        for c in self.ranking:
+            def cell(v):
+                e = c.error_in(v)
+                return f"{e:.2%}" if e is not None and math.isfinite(e) else "-"
+            lines.append(f"{'*' if c.significant else ' '}{c.effect:<25}{cell('measured'):>9}"
+                         f"{cell('toe'):>10}{c.aic:>10.1f}  {c.why}")
+        if self.verdict == "none":
+            lines.append("verdict: none - no candidate explains the residual beyond the noise")
+        else:
+            best = self.ranking[0]
+            lines.append(f"verdict: {self.verdict} - the RMS error over the specimens falls from "
+                         f"{best.error_before:.2%} to {best.error_after:.2%} "
+                         f"({best.error_before / best.error_after:.1f}-fold, {best.view} view); "
+                         + ", ".join(f"{k.split('.')[-1]} = {_show(k, v)}"
+                                     for k, v in best.parameters.items()))
+        lines.append(f"{self.runs} compressions, {self.packings} packings, "
+                     f"{self.wall_s / 60:.1f} min")
+        return "\n".join(lines)
+
+
+def diagnose_specimens(labs, case=None, effects=None, *, log=print,
+                       **kwargs) -> SpecimensDiagnosis:
+    """Diagnose specimens of one material together (module doc). ``labs``: LabTests;
+    ``case``: the material (each specimen's case is built from its lab folder with it as
+    template), or a list of cases, one a lab, used as they are; other keywords go to
+    :func:`diagnose.diagnose`."""
+    from .lab import case_from_lab
+    t0 = time.time()
+    labs = list(labs)
+    if len(labs) < 2:
+        raise DiagnosisError("a diagnosis across specimens needs at least two labs "
+                             f"(got {len(labs)}); diagnose one lab alone instead")
+    names = [lab.name for lab in labs]
+    if len(set(names)) < len(names):
+        names = [f"{n}#{i + 1}" for i, n in enumerate(names)]
+    if isinstance(case, (list, tuple)):
+        if len(case) != len(labs):
+            raise DiagnosisError(f"{len(case)} cases for {len(labs)} labs: give one case a "
+                                 "lab, or one template case for all")
+        cases = list(case)
+    else:
+        cases = [case_from_lab(lab, case) if case is not None else None for lab in labs]
+    diags = []
+    for n, lab, c in zip(names, labs, cases):
+        log(f"=== specimen {n}")
+        diags.append(diagnose(lab, c, effects, log=log, **kwargs))
+    cases = [d.case for d in diags]
+    floors = {v: rms([d.noise["views"][v]["floor"] for d in diags]) for v in VIEWS}
+    n_eff = float(sum(d.noise["n_eff"] for d in diags))
+
+    # 2. the material's baseline: one modulus
+    Es = np.array([specimen_modulus(d) for d in diags])
+    E_range = (Es.min() / 1.5, Es.max() * 1.5)
+    shared = {v: shared_modulus(diags, labs, v, E_range) for v in VIEWS}
+    e0s = {v: shared[v][1] for v in VIEWS}
+
+    # 3. the modulus trend across sizes
+    sizes = np.array([reference_diameter(c.psd) for c in cases])
+    scat = np.array([max(d.noise["views"]["measured"].get("modulus_scatter", 0.0),
+                         MIN_MODULUS_SCATTER) for d in diags])
+    trend = {"specimens": [{"typical_size_mm": s * 1e3, "modulus_GPa": E / 1e9,
+                            "modulus_scatter": float(x)} for s, E, x in zip(sizes, Es, scat)]}
+    cands = []
+    if ACROSS in (effects or CATALOGUE):
+        def errors_at(E_of_size):
+            return {v: rms([error_at(d, lab, E_of_size(s), v)
+                            for d, lab, s in zip(diags, labs, sizes)]) for v in VIEWS}
+        c = across_candidate(sizes, Es, scat, e0s, errors_at)
+        trend.update(c.trend)
+        cands.append(c)
+
+    # 4. the specimens' own candidates
+    own = {}
+    for d in diags:
+        for c in d.ranking:
+            if c.effect != ACROSS:      # across the specimens it is the candidate above
+                own.setdefault(c.effect, []).append((d, c))
+    joint = []
+    for name, pairs in own.items():
+        if len(pairs) < len(diags) or all(c.skipped for _, c in pairs):
+            continue
+        j = Candidate(name, 0.0, 0.0, {}, sum(c.added_parameters for _, c in pairs))
+        for v in VIEWS:
+            b = [d.noise["views"][v]["baseline_error"] for d, _ in pairs]
+            a = [c.error_in(v) if c.error_in(v) is not None else float("inf") for _, c in pairs]
+            j.views[v] = (rms(b), rms(a))
+        named = sum(d.verdict == name for d, _ in pairs)
+        j.view = min(VIEWS, key=lambda v: j.views[v][1] / j.views[v][0])
+        j.error_before, j.error_after = j.views[j.view]
+        j.aic = float(sum(c.aic for _, c in pairs))
+        j.significant = 2 * named >= len(pairs)
+        j.why = (f"the verdict of {named} of {len(pairs)} specimens")
+        j.parameters = {f"{n}: {k}": v for n, (_, c) in zip(names, pairs)
+                        for k, v in c.parameters.items()}
+        joint.append(j)
+
+    judged = judge_across(cands, e0s, floors, n_eff)
+    ranking = sorted(judged + joint, key=lambda c: (not c.significant, c.aic))
+    verdict = ranking[0].effect if ranking and ranking[0].significant else "none"
+    E_shared = shared["measured"][0]
+    baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
+                "parameters": {E_KEY: tidy(E_shared)},
+                "specimen_errors": {n: error_at(d, lab, E_shared, "measured")
+                                    for n, d, lab in zip(names, diags, labs)}}
+    noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},
+             "n_eff": n_eff}
+    log(f"across {len(diags)} specimens: one modulus {E_shared / 1e9:.4g} GPa, RMS error "
+        f"{e0s['measured']:.2%}; verdict {verdict}")
+    out = SpecimensDiagnosis(verdict, baseline, ranking, noise, diags, names, trend,
+                             time.time() - t0)
+    out.labs = labs
+    return out
+
+
+def plot_specimens(diag: SpecimensDiagnosis, folder) -> list:
+    """One picture a specimen: the lab, the material's one modulus and, where the
+    verdict is the size-dependent modulus, the specimen's modulus under it."""
+    from pathlib import Path
+    from .compare import plot_comparison
+    paths = []
+    best = diag.ranking[0] if diag.ranking else None
+    for n, d, lab, spec in zip(diag.names, diag.specimens, diag.labs, diag.trend["specimens"]):
+        E = diag.baseline["parameters"][E_KEY]
+        c0 = comparison_at(d, lab, E)
+        c0.label = f"one modulus {E / 1e9:.3g} GPa"
+        cmps = [c0]
+        if best is not None and best.effect == ACROSS and best.parameters:
+            p = best.parameters
+            E_s = p[E_KEY] * (spec["typical_size_mm"] / 1e3 / p[f"effects.{ACROSS}.reference_size"]
+                              ) ** -p[f"effects.{ACROSS}.exponent"]
+            c1 = comparison_at(d, lab, E_s)
+            c1.label = f"{ACROSS}: {E_s / 1e9:.3g} GPa at this size"
+            cmps.append(c1)
+        path = Path(folder) / f"diagnosis_{n}.png"
+        plot_comparison(cmps, path, f"{n}: verdict across specimens {diag.verdict}")
+        paths.append(path)
+    return paths

@@ -1,0 +1,188 @@
+"""Diagnosis across specimens of one material (across.py).
+
+Fast tests check the modulus trend and the across judgement on numbers; one real
+diagnosis of two small specimens (0.7 and 2 mm, the model's own packings) with a
+strong hidden size-dependent modulus runs by default; the 1,200-sphere pair with a
+moderate one, and its control, is slow: ``pytest -m slow tests/test_across.py``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, SMALL_CASE
+from liggghts_oedo.across import (ACROSS, across_candidate, diagnose_specimens, judge_across,
+                                  modulus_trend)
+from liggghts_oedo.case import Case
+from liggghts_oedo.diagnose import E_KEY, DiagnosisError
+from liggghts_oedo.effects import CATALOGUE
+
+MM = 1e-3
+COARSE_CASE = ROOT / "tests" / "data" / "diagnosis_case_2mm.toml"
+FINE_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
+
+
+def test_the_modulus_trend_recovers_its_exponent_and_its_uncertainty_scales_with_the_scatter():
+    d = np.array([0.5, 0.7, 2.0]) * MM
+    lnd = np.log(d / 0.9e-3)
+    E = 30e9 * (d / 0.9e-3) ** -0.4
+    alpha, se, a = modulus_trend(lnd, np.log(E), [0.03] * 3)
+    assert alpha == pytest.approx(0.4, abs=1e-9) and math.exp(a) == pytest.approx(30e9)
+    _, se2, _ = modulus_trend(lnd, np.log(E), [0.06] * 3)
+    assert se2 == pytest.approx(2 * se)
+    # two specimens: the standard error is the two scatters in quadrature over ln d1/d2
+    _, se_two, _ = modulus_trend(np.log([0.7, 2.0]), np.log(E[1:]), [0.03, 0.04])
+    assert se_two == pytest.approx(0.05 / math.log(2.0 / 0.7))
+
+
+def candidate(moduli, scatter, before, after, sizes=(0.7 * MM, 2 * MM)):
+    e0s = {"measured": before, "toe": before}
+    return across_candidate(list(sizes), list(moduli), list(scatter), e0s,
+                            lambda E_of_size: {"measured": after, "toe": after})
+
+
+def test_a_modulus_falling_with_size_beyond_its_scatter_is_the_verdict():
+    # the 1,200-sphere pair: 0.7 mm and 2 mm at alpha 0.4 (30 and 19.8 GPa), each
+    # calibrated modulus known to 3 %; one modulus for both misses by 7 %, the trend by 1.5 %
+    c = candidate([30e9, 30e9 * (2 / 0.7) ** -0.4], [0.03, 0.03], 0.07, 0.015)
+    assert c.trend["alpha"] == pytest.approx(0.4)
+    assert c.trend["z"] == pytest.approx(0.4 * math.log(2 / 0.7) / math.hypot(0.03, 0.03))
+    p = c.parameters
+    assert p[f"effects.{ACROSS}.reference_size"] == pytest.approx(math.sqrt(0.7 * 2) * MM,
+                                                                    rel=1e-3)
+    # the material modulus is the one at d_ref: 30 GPa brought from 0.7 mm to d_ref
+    assert p[E_KEY] == pytest.approx(30e9 * (math.sqrt(1.4) / 0.7) ** -0.4, rel=1e-3)
+    [judged] = judge_across([c], {"measured": 0.07, "toe": 0.07},
+                            {"measured": 0.012, "toe": 0.012}, n_eff=400)
+    assert judged.significant, judged.why
+
+
+def test_moduli_within_their_scatter_are_no_verdict_even_where_the_curve_gains():
+    # two packings of one material: 30 and 28.5 GPa, 3 % each: 1.2 standard errors
+    c = candidate([30e9, 28.5e9], [0.03, 0.03], 0.04, 0.015)
+    [judged] = judge_across([c], {"measured": 0.04, "toe": 0.04},
+                            {"measured": 0.012, "toe": 0.012}, n_eff=400)
+    assert not judged.significant
+    assert "standard errors, under" in judged.why
+
+
+def test_larger_grains_stiffer_is_outside_the_effect():
+    c = candidate([20e9, 30e9], [0.02, 0.02], 0.07, 0.015)
+    assert c.trend["alpha"] < 0
+    assert c.parameters[f"effects.{ACROSS}.exponent"] == CATALOGUE[ACROSS].parameters[
+        "exponent"].lo
+    [judged] = judge_across([c], {"measured": 0.07, "toe": 0.07},
+                            {"measured": 0.012, "toe": 0.012}, n_eff=400)
+    assert not judged.significant and "larger grains are the stiffer" in judged.why
+
+
+def test_specimens_of_one_size_give_no_trend():
+    c = candidate([30e9, 25e9], [0.03, 0.03], 0.07, 0.015, sizes=(0.7 * MM, 0.7 * MM))
+    assert c.skipped and "differ by less than 5 %" in c.skipped
+
+
+def test_one_lab_is_no_diagnosis_across_specimens(tmp_path):
+    from test_calibrate import stand_in_lab
+    with pytest.raises(DiagnosisError, match="at least two labs"):
+        diagnose_specimens([stand_in_lab(tmp_path)], None)
+
+
+def test_the_command_line_takes_several_labs():
+    from liggghts_oedo.cli import build_parser
+    args = build_parser().parse_args(["diagnose", "--lab", "a", "--lab", "b"])
+    assert args.lab == ["a", "b"]
+    assert build_parser().parse_args(["diagnose", "--lab", "a"]).lab == ["a"]
+
+
+# ---- real LIGGGHTS ----------------------------------------------------------------------
+
+def specimen_lab(store_root, out, case, alpha, E=30e9, noise=0.004, reference_size=0.7 * MM):
+    """A lab folder of ``case`` with the size-dependent modulus hidden (alpha > 0), its
+    reference size fixed for the material (uniform specimens: each is then a pack of
+    modulus E (d / d_ref)^-alpha)."""
+    from liggghts_oedo.lab import read_lab
+    from liggghts_oedo.runner import RunStore
+    from liggghts_oedo.synth import synth
+    case = case.with_values({E_KEY: E})
+    if alpha:
+        case = case.with_effect(ACROSS, {"exponent": alpha, "reference_size": reference_size})
+    synth(case, out, noise=noise, seed=3, store=RunStore(store_root), progress=False)
+    return read_lab(out)
+
+
+@pytest.mark.liggghts
+def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, tmp_path):
+    """0.7 mm (the small case) and 2 mm (the same specimen scaled by 2/0.7), each lab
+    from the model's own packing, E 30 GPa at 0.7 mm and alpha 2 (3.7 GPa at 2 mm),
+    0.4 % noise. Each specimen alone fits at its own modulus (size_dependent_stiffness
+    is skipped there: one size); across them the moduli's trend is the verdict, with
+    alpha near 2 and the error falling 3-fold. Strong, because on 500 spheres a
+    calibrated modulus scatters by 14-16 % between packings (measured with alpha 1:
+    24.8 and 11.9 GPa where the truth is 30 and 10.5, alpha 0.70 +- 0.20, 3.5
+    standard errors: no verdict)."""
+    from liggghts_oedo.runner import Profile
+    fine = Case.load(SMALL_CASE)
+    coarse = fine.with_values({"psd.sizes": ["2 mm"],
+                               "specimen.cell_diameter": f"{6 * 2 / 0.7:.4g} mm"})
+    labs = [specimen_lab(engine_store.root, tmp_path / n, c, 2.0)
+            for n, c in (("fine", fine), ("coarse", coarse))]
+    diag = diagnose_specimens(labs, [fine, coarse], [ACROSS], store=engine_store,
+                              profile=Profile(),
+                              seeds=1, packing_friction=False, log=lambda *a: None)
+    doc = json.loads(json.dumps(diag.to_json(), default=float))
+    assert doc["verdict"] == ACROSS, diag.describe()
+    best = doc["ranking"][0]
+    assert best["error_after"] * 3 <= best["error_before"], diag.describe()
+    assert best["parameters"][f"effects.{ACROSS}.exponent"] == pytest.approx(2.0, abs=0.5)
+    for spec in doc["specimens"].values():
+        [own] = spec["ranking"]
+        assert own["skipped"] and own["runs"] == 0
+        assert spec["verdict"] == "none"
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+@pytest.mark.parametrize("alpha", [0.4, 0.0], ids=["size_dependent_stiffness", "control"])
+def test_diagnose_across_specimens_names_the_hidden_size_dependent_modulus(
+        alpha, tmp_path_factory):
+    """1,200 spheres each: the diagnosis specimen (0.7 mm, 8 mm ring) and the same scaled
+    to 2 mm; labs from other packings (seed 20011), E 30 GPa at 0.7 mm, alpha 0.4 (19.8 GPa
+    at 2 mm) or 0 (the control: one modulus), 0.4 % noise; every catalogue effect a
+    candidate, two compressions at a time. The 0.7 mm lab at alpha 0.4 is the control's
+    0.7 mm lab (d_ref = 0.7 mm), so its diagnosis is found again in a kept run store.
+    The size-dependent modulus is named and the RMS error over the specimens falls
+    3-fold, or to twice the floor; the control gets "none"."""
+    import os
+    from liggghts_oedo.diagnose import timed_log
+    from liggghts_oedo.executors import make_executor
+    from liggghts_oedo.runner import Profile, RunStore
+    root = Path(os.environ.get("LIGGGHTS_OEDO_RUNS") or
+                tmp_path_factory.getbasetemp() / "diagnosis_runs")
+    out = tmp_path_factory.mktemp(f"across_{'size' if alpha else 'control'}")
+    labs = [specimen_lab(root, out / f"lab_{n}", Case.load(f).with_values(
+        {"packing.seed": 20011}), alpha) for n, f in (("0p7mm", FINE_CASE), ("2mm", COARSE_CASE))]
+    executor = make_executor(2)
+    t0 = time.time()
+    with open(out / "diagnosis.log", "w") as fh:
+        try:
+            diag = diagnose_specimens(labs, None, list(CATALOGUE), store=RunStore(root),
+                                      profile=Profile(), executor=executor, seeds=2,
+                                      log=timed_log(fh, t0))
+        finally:
+            executor.close()
+    (out / "diagnosis.json").write_text(json.dumps(diag.to_json(), indent=1, default=float))
+    (out / "diagnosis.txt").write_text(diag.describe() + "\n")
+    if not alpha:
+        assert diag.verdict == "none", diag.describe()
+        return
+    assert diag.verdict == ACROSS, diag.describe()
+    best = diag.ranking[0]
+    floor = diag.noise["views"][best.view]["floor"]
+    assert best.error_after <= max(best.error_before / 3, 2 * floor), diag.describe()
+    assert best.parameters[f"effects.{ACROSS}.exponent"] == pytest.approx(alpha, abs=0.15)
+
