@@ -4,8 +4,9 @@ Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
 rule, feature evidence); one real diagnosis of a strong hidden apparatus
 compliance on the small specimen's own packing runs by default (on another
 packing it is in the slow set, not yet met); the full set of hidden-effect
-data sets (1,200 spheres, one per catalogue effect plus a control) is slow:
-``pytest -m slow tests/test_diagnose.py``.
+data sets (1,200 spheres, one per catalogue effect that acts within one curve, plus a
+control) is slow: ``pytest -m slow tests/test_diagnose.py``; the size-dependent modulus,
+which shows only across specimens, has its sets in tests/test_across.py.
 """
 from __future__ import annotations
 
@@ -83,6 +84,22 @@ def viewed(name, measured, toe):
     c = cand(name, measured)
     c.views = {"measured": (float("nan"), measured), "toe": (float("nan"), toe)}
     return c
+
+
+def test_a_candidate_that_repacks_is_judged_against_the_best_of_the_baselines_packings():
+    """The 1,200-sphere 2 mm control (no effect): the baseline packing's best was 6.24 %
+    as measured, a seed packing's 1.43 %; a rolling resistance of 0.02, another packing
+    at each run, reached 1.64 % and was named. Against the best of the baseline's
+    packings (Candidate.baseline_views) it gains nothing."""
+    e0, floor = {"measured": 0.0624, "toe": 0.0154}, {"measured": 0.0176, "toe": 0.0166}
+    rolling = viewed("rolling_resistance", 0.0164, 0.0090)
+    rolling.parameters = {"effects.rolling_resistance.coefficient": 0.0206}
+    assert judge([rolling], e0, floor, n_eff=200)[0] == "rolling_resistance"
+    rolling = viewed("rolling_resistance", 0.0164, 0.0090)
+    rolling.baseline_views = {"measured": 0.0143, "toe": 0.0154}
+    verdict, [judged] = judge([rolling], e0, floor, n_eff=200)
+    assert verdict == "none"
+    assert judged.views["measured"] == (0.0143, 0.0164)
 
 
 def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():

@@ -19,11 +19,15 @@ modulus has from packing to packing.
    :class:`diagnose.Profiles` does);
 3. ``size_dependent_stiffness`` across the specimens: ln E_s = ln E - alpha
    ln(d_s / d_ref) by weighted least squares, E_s each specimen's calibrated
-   modulus (its verdict's if it has one, else its baseline's), d_s its typical
-   size (mass-weighted geometric mean diameter, the size at which the effect
-   leaves the modulus of a several-size pack at E), d_ref the geometric mean
-   of the d_s, each weight the specimen's modulus scatter between packings
-   (``noise.views.<view>.modulus_scatter``, at least MIN_MODULUS_SCATTER). Its
+   modulus (its verdict's if it has one, else the geometric mean of its baseline's
+   and its other packings' best moduli), d_s its typical size (mass-weighted
+   geometric mean diameter, the size at which the effect leaves the modulus of a
+   several-size pack at E), d_ref the geometric mean of the d_s, each weighted
+   by the scatter of that modulus: one packing's modulus scatter sigma
+   (``noise.views.<view>.modulus_scatter``, pooled over the specimens as
+   1/sqrt(particles), at least MIN_MODULUS_SCATTER) times sqrt(1 + 1/k), the
+   lab's packing against the mean of k model packings. Each view has its own
+   trend and fit. Its
    error is the RMS of each specimen's error at E (d_s / d_ref)^-alpha. It is
    judged by the single-specimen rule (:func:`diagnose.judge`) on these RMS
    errors against the RMS of the floors, with the modulus trend as its
@@ -31,8 +35,10 @@ modulus has from packing to packing.
    lie within the effect's bounds (positive: smaller grains stiffer);
 4. an effect each specimen's diagnosis fitted is ranked with the RMS over
    specimens of its errors before (each specimen's baseline at its own
-   modulus) and after; it counts when it is the verdict of at least half the
-   specimens;
+   modulus) and after; it counts when it is the verdict of at least one
+   specimen and, judged by the same rule on those RMS errors against the RMS
+   floors, significant over them all (one specimen's lucky packing is not the
+   material's effect);
 5. the verdict is the first significant candidate by AIC (the specimens' AICs
    summed), else "none".
 """
@@ -94,77 +100,158 @@ def modulus_trend(lnd, lnE, sigma) -> tuple[float, float, float]:
     return float(alpha), float(math.sqrt(cov[1, 1])), float(a)
 
 
-def specimen_modulus(d: Diagnosis) -> float:
-    """The specimen's calibrated modulus: its verdict's, else its baseline's."""
-    if d.verdict != "none" and d.ranking and E_KEY in d.ranking[0].parameters:
-        return float(d.ranking[0].parameters[E_KEY])
-    return float(d.baseline["parameters"][E_KEY])
+def specimen_modulus(d: Diagnosis, view: str) -> tuple[float, int]:
+    """(the specimen's calibrated modulus in ``view``, the model packings it is the
+    geometric mean over): its verdict's (one packing), else the baseline's best run's
+    best modulus and each other packing's (the seeds of the noise estimate, at no extra
+    run). One model packing against the lab's is a difference of two packings; the
+    mean over k model packings leaves sigma^2 (1 + 1/k)."""
+    if d.verdict != "none" and d.ranking:
+        fit = d.ranking[0].fits.get(view) or {"parameters": d.ranking[0].parameters}
+        if E_KEY in fit["parameters"]:
+            return float(fit["parameters"][E_KEY]), 1
+    best = min(d.baseline_runs, key=lambda e: d.profiles(e, view)[1])
+    lnE = [math.log(d.profiles(e, view)[0]) for e in [best] + list(d.seed_runs)]
+    return float(math.exp(np.mean(lnE))), len(lnE)
+
+
+def pooled_scatter(scatters, counts) -> np.ndarray:
+    """Each specimen's modulus scatter (of ln E) from all specimens' estimates pooled,
+    scaled as 1/sqrt(particles): a few seeds a specimen make a rough estimate each
+    (1,200 spheres, two seeds: 5-12 %), while the scatter of one model at one particle
+    count is one number. At least MIN_MODULUS_SCATTER."""
+    s2, n = np.square(np.asarray(scatters, float)), np.asarray(counts, float)
+    pool = float(np.mean(s2 * n))
+    return np.maximum(np.sqrt(pool / n), MIN_MODULUS_SCATTER)
 
 
 def rms(xs) -> float:
     return float(math.sqrt(np.mean(np.square(xs))))
 
 
-def across_candidate(sizes, moduli, scatter, e0s: dict, errors_at) -> Candidate:
-    """The size-dependent modulus fitted across specimens (module doc, step 3).
+def across_candidate(sizes, moduli: dict, scatter: dict, e0s: dict, errors_at) -> Candidate:
+    """The size-dependent modulus fitted across specimens (module doc, step 3), in each
+    view on its own.
 
-    sizes (m), moduli (Pa) and scatter (of ln E) per specimen; e0s: view -> the RMS
-    error of one modulus for all; errors_at(E_of_size) -> view -> the RMS error with
-    each specimen at E_of_size(its size). ``.trend`` holds alpha, its standard error
-    and z = alpha / se."""
-    sizes, moduli, scatter = (np.asarray(x, float) for x in (sizes, moduli, scatter))
+    sizes (m) per specimen; moduli (Pa) and scatter (of ln E): view -> one a specimen;
+    e0s: view -> the RMS error of one modulus for all; errors_at(E_of_size, view) -> the
+    RMS error there with each specimen at E_of_size(its size). ``.trend``: view ->
+    alpha, its standard error and z = alpha / se; ``.fits``: view -> its parameters."""
+    sizes = np.asarray(sizes, float)
     d_ref = float(math.exp(np.mean(np.log(sizes))))
+    c = Candidate(ACROSS, e0s["measured"], float("nan"), {}, 1)
+    c.trend = {}
     if float(np.ptp(np.log(sizes))) < 0.05:
-        c = Candidate(ACROSS, e0s["measured"], float("inf"), {}, 1, skipped=(
-            "not fitted: the specimens' typical sizes differ by less than 5 %"))
-        c.trend = {"alpha": float("nan"), "alpha_se": float("nan"), "z": 0.0,
-                   "reference_size_mm": d_ref * 1e3}
+        c.error_after = float("inf")
+        c.skipped = "not fitted: the specimens' typical sizes differ by less than 5 %"
         return c
-    alpha, se, _ = modulus_trend(np.log(sizes / d_ref), np.log(moduli), scatter)
     spec = CATALOGUE[ACROSS].parameters["exponent"]
-    fit_alpha = min(max(alpha, spec.lo), spec.hi)
-    # the material modulus at the (bounded) exponent: the weighted mean of the
-    # specimens' moduli brought to d_ref
-    w = 1 / np.square(scatter)
-    E_mat = float(math.exp(np.sum(w * (np.log(moduli) + fit_alpha * np.log(sizes / d_ref)))
-                           / np.sum(w)))
-    z = alpha / se
-    c = Candidate(ACROSS, e0s["measured"], float("nan"), {
-        E_KEY: tidy(E_mat), f"effects.{ACROSS}.exponent": tidy(fit_alpha),
-        f"effects.{ACROSS}.reference_size": tidy(d_ref)}, 1,
-        signature_score=1.0 if alpha > 0 else -1.0)
-    after = errors_at(lambda s: E_mat * (s / d_ref) ** -fit_alpha)
-    c.views = {v: (e0s[v], after[v]) for v in e0s}
+    for v in e0s:
+        E_s, sig = np.asarray(moduli[v], float), np.asarray(scatter[v], float)
+        alpha, se, _ = modulus_trend(np.log(sizes / d_ref), np.log(E_s), sig)
+        fit_alpha = min(max(alpha, spec.lo), spec.hi)
+        # the material modulus at the (bounded) exponent: the weighted mean of the
+        # specimens' moduli brought to d_ref
+        w = 1 / np.square(sig)
+        E_mat = float(math.exp(np.sum(w * (np.log(E_s) + fit_alpha * np.log(sizes / d_ref)))
+                               / np.sum(w)))
+        after = errors_at(lambda d, E=E_mat, a=fit_alpha: E * (d / d_ref) ** -a, v)
+        c.views[v] = (e0s[v], after)
+        c.fits[v] = {"parameters": {E_KEY: tidy(E_mat), f"effects.{ACROSS}.exponent":
+                                    tidy(fit_alpha), f"effects.{ACROSS}.reference_size":
+                                    tidy(d_ref)}, "comparison": None}
+        c.trend[v] = {"alpha": alpha, "alpha_se": se, "z": alpha / se,
+                      "moduli_GPa": [E / 1e9 for E in E_s], "modulus_scatter": list(map(float, sig))}
+    c.parameters = dict(c.fits["measured"]["parameters"])
     c.error_after = c.views["measured"][1]
-    c.feature_evidence = z
-    c.feature_note = f"modulus trend: alpha = {alpha:.3g} +- {se:.2g}, {z:.1f} standard errors"
-    c.trend = {"alpha": alpha, "alpha_se": se, "z": z, "reference_size_mm": d_ref * 1e3}
+    c.reference_size_mm = d_ref * 1e3
     return c
 
 
 def judge_across(cands, e0s, floors, n_eff) -> list:
-    """:func:`diagnose.judge` on the RMS errors, and the modulus trend besides: it must
-    reach FEATURE_Z standard errors with an exponent within the effect's bounds."""
-    if not cands:
-        return []
-    _, judged = judge(cands, e0s, floors, n_eff)
+    """Each view on its own: :func:`diagnose.judge` on that view's RMS errors, with the
+    modulus trend as the signature feature, which must besides reach FEATURE_Z standard
+    errors with an exponent within the effect's bounds; the candidate keeps its best
+    view (a significant one first, then by AIC)."""
+    import copy
     spec = CATALOGUE[ACROSS].parameters["exponent"]
-    for c in judged:
-        if c.effect != ACROSS or c.skipped:
+    out = []
+    for c in cands:
+        if c.skipped:
+            out += judge([c], e0s, floors, n_eff)[1]
             continue
-        alpha, z = c.trend["alpha"], c.trend["z"]
-        extra = []
-        if z < FEATURE_Z:
-            extra.append(f"the specimens' moduli follow their sizes by {z:.1f} standard "
-                         f"errors, under {FEATURE_Z:g}")
-        if not spec.lo <= alpha <= spec.hi:
-            extra.append(f"the exponent {alpha:.3g} lies outside the effect's bounds "
-                         f"{spec.lo:g}..{spec.hi:g}"
-                         + (" (the larger grains are the stiffer)" if alpha < spec.lo else ""))
-        if extra:
-            c.significant = False
-            c.why = "; ".join(([] if c.why.startswith("significant") else [c.why]) + extra)
-    return judged
+        per_view = []
+        for v in c.views:
+            t = c.trend[v]
+            cv = copy.copy(c)
+            cv.views = {v: c.views[v]}
+            cv.fits = {v: c.fits[v]}
+            cv.signature_score = 1.0 if t["alpha"] > 0 else -1.0
+            cv.feature_evidence = t["z"]
+            cv.feature_note = (f"modulus trend: alpha = {t['alpha']:.3g} +- {t['alpha_se']:.2g},"
+                               f" {t['z']:.1f} standard errors")
+            cv = judge([cv], {v: e0s[v]}, {v: floors[v]}, n_eff)[1][0]
+            extra = []
+            if t["z"] < FEATURE_Z:
+                extra.append(f"the specimens' moduli follow their sizes by {t['z']:.1f} "
+                             f"standard errors, under {FEATURE_Z:g}")
+            if not spec.lo <= t["alpha"] <= spec.hi:
+                extra.append(f"the exponent {t['alpha']:.3g} lies outside the effect's bounds "
+                             f"{spec.lo:g}..{spec.hi:g}" + (" (the larger grains are the "
+                                                          "stiffer)" if t["alpha"] < spec.lo
+                                                          else ""))
+            if extra:
+                cv.significant = False
+                cv.why = "; ".join(([] if cv.why.startswith("significant") else [cv.why])
+                                   + extra)
+            if f"{v} view" not in cv.why:
+                cv.why = f"{v} view: {cv.why}"
+            per_view.append(cv)
+        best = min(per_view, key=lambda x: (not x.significant, x.aic))
+        best.views, best.fits = dict(c.views), dict(c.fits)
+        if not best.significant:
+            best.why = "; ".join(x.why for x in per_view)
+        out.append(best)
+    return out
+
+
+def joint_candidates(diags, names, floors: dict, n_eff: float) -> list:
+    """The effects the specimens' own diagnoses fitted, over all specimens (module doc,
+    step 4): RMS errors before (each specimen's own baseline, as its judgement had it)
+    and after, judged against the RMS floors, and counted only where at least one
+    specimen named it."""
+    own = {}
+    for d in diags:
+        for c in d.ranking:
+            if c.effect != ACROSS:      # across the specimens it is the candidate above
+                own.setdefault(c.effect, []).append((d, c))
+    joint = []
+    for name, pairs in own.items():
+        if len(pairs) < len(diags) or all(c.skipped for _, c in pairs):
+            continue
+        j = Candidate(name, 0.0, 0.0, {}, sum(c.added_parameters for _, c in pairs))
+        j.baseline_views = {}
+        for v in VIEWS:
+            b = [c.views.get(v, (d.noise["views"][v]["baseline_error"],))[0] for d, c in pairs]
+            a = [c.error_in(v) if c.error_in(v) is not None else float("inf") for _, c in pairs]
+            j.baseline_views[v] = rms(b)
+            j.views[v] = (rms(b), rms(a))
+        named = [c for d, c in pairs if d.verdict == name]
+        j.feature_evidence = max([c.feature_evidence for c in named], default=0.0)
+        j.feature_note = "; ".join(c.feature_note for c in named if c.feature_note)
+        j.signature_score = float(np.mean([c.signature_score for _, c in pairs]))
+        j.parameters = {f"{n}: {k}": v for n, (_, c) in zip(names, pairs)
+                        for k, v in c.parameters.items()}
+        [j] = judge([j], {v: j.baseline_views[v] for v in VIEWS}, floors, n_eff)[1]
+        # judged on the specimens' RMS errors against their RMS floors, and named alone in
+        # at least one of them: one lucky specimen is not the material's effect
+        if not named:
+            j.significant = False
+        j.why = (f"the verdict of {len(named)} of {len(pairs)} specimens; RMS over them: "
+                 + j.why)
+        joint.append(j)
+
+    return joint
 
 
 class SpecimensDiagnosis:
@@ -199,13 +286,15 @@ class SpecimensDiagnosis:
         lines.append(f"one modulus for all (E = {b['parameters'][E_KEY] / 1e9:.4g} GPa): RMS "
                      f"error {b['error']:.2%} (toe view {b['error_toe_view']:.2%}); noise floor "
                      f"{self.noise['floor']:.2%}")
-        lines.append("calibrated moduli: " + ", ".join(
-            f"{n} (d = {s['typical_size_mm']:.4g} mm) {s['modulus_GPa']:.4g} GPa "
-            f"+- {s['modulus_scatter']:.1%}" for n, s in zip(self.names, t["specimens"])))
-        if "alpha" in t:
-            lines.append(f"modulus trend E ~ d^-alpha: alpha = {t['alpha']:.3g} +- "
-                         f"{t['alpha_se']:.2g} ({t['z']:.1f} standard errors), d_ref "
-                         f"{t['reference_size_mm']:.4g} mm")
+        for v in VIEWS:
+            lines.append(f"calibrated moduli, {v} view: " + ", ".join(
+                f"{n} (d = {s['typical_size_mm']:.4g} mm) {s[f'modulus_GPa_{v}']:.4g} GPa "
+                f"+- {s[f'modulus_scatter_{v}']:.1%}" for n, s in zip(self.names, t["specimens"])))
+            tv = t.get("views", {}).get(v)
+            if tv:
+                lines.append(f"  modulus trend E ~ d^-alpha: alpha = {tv['alpha']:.3g} +- "
+                             f"{tv['alpha_se']:.2g} ({tv['z']:.1f} standard errors), d_ref "
+                             f"{t['reference_size_mm']:.4g} mm")
         lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'AIC':>10}  why")
         for c in self.ranking:
             def cell(v):
@@ -258,50 +347,36 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
     n_eff = float(sum(d.noise["n_eff"] for d in diags))
 
     # 2. the material's baseline: one modulus
-    Es = np.array([specimen_modulus(d) for d in diags])
-    E_range = (Es.min() / 1.5, Es.max() * 1.5)
+    fitted = {v: [specimen_modulus(d, v) for d in diags] for v in VIEWS}
+    Es = {v: np.array([E for E, _ in fitted[v]]) for v in VIEWS}
+    E_all = np.concatenate(list(Es.values()))
+    E_range = (E_all.min() / 1.5, E_all.max() * 1.5)
     shared = {v: shared_modulus(diags, labs, v, E_range) for v in VIEWS}
     e0s = {v: shared[v][1] for v in VIEWS}
 
     # 3. the modulus trend across sizes
     sizes = np.array([reference_diameter(c.psd) for c in cases])
-    scat = np.array([max(d.noise["views"]["measured"].get("modulus_scatter", 0.0),
-                         MIN_MODULUS_SCATTER) for d in diags])
-    trend = {"specimens": [{"typical_size_mm": s * 1e3, "modulus_GPa": E / 1e9,
-                            "modulus_scatter": float(x)} for s, E, x in zip(sizes, Es, scat)]}
+    counts = [c["specimen.particle_count"] for c in cases]
+    # a calibrated modulus: the lab's packing against the mean of k model packings
+    scat = {v: pooled_scatter([d.noise["views"][v].get("modulus_scatter", 0.0) for d in diags],
+                              counts) * np.sqrt([1 + 1 / k for _, k in fitted[v]])
+            for v in VIEWS}
+    trend = {"specimens": [{"typical_size_mm": s * 1e3, "particles": int(n),
+                            **{f"modulus_GPa_{v}": float(Es[v][i] / 1e9) for v in VIEWS},
+                            **{f"modulus_scatter_{v}": float(scat[v][i]) for v in VIEWS}}
+                           for i, (s, n) in enumerate(zip(sizes, counts))]}
     cands = []
     if ACROSS in (effects or CATALOGUE):
-        def errors_at(E_of_size):
-            return {v: rms([error_at(d, lab, E_of_size(s), v)
-                            for d, lab, s in zip(diags, labs, sizes)]) for v in VIEWS}
+        def errors_at(E_of_size, v):
+            return rms([error_at(d, lab, E_of_size(s), v)
+                        for d, lab, s in zip(diags, labs, sizes)])
         c = across_candidate(sizes, Es, scat, e0s, errors_at)
-        trend.update(c.trend)
+        trend["views"] = c.trend
+        trend["reference_size_mm"] = getattr(c, "reference_size_mm", None)
         cands.append(c)
 
     # 4. the specimens' own candidates
-    own = {}
-    for d in diags:
-        for c in d.ranking:
-            if c.effect != ACROSS:      # across the specimens it is the candidate above
-                own.setdefault(c.effect, []).append((d, c))
-    joint = []
-    for name, pairs in own.items():
-        if len(pairs) < len(diags) or all(c.skipped for _, c in pairs):
-            continue
-        j = Candidate(name, 0.0, 0.0, {}, sum(c.added_parameters for _, c in pairs))
-        for v in VIEWS:
-            b = [d.noise["views"][v]["baseline_error"] for d, _ in pairs]
-            a = [c.error_in(v) if c.error_in(v) is not None else float("inf") for _, c in pairs]
-            j.views[v] = (rms(b), rms(a))
-        named = sum(d.verdict == name for d, _ in pairs)
-        j.view = min(VIEWS, key=lambda v: j.views[v][1] / j.views[v][0])
-        j.error_before, j.error_after = j.views[j.view]
-        j.aic = float(sum(c.aic for _, c in pairs))
-        j.significant = 2 * named >= len(pairs)
-        j.why = (f"the verdict of {named} of {len(pairs)} specimens")
-        j.parameters = {f"{n}: {k}": v for n, (_, c) in zip(names, pairs)
-                        for k, v in c.parameters.items()}
-        joint.append(j)
+    joint = joint_candidates(diags, names, floors, n_eff)
 
     judged = judge_across(cands, e0s, floors, n_eff)
     ranking = sorted(judged + joint, key=lambda c: (not c.significant, c.aic))
@@ -309,6 +384,7 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
     E_shared = shared["measured"][0]
     baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
                 "parameters": {E_KEY: tidy(E_shared)},
+                "parameters_toe_view": {E_KEY: tidy(shared["toe"][0])},
                 "specimen_errors": {n: error_at(d, lab, E_shared, "measured")
                                     for n, d, lab in zip(names, diags, labs)}}
     noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},
@@ -328,16 +404,17 @@ def plot_specimens(diag: SpecimensDiagnosis, folder) -> list:
     from .compare import plot_comparison
     paths = []
     best = diag.ranking[0] if diag.ranking else None
+    view = best.view if best is not None else "measured"
+    one = diag.baseline["parameters" if view == "measured" else "parameters_toe_view"][E_KEY]
     for n, d, lab, spec in zip(diag.names, diag.specimens, diag.labs, diag.trend["specimens"]):
-        E = diag.baseline["parameters"][E_KEY]
-        c0 = comparison_at(d, lab, E)
-        c0.label = f"one modulus {E / 1e9:.3g} GPa"
+        c0 = comparison_at(d, lab, one, view)
+        c0.label = f"one modulus {one / 1e9:.3g} GPa ({view} view)"
         cmps = [c0]
         if best is not None and best.effect == ACROSS and best.parameters:
             p = best.parameters
             E_s = p[E_KEY] * (spec["typical_size_mm"] / 1e3 / p[f"effects.{ACROSS}.reference_size"]
                               ) ** -p[f"effects.{ACROSS}.exponent"]
-            c1 = comparison_at(d, lab, E_s)
+            c1 = comparison_at(d, lab, E_s, view)
             c1.label = f"{ACROSS}: {E_s / 1e9:.3g} GPa at this size"
             cmps.append(c1)
         path = Path(folder) / f"diagnosis_{n}.png"

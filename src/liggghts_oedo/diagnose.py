@@ -55,7 +55,10 @@
    judged in. Effects that need no DEM run (apparatus compliance) are fitted on
    the baseline runs alone, and one run at the fitted modulus joins them. A
    candidate whose signature contradicts the lab (score below
-   ``SIGNATURE_VETO``) is not fitted: the verdict rule would refuse it anyway.
+   ``SIGNATURE_VETO``) is not fitted: the verdict rule would refuse it anyway;
+   nor is one that needs more size classes than the specimen has
+   (``Effect.min_sizes``: a size-dependent modulus on a one-size pack is another
+   modulus; across specimens of several sizes it is judged by ``across.py``).
 4. **Ranking.** By AIC = n_eff ln(error^2) + 2 k + chi2_features, k the
    parameters the effect adds, n_eff the number of lab points reduced for the
    correlation of the lab noise (AR(1): n (1 - rho)/(1 + rho)), chi2_features
@@ -151,6 +154,7 @@ class Candidate:
     skipped: str = ""                           # why it was not fitted (no runs spent)
     searched: dict = field(default_factory=dict)  # parameter key -> [lo, hi] (SI) searched
     packings: tuple = ()                        # the packings its runs used
+    baseline_views: dict = field(default_factory=dict)  # view -> its own baseline error
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -188,6 +192,7 @@ class Diagnosis:
     # for a diagnosis across specimens (across.py): the baseline's runs, their Profiles,
     # the baseline case (its PSD), not written to JSON
     baseline_runs: list = field(default_factory=list, repr=False)
+    seed_runs: list = field(default_factory=list, repr=False)   # the other packings' runs
     profiles: object = field(default=None, repr=False)
     case: Case | None = field(default=None, repr=False)
 
@@ -617,6 +622,11 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                                   executor=executor, pack_dir=pack_dir, log=log)
     obj = LabObjective(with_strain_limit(case, lab), lab, store, profile, executor,
                        pack_dir=None if eff.affects_packing else pack_dir)
+    # the pool runs the longest chain first: a candidate that packs anew for every run
+    # (rolling resistance) goes ahead of the others' runs of the same stage (at 2,000
+    # spheres its last round ran alone for 194 s at the end of the diagnosis)
+    lead = 1 if eff.affects_packing else 0
+    obj.priority = lead
     # the grid's modulus: the baseline's; and the case's own as well where the baseline
     # bent its modulus beyond a local profile's reach (a missing softening made the
     # particles look soft: crushing hidden at 30 MPa with E 30 GPa bent 25 to 9.4 GPa;
@@ -670,7 +680,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
         if not pairs:
             log(f"    {name}: round {k + 1}: the predicted best lies on a run in both views")
             break
-        obj.priority = k + 1          # a later round waits for no other candidate's grid
+        obj.priority = 2 * (k + 1) + lead   # a later round waits for no other's grid
         log(f"    {name}: round {k + 1}: " + ", ".join(
             f"{pname} {_show(key, tidy(par.from_unit(u)))} at E {E / 1e9:.4g} GPa"
             for u, E in pairs))
@@ -682,7 +692,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, *,
                     for r in [min(pool, key=lambda e: objective(v, e, profiles))]
                     for E in [profiles(r, v)[0]] if profiles.at_edge(r, E)})
     if again:
-        obj.priority = FIT_ROUNDS + 1
+        obj.priority = 2 * (FIT_ROUNDS + 1) + lead
         pool += _evaluate(obj, [{E_KEY: E, key: th} for th, E in again], log, failed)
     fits = {}
     for v in VIEWS:
@@ -832,6 +842,7 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
             continue
         per_view = {}
         for v, b in e0s.items():
+            b = c.baseline_views.get(v, b)
             a = c.error_in(v)
             if a is None or not math.isfinite(a) or not math.isfinite(b):
                 continue
@@ -1133,6 +1144,16 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         cands = [fit_one(n) for n in names]
     runs += sum(c.runs for c in cands)
     packs |= {str(p) for c in cands for p in c.packings}   # rolling resistance packs its own
+    # a candidate that packs anew for each run draws as many packings as it has runs: its
+    # baseline is the best of the baseline's packings (its own and the other seeds', at
+    # its modulus, profiled), or it wins by the packing lottery (a 1,200-sphere 2 mm
+    # control: the baseline packing 6.24 %, a seed 1.43 %, and a rolling resistance of
+    # 0.02 named at 1.64 %)
+    e0_packings = {v: min([e0s[v]] + [profiles(e, v)[1] for e in seed_evs
+                                      if e.result is not None]) for v in VIEWS}
+    for c in cands:
+        if CATALOGUE[c.effect].affects_packing:
+            c.baseline_views = dict(e0_packings)
 
     # 4. ranking and 5. verdict
     verdict, cands = judge(cands, e0s, floors, n_eff)
@@ -1145,7 +1166,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         cands, noise, failures, runs,
         len(packs), time.time() - t0, base_cmp, notes,
         baseline_runs=[e for e in base_evs if e.result is not None], profiles=profiles,
-        case=base_case)
+        case=base_case, seed_runs=[e for e in seed_evs if e.result is not None])
 
 
 def plot_diagnosis(diag: Diagnosis, path, title: str = ""):

@@ -62,10 +62,10 @@ def apply(ctx, case, params):
 EFFECT = register(Effect(
     name="size_dependent_stiffness",
     models="per-size-class Young's modulus E_i = E (d_i/d_ref)^-alpha (smaller grains stiffer)",
-    signature="for packs of several sizes: stiffer small grains (a stiffer pack when d_ref is "
-              "the largest size); with d_ref the typical size no curve-shape feature moved beyond "
-              "the scatter of a 500-particle pack, so its signature is left undeclared; none for "
-              "one size",
+    signature="across specimens of one material: the modulus each calibrates to falls with "
+              "its grain size as d^-alpha (across.py); within one curve none beyond the "
+              "modulus: with d_ref the typical size no curve-shape feature moved beyond the "
+              "scatter of a 500-particle pack, and a one-size pack is a pack of another modulus",
     parameters={
         "exponent": Param("float", 0.5, 0.0, 3.0,
                           doc="alpha in E_i = E (d_i/d_ref)^-alpha"),
