@@ -212,7 +212,12 @@ def test_diagnose_across_specimens_names_the_hidden_size_dependent_modulus(
     and the RMS error over the specimens falls 3-fold, or to twice the floor; the
     control gets "none".
 
-    Measured 2026-12-16 with alpha 0.4 (19.8 GPa at 2 mm): the toe view's calibrated
+    Measured 2026-12-16 (2 cores, commit ac594f4): alpha 0.8: size_dependent_stiffness,
+    alpha 0.754 +- 0.14 (5.4 standard errors; toe view 0.93, 7.7), the RMS error over the
+    specimens 10.30 -> 2.48 % (4.2-fold); the specimens alone: none and none; 50
+    compressions, 17 packings, 7.3 min with the 0.7 mm specimen's diagnosis found in the
+    store (9.3 min fresh). Control: none (alpha 0.02 +- 0.16; alone: none and none).
+    With alpha 0.4 (19.8 GPa at 2 mm): the toe view's calibrated
     moduli were 28.9 and 20.0 GPa, alpha 0.35 +- 0.13: 2.8 standard errors, no verdict.
     At 1,200 spheres one packing's calibrated modulus scatters by 8-10 % (two seeds
     each: 31.8 and 24.0 GPa against the baseline packing's 28.6), so two specimens

@@ -250,6 +250,8 @@ def _show(key: str, v: float) -> str:
     from .units import fmt
     if key.endswith(("youngs_modulus", "modulus", "strength")) and abs(v) >= 1e5:
         return fmt(v, "GPa" if abs(v) >= 1e9 else "MPa", 4)
+    if key.endswith(("_size", "diameter")) and 0 < abs(v) < 1:
+        return fmt(v, "mm", 4)
     return f"{v:.4g}"
 
 
