@@ -522,3 +522,22 @@ def test_the_packings_a_candidate_grid_needs_are_packed_ahead_as_its_runs_will_a
     # with one worker nothing is packed ahead: it would only serialise the same work
     assert LabObjective(case, None, None, None, SimpleNamespace(jobs=1)).pack_ahead(
         grid_values(par, key), case=c) == []
+
+
+def test_the_add_effect_command_of_a_verdict_writes_its_fitted_parameters(tmp_path):
+    import shlex
+    import shutil
+    from liggghts_oedo.cli import main
+    from liggghts_oedo.diagnose import add_effect_command
+    params = {"particle.youngs_modulus": 20.86e9,
+              "effects.size_dependent_stiffness.exponent": 0.7542,
+              "effects.size_dependent_stiffness.reference_size": 1.183e-3}
+    cmd = add_effect_command("size_dependent_stiffness", params)
+    case = tmp_path / "case.toml"
+    shutil.copy(SMALL_CASE, case)
+    argv = shlex.split(cmd)
+    assert argv[:3] == ["liggghts-oedo", "add-effect", "CASE"]
+    main(["add-effect", str(case)] + argv[3:])
+    eff = Case.load(case).effects["size_dependent_stiffness"]
+    assert eff["exponent"] == pytest.approx(0.7542)
+    assert eff["reference_size"] == pytest.approx(1.183e-3)

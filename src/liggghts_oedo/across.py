@@ -52,7 +52,7 @@ import numpy as np
 from .calibrate import scaled_curve, tidy
 from .compare import compare
 from .diagnose import (E_KEY, FEATURE_Z, VIEWS, Candidate, Diagnosis, DiagnosisError, _show,
-                       diagnose, judge, view_error)
+                       add_effect_command, diagnose, judge, view_error)
 from .effects import CATALOGUE
 from .effects.size_dependent_stiffness import reference_diameter
 
@@ -311,6 +311,10 @@ class SpecimensDiagnosis:
                          f"({best.error_before / best.error_after:.1f}-fold, {best.view} view); "
                          + ", ".join(f"{k.split('.')[-1]} = {_show(k, v)}"
                                      for k, v in best.parameters.items()))
+            if best.effect == ACROSS:
+                lines.append(f"  add it: {add_effect_command(ACROSS, best.parameters)} (and "
+                             f"particle.youngs_modulus = {_show(E_KEY, best.parameters[E_KEY])}, "
+                             "the modulus at the reference size)")
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)

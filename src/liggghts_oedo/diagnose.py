@@ -241,9 +241,25 @@ class Diagnosis:
             m = best.views.get("measured")
             if best.view != "measured" and m:
                 lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
+            lines.append(f"  add it: {add_effect_command(best.effect, best.parameters)} "
+                         f"(and particle.youngs_modulus = {_show(E_KEY, best.parameters[E_KEY])})"
+                         if E_KEY in best.parameters else
+                         f"  add it: {add_effect_command(best.effect, best.parameters)}")
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)
+
+
+def add_effect_command(effect: str, parameters: dict) -> str:
+    """The command that writes the verdict, with its fitted parameters, into a case."""
+    from .effects.cli import format_param
+    spec = CATALOGUE[effect].parameters
+    sets = []
+    for k, v in parameters.items():
+        p = k.rsplit(".", 1)[1]
+        if k.startswith(f"effects.{effect}.") and p in spec:
+            sets.append(f"--set {p}={format_param(spec[p], v)}")   # "26.68 MPa": shell-quoted
+    return " ".join(["liggghts-oedo add-effect CASE", effect] + sets)
 
 
 def _show(key: str, v: float) -> str:
