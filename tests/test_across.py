@@ -196,6 +196,11 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
         [own] = spec["ranking"]
         assert own["skipped"] and own["runs"] == 0
         assert spec["verdict"] == "none"
+    assert "add-effect CASE size_dependent_stiffness --set exponent=" in diag.describe()
+    from liggghts_oedo.across import plot_specimens
+    paths = plot_specimens(diag, tmp_path)
+    assert [p.name for p in paths] == ["diagnosis_fine.png", "diagnosis_coarse.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
 
 
 @pytest.mark.slow
