@@ -39,8 +39,8 @@ modulus has from packing to packing.
    specimen and, judged by the same rule on those RMS errors against the RMS
    floors, significant over them all (one specimen's lucky packing is not the
    material's effect);
-5. the verdict is the first significant candidate by AIC (the specimens' AICs
-   summed), else "none".
+5. the verdict is the first significant candidate by AIC (on the RMS errors,
+   n_eff the specimens' summed), else "none".
 """
 from __future__ import annotations
 
@@ -49,10 +49,9 @@ import time
 
 import numpy as np
 
-from .calibrate import scaled_curve, tidy
-from .compare import compare
+from .calibrate import tidy
 from .diagnose import (E_KEY, FEATURE_Z, VIEWS, Candidate, Diagnosis, DiagnosisError, _show,
-                       add_effect_command, diagnose, judge, view_error)
+                       add_effect_command, diagnose, judge, scaled_comparison, view_error)
 from .effects import CATALOGUE
 from .effects.size_dependent_stiffness import reference_diameter
 
@@ -63,14 +62,9 @@ MIN_MODULUS_SCATTER = 0.02     # ln E: a calibrated modulus is never known bette
 def comparison_at(diag: Diagnosis, lab, E: float, view: str = "measured"):
     """The comparison, in ``view``, of the specimen's best baseline run scaled to modulus
     E at fixed fabric."""
-    exponent = diag.profiles.exponent
-    best = None
-    for ev in diag.baseline_runs:
-        c = scaled_curve(ev.result.curve, E / ev.values[E_KEY], exponent)
-        cmp = compare(c, lab, toe_corrected=(view == "toe"))
-        if best is None or view_error(cmp, view) < view_error(best, view):
-            best = cmp
-    return best
+    cmps = [scaled_comparison(ev, lab, E, diag.profiles.exponent, view == "toe")
+            for ev in diag.baseline_runs]
+    return min(cmps, key=lambda c: view_error(c, view))
 
 
 def error_at(diag: Diagnosis, lab, E: float, view: str) -> float:
@@ -82,11 +76,10 @@ def shared_modulus(diags, labs, view: str, E_range) -> tuple[float, float]:
     """(E, RMS error over specimens) of one modulus for every specimen."""
     from scipy.optimize import minimize_scalar
 
-    def rms(logE):
-        return math.sqrt(np.mean([error_at(d, lab, math.exp(logE), view) ** 2
-                                  for d, lab in zip(diags, labs)]))
+    def rms_at(logE):
+        return rms([error_at(d, lab, math.exp(logE), view) for d, lab in zip(diags, labs)])
     lo, hi = E_range
-    res = minimize_scalar(rms, bounds=(math.log(lo), math.log(hi)), method="bounded",
+    res = minimize_scalar(rms_at, bounds=(math.log(lo), math.log(hi)), method="bounded",
                           options={"xatol": 1e-3})
     return float(math.exp(res.x)), float(res.fun)
 
@@ -141,6 +134,7 @@ def across_candidate(sizes, moduli: dict, scatter: dict, e0s: dict, errors_at) -
     d_ref = float(math.exp(np.mean(np.log(sizes))))
     c = Candidate(ACROSS, e0s["measured"], float("nan"), {}, 1)
     c.trend = {}
+    c.reference_size_mm = d_ref * 1e3
     if float(np.ptp(np.log(sizes))) < 0.05:
         c.error_after = float("inf")
         c.skipped = "not fitted: the specimens' typical sizes differ by less than 5 %"
@@ -164,7 +158,6 @@ def across_candidate(sizes, moduli: dict, scatter: dict, e0s: dict, errors_at) -
                       "moduli_GPa": [E / 1e9 for E in E_s], "modulus_scatter": list(map(float, sig))}
     c.parameters = dict(c.fits["measured"]["parameters"])
     c.error_after = c.views["measured"][1]
-    c.reference_size_mm = d_ref * 1e3
     return c
 
 
@@ -258,9 +251,11 @@ class SpecimensDiagnosis:
     """The diagnosis across specimens: verdict, ranking, the material's baseline, and
     each specimen's own diagnosis."""
 
-    def __init__(self, verdict, baseline, ranking, noise, specimens, names, trend, wall_s):
+    def __init__(self, verdict, baseline, ranking, noise, specimens, names, labs, trend,
+                 wall_s):
         self.verdict, self.baseline, self.ranking, self.noise = verdict, baseline, ranking, noise
-        self.specimens, self.names, self.trend, self.wall_s = specimens, names, trend, wall_s
+        self.specimens, self.names, self.labs = specimens, names, labs
+        self.trend, self.wall_s = trend, wall_s
 
     @property
     def runs(self) -> int:
@@ -376,7 +371,7 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
                         for d, lab, s in zip(diags, labs, sizes)])
         c = across_candidate(sizes, Es, scat, e0s, errors_at)
         trend["views"] = c.trend
-        trend["reference_size_mm"] = getattr(c, "reference_size_mm", None)
+        trend["reference_size_mm"] = c.reference_size_mm
         cands.append(c)
 
     # 4. the specimens' own candidates
@@ -395,10 +390,8 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
              "n_eff": n_eff}
     log(f"across {len(diags)} specimens: one modulus {E_shared / 1e9:.4g} GPa, RMS error "
         f"{e0s['measured']:.2%}; verdict {verdict}")
-    out = SpecimensDiagnosis(verdict, baseline, ranking, noise, diags, names, trend,
-                             time.time() - t0)
-    out.labs = labs
-    return out
+    return SpecimensDiagnosis(verdict, baseline, ranking, noise, diags, names, labs, trend,
+                              time.time() - t0)
 
 
 def plot_specimens(diag: SpecimensDiagnosis, folder) -> list:

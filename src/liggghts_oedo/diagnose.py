@@ -241,10 +241,9 @@ class Diagnosis:
             m = best.views.get("measured")
             if best.view != "measured" and m:
                 lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
-            lines.append(f"  add it: {add_effect_command(best.effect, best.parameters)} "
-                         f"(and particle.youngs_modulus = {_show(E_KEY, best.parameters[E_KEY])})"
-                         if E_KEY in best.parameters else
-                         f"  add it: {add_effect_command(best.effect, best.parameters)}")
+            E = best.parameters.get(E_KEY)
+            lines.append(f"  add it: {add_effect_command(best.effect, best.parameters)}"
+                         + (f" (and particle.youngs_modulus = {_show(E_KEY, E)})" if E else ""))
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)
@@ -336,6 +335,14 @@ def _evaluate(obj: LabObjective, batch: list[dict], log=print,
         return out
 
 
+def scaled_comparison(ev, lab, E: float, exponent, toe: bool, postprocess=None,
+                      E_run: float | None = None) -> Comparison:
+    """Run ``ev`` (made at E_run, default its own modulus) brought to modulus E at fixed
+    fabric (and post-processed), compared with ``lab``, its toe mapped where ``toe``."""
+    c = scaled_curve(ev.result.curve, E / (E_run or ev.values[E_KEY]), exponent)
+    return compare(postprocess(c) if postprocess else c, lab, toe_corrected=toe)
+
+
 def _profile(ev, lab, exponent, E_ref, postprocess=None, toe: bool = True,
              span: tuple | None = None) -> tuple[float, float]:
     """Best modulus and error of one run, the modulus varied at fixed fabric within
@@ -349,9 +356,8 @@ def _profile(ev, lab, exponent, E_ref, postprocess=None, toe: bool = True,
     E_run = ev.values.get(E_KEY, E_ref)
 
     def err(logE):
-        c = scaled_curve(ev.result.curve, math.exp(logE) / E_run, exponent)
-        return view_error(compare(postprocess(c), lab, toe_corrected=toe),
-                          "toe" if toe else "measured")
+        return view_error(scaled_comparison(ev, lab, math.exp(logE), exponent, toe,
+                                            postprocess, E_run), "toe" if toe else "measured")
     res = minimize_scalar(err, bounds=(math.log(lo), math.log(hi)),
                           method="bounded", options={"xatol": 1e-3})
     return float(math.exp(res.x)), float(res.fun)
@@ -1167,8 +1173,8 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
     # its modulus, profiled), or it wins by the packing lottery (a 1,200-sphere 2 mm
     # control: the baseline packing 6.24 %, a seed 1.43 %, and a rolling resistance of
     # 0.02 named at 1.64 %)
-    e0_packings = {v: min([e0s[v]] + [profiles(e, v)[1] for e in seed_evs
-                                      if e.result is not None]) for v in VIEWS}
+    seed_done = [e for e in seed_evs if e.result is not None]
+    e0_packings = {v: min([e0s[v]] + [profiles(e, v)[1] for e in seed_done]) for v in VIEWS}
     for c in cands:
         if CATALOGUE[c.effect].affects_packing:
             c.baseline_views = dict(e0_packings)
@@ -1184,7 +1190,7 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, *, store=None
         cands, noise, failures, runs,
         len(packs), time.time() - t0, base_cmp, notes,
         baseline_runs=[e for e in base_evs if e.result is not None], profiles=profiles,
-        case=base_case, seed_runs=[e for e in seed_evs if e.result is not None])
+        case=base_case, seed_runs=seed_done)
 
 
 def plot_diagnosis(diag: Diagnosis, path, title: str = ""):
