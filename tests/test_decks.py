@@ -13,8 +13,8 @@ import pytest
 
 from conftest import ROOT, SMALL_CASE
 from liggghts_oedo.case import Case
-from liggghts_oedo.decks import (RING_SEGMENTS, geometry, jinja_env, pack_context,
-                                 rayleigh_time, render_pack, render_test, ring_meshes)
+from liggghts_oedo.decks import (PLATE_SEGMENTS, geometry, jinja_env, pack_context,
+                                 plate_meshes, rayleigh_time, render_pack, render_test)
 from liggghts_oedo.decks import test_context as oedometer_context   # not a test
 from liggghts_oedo.errors import OedoError
 from liggghts_oedo.reference import render_reference_decks
@@ -65,10 +65,10 @@ def test_drift_is_detected_and_rerendering_cures_it(tmp_path):
     render_reference_decks(tmp_path / "decks", check=True)
     deck = dst / "test" / "oedometer.in"
     deck.write_text(deck.read_text().replace("timestep", "timestep  ", 1))
-    (dst / "pack" / "ring.stl").unlink()
+    (dst / "pack" / "bottom.stl").unlink()
     with pytest.raises(OedoError) as exc:
         render_reference_decks(tmp_path / "decks", check=True)
-    assert "oedometer.in" in str(exc.value) and "ring.stl" in str(exc.value)
+    assert "oedometer.in" in str(exc.value) and "bottom.stl" in str(exc.value)
     assert "render-decks" in str(exc.value)
     render_reference_decks(tmp_path / "decks")
     render_reference_decks(tmp_path / "decks", check=True)
@@ -108,10 +108,10 @@ def test_environment_is_strict():
 # ---- meshes ---------------------------------------------------------------------
 
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # meshio's binary probe
-def test_meshes_are_ascii_stl_readable_by_meshio(hertz_case, tmp_path):
+def test_plate_meshes_are_ascii_stl_readable_by_meshio(hertz_case, tmp_path):
     geo = geometry(hertz_case)
-    texts = ring_meshes(geo)
-    assert set(texts) == {"ring.stl", "bottom.stl", "top.stl"}
+    texts = plate_meshes(geo)
+    assert set(texts) == {"bottom.stl", "top.stl"}
     for name, text in texts.items():
         text.encode("ascii")                                   # ASCII, not binary
         assert text.lstrip().startswith("solid") and "facet normal" in text
@@ -119,46 +119,36 @@ def test_meshes_are_ascii_stl_readable_by_meshio(hertz_case, tmp_path):
         path.write_text(text)
         mesh = meshio.read(path)
         tri = mesh.cells_dict["triangle"]
-        assert len(tri) == (2 if name == "ring.stl" else 1) * RING_SEGMENTS
+        assert len(tri) == PLATE_SEGMENTS
         p = mesh.points[tri]                                   # (n, 3, 3)
         normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-        centroid = p.mean(axis=1)
-        if name == "ring.stl":
-            # vertical facets, normals radial and all oriented alike: outwards (the
-            # ring holds the particles all the same: the engine tests lose none)
-            assert np.allclose(normal[:, 2], 0, atol=1e-15)
-            radial = np.sum(normal[:, :2] * centroid[:, :2], axis=1)
-            assert np.allclose(np.abs(radial), np.linalg.norm(normal[:, :2], axis=1)
-                               * np.linalg.norm(centroid[:, :2], axis=1), rtol=1e-2)
-            assert np.all(radial > 0)
-            r_vertex = np.hypot(mesh.points[:, 0], mesh.points[:, 1])
-            assert np.allclose(r_vertex, geo.vertex_radius)
-            assert mesh.points[:, 2].min() == 0 and mesh.points[:, 2].max() == pytest.approx(geo.cell_height)
-            # each facet is tangent to the nominal ring radius
-            mid = 0.5 * (p[:, 0, :2] + p[:, 1, :2])
-            edge_mid = mid[np.abs(p[:, 0, 2] - p[:, 1, 2]) < 1e-15]
-            assert np.allclose(np.hypot(edge_mid[:, 0], edge_mid[:, 1]), geo.radius)
-        else:
-            # plates at z = 0, bottom facing up and top facing down (into the specimen)
-            assert np.all(mesh.points[:, 2] == 0)
-            sign = 1 if name == "bottom.stl" else -1
-            assert np.all(sign * normal[:, 2] > 0)
-            area = 0.5 * np.linalg.norm(normal, axis=1).sum()
-            assert area == pytest.approx(geo.area, rel=1e-12)
+        # plates at z = 0, bottom facing up and top facing down (into the specimen)
+        assert np.all(mesh.points[:, 2] == 0)
+        sign = 1 if name == "bottom.stl" else -1
+        assert np.all(sign * normal[:, 2] > 0)
+        # the polygon's edges lie on the ring's circle or outside it: the plate covers it
+        mid = 0.5 * (p[:, 1, :2] + p[:, 2, :2])
+        assert np.allclose(np.hypot(mid[:, 0], mid[:, 1]), geo.radius)
+        area = 0.5 * np.linalg.norm(normal, axis=1).sum()
+        assert area > geo.area
 
 
-def test_polygon_area_is_close_to_the_circle(hertz_case):
+def test_ring_is_an_analytic_cylinder_and_the_area_a_circle(hertz_case):
     geo = geometry(hertz_case)
     R = hertz_case["specimen.cell_diameter"] / 2
     assert geo.radius == R
-    assert geo.area == pytest.approx(math.pi * R * R, rel=1e-3)
-    assert geo.area > math.pi * R * R                           # circumscribed polygon
+    assert geo.area == pytest.approx(math.pi * R * R, rel=1e-15)
+    for deck in (render_test(hertz_case).files["oedometer.in"],
+                 render_pack(hertz_case).files["pack.in"]):
+        assert deck_lines(deck, "fix ring") == [
+            f"fix ring all wall/gran model hertz tangential history primitive type 2 "
+            f"zcylinder {R:.10g} 0 0 store_force yes"]
+        assert "ring.stl" not in deck
 
 
 def test_decks_carry_their_meshes(hertz_case):
-    assert set(render_pack(hertz_case).files) == {"pack.in", "ring.stl", "bottom.stl"}
-    assert set(render_test(hertz_case).files) == {"oedometer.in", "ring.stl", "bottom.stl",
-                                                  "top.stl"}
+    assert set(render_pack(hertz_case).files) == {"pack.in", "bottom.stl"}
+    assert set(render_test(hertz_case).files) == {"oedometer.in", "bottom.stl", "top.stl"}
 
 
 # ---- contact fragments -----------------------------------------------------------
@@ -167,12 +157,12 @@ def test_hertz_fragment(hertz_case):
     test = render_test(hertz_case).files["oedometer.in"]
     assert deck_lines(test, "pair_style") == ["pair_style gran model hertz tangential history"]
     assert deck_lines(test, "fix walls") == [
-        "fix walls all wall/gran model hertz tangential history mesh n_meshes 3 meshes ring bottom top"]
+        "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom top"]
     assert deck_lines(test, "hard_particles") == ["hard_particles yes"]   # 25 GPa > 1 GPa
     pack = render_pack(hertz_case).files["pack.in"]
     assert deck_lines(pack, "pair_style") == ["pair_style gran model hertz tangential history"]
     assert deck_lines(pack, "fix walls") == [
-        "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes ring bottom"]
+        "fix walls all wall/gran model hertz tangential history mesh n_meshes 1 meshes bottom"]
     assert deck_lines(pack, "hard_particles") == []                       # 100 MPa packing
 
 
@@ -182,8 +172,9 @@ def test_linear_fragment(linear_case):
     assert deck_lines(test, "pair_style") == [f"pair_style gran {args}"]
     # wall/gran takes the model keywords after the mesh list (LIGGGHTS 3.8 refuses them before)
     assert deck_lines(test, "fix walls") == [
-        "fix walls all wall/gran model hooke/stiffness tangential history mesh n_meshes 3 meshes "
-        "ring bottom top limitForce on"]
+        "fix walls all wall/gran model hooke/stiffness tangential history mesh n_meshes 2 meshes "
+        "bottom top limitForce on"]
+    assert deck_lines(test, "fix ring")[0].endswith("store_force yes limitForce on")
     # the packing is always Hertz with the soft packing modulus
     pack = render_pack(linear_case).files["pack.in"]
     assert deck_lines(pack, "pair_style") == ["pair_style gran model hertz tangential history"]

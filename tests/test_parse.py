@@ -45,16 +45,18 @@ def test_fixtures_are_small():
 def test_test_table_known_rows():
     t = parse_table(TEST_TABLE, TEST_COLUMNS)
     assert list(t.columns) == list(TEST_COLUMNS) + ["dt_rayleigh_fraction", "dt_hertz_fraction"]
-    assert len(t) == 97
+    assert len(t) == 70
     first, last = t.iloc[0], t.iloc[-1]
-    assert first["step"] == 357 and first["stage"] == 0 and first["particles"] == 120
-    assert first["time"] == 2.853921149016e-05
-    assert first["plate_z_m"] == 0.00363653699400682
-    assert first["bottom_force_N"] == 0.00324817149902456
-    assert last["step"] == 34629 and last["stage"] == 3
-    assert last["top_force_N"] == 41.2130559753251
-    assert last["bottom_force_N"] == 41.3236472895676
-    assert last["kinetic_energy_J"] == 1.34416550795111e-05
+    assert first["step"] == 3127 and first["stage"] == 0 and first["particles"] == 120
+    assert first["time"] == 0.00024997791128776
+    assert first["plate_z_m"] == 0.00352106596489167
+    assert first["bottom_force_N"] == 1.60356564595488e-05
+    assert last["step"] == 218890 and last["stage"] == 3
+    assert last["top_force_N"] == 39.4068312835238
+    assert last["bottom_force_N"] == 39.3998288765507
+    assert last["kinetic_energy_J"] == 1.6270416891837e-08
+    assert last["ring_radial_force_N"] == 53.8359904821914
+    assert last["spin_energy_J"] == 2.15618417919138e-14
     for c in ("step", "stage", "particles"):
         assert t[c].dtype == np.int64
     assert t["step"].is_monotonic_increasing
@@ -66,37 +68,38 @@ def test_pack_table_known_rows():
     assert len(t) == 288
     assert t["step"].iloc[0] == 500 and t["kinetic_energy_J"].iloc[0] == 8.362505017161e-10
     assert t["step"].iloc[-1] == 144000
-    assert t["bottom_force_N"].iloc[-1] == 0.000427684750308262
-    assert t["zmax_m"].iloc[-1] == 0.00327824483814744
+    assert t["bottom_force_N"].iloc[-1] == 0.000427353302503556
+    assert t["zmax_m"].iloc[-1] == 0.00316278212777673
     # LIGGGHTS prints a negative zero; it is read as a number
     assert t["bottom_force_N"].iloc[0] == 0.0
 
 
 def test_dump_two_snapshots():
     snaps = list(iter_dump(DUMP))
-    assert [s.step for s in snaps] == [0, 12138]
+    assert [s.step for s in snaps] == [0, 106318]
     for s in snaps:
         assert s.xyz.shape == (120, 3) and len(s.id) == 120
         assert list(s.id) == list(range(1, 121))        # dump_modify sort id
         assert np.all(s.radius == 0.00035) and np.all(s.type == 1)
     a = snaps[0]
-    assert a.xyz[0].tolist() == [-0.00161487, -0.000339387, 0.000837807]
-    assert a.xyz[2].tolist() == [0.000325273, -0.000693109, 0.00275969]
+    assert a.xyz[0].tolist() == [-0.00148875, -0.0007116, 0.000909885]
+    assert a.xyz[2].tolist() == [0.000356778, -0.000728196, 0.00286259]
+    assert sorted(a.extra) == ["fx", "fy", "fz", "vx", "vy", "vz"]
 
 
 def test_dump_missing_column():
-    with pytest.raises(ParseError, match=r"lacks columns \['vx'\]"):
-        next(iter_dump(DUMP, required=("id", "vx")))
+    with pytest.raises(ParseError, match=r"lacks columns \['omegax'\]"):
+        next(iter_dump(DUMP, required=("id", "omegax")))
 
 
 def test_data_file():
     atoms = read_data_file(DATA)
     assert len(atoms.id) == 120 and list(atoms.id) == list(range(1, 121))
     assert np.all(atoms.radius == 0.00035) and np.all(atoms.extra["density"] == 2023.0)
-    assert atoms.xyz[0].tolist() == [-1.6148678751363988e-03, -3.3938703003268757e-04,
-                                     8.3780720197449484e-04]
-    assert atoms.xyz[-1].tolist() == [-4.4287247473211394e-04, -9.0310818704054930e-04,
-                                      2.8709795332180609e-03]
+    assert atoms.xyz[0].tolist() == [-0.0014887482633120647, -0.0007116001869773449,
+                                     0.0009098852312280544]
+    assert atoms.xyz[-1].tolist() == [-0.00032771657984066927, -0.0010105635351336875,
+                                      0.002970900459192476]
 
 
 def test_log_markers_and_loop_time():
@@ -104,9 +107,9 @@ def test_log_markers_and_loop_time():
     assert info.done and not info.errors
     stages = info.marker("OEDO_STAGE_DONE")
     assert len(stages) == 4
-    assert stages[1] == "1 step 30702 stress_Pa 2057039.38090002 ztop_m 0.00315137039867386"
+    assert stages[1] == "1 step 187620 stress_Pa 2166224.42186931 ztop_m 0.00318381243212641"
     f = parse_marker_fields(stages[3])
-    assert f == {"step": 34629.0, "stress_Pa": 3278459.96382595, "ztop_m": 0.00313424687177975}
+    assert f == {"step": 218890.0, "stress_Pa": 3135895.99626839, "ztop_m": 0.00317238010898173}
     text = LOG.read_text()
     loop = sum(float(m) for m in re.findall(r"^Loop time of (\S+)", text, re.M))
     assert info.loop_time_s == pytest.approx(loop, rel=1e-12) and info.loop_time_s > 0
@@ -124,14 +127,14 @@ def test_error_log_is_raised_quoting_the_line():
 
 
 def test_truncated_table_names_the_line():
-    with pytest.raises(ParseError, match=r"test_table_truncated.txt: line 38 is truncated"):
+    with pytest.raises(ParseError, match=r"test_table_truncated.txt: line 27 is truncated"):
         parse_table(FIXTURES / "test_table_truncated.txt", TEST_COLUMNS)
 
 
 def test_truncated_dump_yields_the_complete_snapshot_then_fails():
     it = iter_dump(FIXTURES / "snapshots_truncated.dump")
     assert next(it).step == 0
-    with pytest.raises(ParseError, match="step 12138.*truncated"):
+    with pytest.raises(ParseError, match="step 106318.*truncated"):
         next(it)
 
 

@@ -254,7 +254,7 @@ class LabObjective:
         for memo_key, (vals, case), res in zip(todo, cases, results):
             self.packings.setdefault(res.pack_dir, res.pack_executed)
             self.liggghts_wall_s += res.liggghts_wall_s
-            result = analyse(case, Path(res.run_dir), Path(res.pack_dir))
+            result = analyse(case, Path(res.run_dir), Path(res.pack_dir)).require_valid()
             cmp = (compare(result, self.lab, modulus_range=self.modulus_range)
                    if kind == "compression" else None)
             ev = Evaluation(vals, cmp.error if cmp else float("nan"), cmp, result,
@@ -1033,7 +1033,7 @@ def sweep(case: Case, grid: dict, lab=None, *, store=None, profile=None, executo
     results = executor.run(jobs)
     rows = []
     for p, c, r in zip(points, cases, results):
-        res = analyse(c, Path(r.run_dir), Path(r.pack_dir))
+        res = analyse(c, Path(r.run_dir), Path(r.pack_dir)).require_valid()
         s = res.summary
         row = {**p, "initial_porosity": s["initial_porosity"],
                "constrained_modulus_MPa": s["constrained_modulus_MPa"],

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from .errors import OedoError
+from .simulation import accepting_invalid_runs
 
 
 def _profile(args):
@@ -29,6 +30,9 @@ def _common(p: argparse.ArgumentParser):
     p.add_argument("--np", type=int, help="MPI ranks per LIGGGHTS run (default 1)")
     p.add_argument("--runs", help="run store directory (default: $LIGGGHTS_OEDO_RUNS or ./runs)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--accept-invalid", action="store_true",
+                   help="judge and fit with runs that fail the energy gate (loudly): by "
+                        "default such a run is refused")
 
 
 def cmd_run(args):
@@ -48,7 +52,24 @@ def cmd_run(args):
           f"({s['constrained_modulus']['range_MPa'][0]:g}-{s['constrained_modulus']['range_MPa'][1]:g} MPa secant), "
           f"K {s['initial_permeability_m2']*1e6:.3g} -> {s['final_permeability_m2']*1e6:.3g} mm2 "
           f"(-{s['permeability_reduction_percent']:.1f} %)")
+    print(describe_validity(s))
     print(f"results in {out}/")
+
+
+def describe_validity(s: dict) -> str:
+    """The printed lines of a run's energy gate, K0 and overlap (summary.json's words)."""
+    e, lat, ov = s["energy"], s.get("lateral", {}), s.get("overlap", {})
+    lines = [f"VALID: kinetic energy at most {e['kinetic_to_work_max']:.2g} of the plate's work "
+             f"(bound {e['bound']:g}), {e['kinetic_to_affine_max']:.2g} x the specimen's own motion"
+             if s["valid"] else "; ".join(s["validity"]["reasons"])]
+    if lat.get("K0_virgin") is not None:
+        lines.append(f"K0 {lat['K0_virgin']:.3f} on first loading "
+                     f"({lat['K0_range_MPa'][0]:g}-{lat['K0_range_MPa'][1]:g} MPa), "
+                     f"{lat['K0_at_peak']:.3f} at the peak")
+    if ov:
+        lines.append(f"largest contact overlap {ov['max']:.3g} of a radius (limit {ov['limit']:g})")
+    lines += [f"WARNING: {w}" for w in s["validity"]["warnings"]]
+    return "\n".join(lines)
 
 
 def cmd_render(args):
@@ -149,7 +170,8 @@ def main(argv=None):
     args._profile = _profile
     args._store = _store
     try:
-        args.func(args)
+        with accepting_invalid_runs(getattr(args, "accept_invalid", False)):
+            args.func(args)
     except OedoError as exc:
         print(f"liggghts-oedo: error: {exc}", file=sys.stderr)
         sys.exit(2)

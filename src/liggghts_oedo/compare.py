@@ -274,6 +274,8 @@ def _model_parts(model):
     if isinstance(model, pd.DataFrame):
         curve = model
         return curve, (float(curve["porosity"].iloc[0]) if "porosity" in curve else None), None
+    if hasattr(model, "require_valid"):
+        model.require_valid()   # an invalid run is not judged unless the command accepts it
     curve = model.curve
     n0 = model.summary.get("initial_porosity") if getattr(model, "summary", None) else None
     return curve, n0, getattr(model, "case", None)

@@ -20,7 +20,7 @@ from .case import Case, Stage
 from .effects import CATALOGUE
 
 GRAVITY = 9.81
-RING_SEGMENTS = 96
+PLATE_SEGMENTS = 96
 POROSITY_GUESS = 0.40   # only to turn a fill height into a particle count
 
 
@@ -81,9 +81,9 @@ def atomic_write(path: Path, text: str | bytes):
 
 @dataclass(frozen=True)
 class Geometry:
-    radius: float            # nominal inner radius of the ring (facets tangent to it)
-    vertex_radius: float     # radius of the polygon vertices
-    area: float              # cross-section area of the polygonal ring
+    radius: float            # inner radius of the ring (an analytic cylinder wall)
+    vertex_radius: float     # radius of the plate polygons' vertices (they cover the ring)
+    area: float              # cross-section area of the ring, pi R^2
     cell_height: float
     n_particles: int
     class_counts: tuple
@@ -96,9 +96,8 @@ class Geometry:
 def geometry(case: Case) -> Geometry:
     psd = case.psd
     R = case["specimen.cell_diameter"] / 2
-    n = RING_SEGMENTS
-    vertex_radius = R / math.cos(math.pi / n)
-    area = n * R * R * math.tan(math.pi / n)
+    vertex_radius = R / math.cos(math.pi / PLATE_SEGMENTS)
+    area = math.pi * R * R
     vp = psd.mean_particle_volume()
     if case["specimen.particle_count"] is not None:
         N = int(case["specimen.particle_count"])
@@ -113,32 +112,25 @@ def geometry(case: Case) -> Geometry:
     r_ins = R - 0.6 * dmax
     zlo = 0.05 * dmax
     zhi = zlo + N * vp / (case["packing.insertion_volume_fraction"] * math.pi * r_ins ** 2)
-    # the ring must rise above the insertion cloud, or the pour can spill over its rim
+    # the box must rise above the insertion cloud
     cell_h = case["specimen.cell_height"] or max(2.5 * fill, zhi + dmax)
     return Geometry(R, vertex_radius, area, cell_h, N, tuple(int(c) for c in counts), fill,
                     r_ins, zlo, zhi)
 
 
-def ring_meshes(geo: Geometry, ring_height: float | None = None) -> dict:
-    """ASCII STL text of the ring (side), bottom plate and top plate, via meshio."""
+def plate_meshes(geo: Geometry) -> dict:
+    """ASCII STL text of the bottom and top plates, via meshio: polygons whose edges lie
+    outside the ring, so the plates cover its whole cross-section. The ring itself is an
+    analytic cylinder in the deck: a faceted frictionless ring lets a specimen spin up
+    about its axis under load (its facets turn normal forces into a torque)."""
     import meshio
-    n = RING_SEGMENTS
-    height = ring_height or geo.cell_height
+    n = PLATE_SEGMENTS
     ang = 2 * np.pi * (np.arange(n) + 0.5) / n
     xy = np.c_[geo.vertex_radius * np.cos(ang), geo.vertex_radius * np.sin(ang)]
-    out = {}
-    # side: quads split into two triangles (LIGGGHTS walls act on both faces)
-    pts = np.vstack([np.c_[xy, np.zeros(n)], np.c_[xy, np.full(n, height)]])
-    tris = []
-    for i in range(n):
-        j = (i + 1) % n
-        tris += [[i, j, n + j], [i, n + j, n + i]]
-    out["ring.stl"] = (pts, np.array(tris))
-    # plates: fans around the centre; both at z = 0 (the top one is moved in the deck)
+    # fans around the centre; both at z = 0 (the top one is moved in the deck)
     pts_d = np.vstack([[0.0, 0.0, 0.0], np.c_[xy, np.zeros(n)]])
     fan = np.array([[0, 1 + i, 1 + (i + 1) % n] for i in range(n)])
-    out["bottom.stl"] = (pts_d, fan)
-    out["top.stl"] = (pts_d, fan[:, [0, 2, 1]])
+    out = {"bottom.stl": (pts_d, fan), "top.stl": (pts_d, fan[:, [0, 2, 1]])}
     texts = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, (p, t) in out.items():
@@ -335,8 +327,7 @@ def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = No
 
 
 def _walls(geo: Geometry, mat: dict, top_move: str | None) -> dict:
-    return {"wall_type": mat["wall_type"], "meshes": [
-        {"name": "ring", "file": "ring.stl", "move": None},
+    return {"wall_type": mat["wall_type"], "ring_radius": _fmt(geo.radius), "meshes": [
         {"name": "bottom", "file": "bottom.stl", "move": None},
         {"name": "top", "file": "top.stl", "move": top_move},
     ]}
@@ -413,7 +404,7 @@ def estimated_strain(case: Case, stress: float) -> float:
 def test_context(case: Case, packing_file: str = "packed.data",
                  packed_zmax: float | None = None) -> dict:
     """Context of the oedometer deck. With ``packed_zmax`` (highest particle centre of
-    the packing) the ring is cut just above the pack and the box shrunk to it."""
+    the packing) the box is shrunk to the pack."""
     psd = case.psd
     geo = geometry(case)
     mat = materials(case, "test")
@@ -474,9 +465,9 @@ def test_context(case: Case, packing_file: str = "packed.data",
         "effect_lines": effect_lines,
         "plate_gap": _fmt(plate_gap), "box_zlo": _fmt(-dmax), "box_headroom": _fmt(dmax),
         "shrink_box": packed_zmax is not None,
-        "_ring_height": None if packed_zmax is None else packed_zmax + dmax, "plate_offset": _fmt(dmax / 2 + plate_gap),
+        "plate_offset": _fmt(dmax / 2 + plate_gap),
         "walls": _walls(geo, mat, "0 0 ${zplate0}"),
-        "plate_speed": _fmt(v), "area": _fmt(geo.area),
+        "plate_speed": _fmt(v), "area": _fmt(geo.area), "ring_radius": _fmt(geo.radius),
         "z_strain_ref": "v_zseat", "h_strain_ref": "v_zseat",
         "output_every": output_every, "thermo_every": max(output_every, 10 * output_every),
         "snapshot_every": snapshot_every, "stages": ctx_stages,
@@ -488,7 +479,7 @@ def render_pack(case: Case) -> DeckSet:
     ctx = pack_context(case)
     deck = jinja_env().get_template("pack.in.j2").render(**ctx)
     files = {"pack.in": deck}
-    files.update({k: v for k, v in ring_meshes(ctx["_geometry"]).items() if k != "top.stl"})
+    files.update({k: v for k, v in plate_meshes(ctx["_geometry"]).items() if k != "top.stl"})
     return DeckSet(files, "pack.in")
 
 
@@ -497,5 +488,5 @@ def render_test(case: Case, packing_file: str = "packed.data",
     ctx = test_context(case, packing_file, packed_zmax)
     deck = jinja_env().get_template("oedometer.in.j2").render(**ctx)
     files = {"oedometer.in": deck}
-    files.update(ring_meshes(ctx["_geometry"], ctx["_ring_height"]))
+    files.update(plate_meshes(ctx["_geometry"]))
     return DeckSet(files, "oedometer.in")

@@ -35,3 +35,14 @@ class LiggghtsError(OedoError, RuntimeError):
         if run_dir is not None:
             message = f"{message}\n  run directory kept for inspection: {run_dir}"
         super().__init__(message)
+
+
+class InvalidRunError(OedoError, RuntimeError):
+    """A finished run failed its validity check (its energy balance): its curve is not
+    a quasi-static oedometer test and is not judged or fitted unless asked to."""
+
+    def __init__(self, reasons: list[str], run_dir=None, option: str = "--accept-invalid"):
+        self.run_dir = run_dir
+        where = f" (run {run_dir})" if run_dir is not None else ""
+        super().__init__("; ".join(reasons) + where +
+                         f"; refusing to judge or fit with it ({option} accepts it)")

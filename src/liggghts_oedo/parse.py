@@ -20,7 +20,8 @@ from .errors import LiggghtsError, ParseError
 PACK_COLUMNS = ("step", "time", "particles", "kinetic_energy_J", "kinetic_ratio",
                 "bottom_force_N", "ring_force_N", "zmax_m")
 TEST_COLUMNS = ("step", "time", "stage", "particles", "plate_z_m", "top_force_N",
-                "bottom_force_N", "ring_force_N", "kinetic_energy_J")
+                "bottom_force_N", "ring_force_N", "ring_radial_force_N", "kinetic_energy_J",
+                "spin_energy_J")
 
 
 def read_text(path) -> str:

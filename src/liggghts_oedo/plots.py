@@ -26,8 +26,18 @@ def _branches(ax, curve, x, y, label, color=None, **kw):
     return line
 
 
-def finish(fig, ax, path, xlabel: str, ylabel: str, title: str = "", legend: float = 8):
+def mark_invalid(fig, why: str | None):
+    """Stamp a figure of an invalid run across its face, so it cannot pass for physics."""
+    if why:
+        fig.text(0.5, 0.5, "INVALID RUN", color="red", alpha=0.35, fontsize=40,
+                 ha="center", va="center", rotation=25, weight="bold")
+        fig.text(0.5, 0.01, why, color="red", fontsize=7, ha="center", va="bottom", wrap=True)
+
+
+def finish(fig, ax, path, xlabel: str, ylabel: str, title: str = "", legend: float = 8,
+           invalid: str | None = None):
     """Label one set of axes (grid, legend) and write the figure as a PNG."""
+    mark_invalid(fig, invalid)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -39,19 +49,21 @@ def finish(fig, ax, path, xlabel: str, ylabel: str, title: str = "", legend: flo
     return Path(path)
 
 
-def stress_strain(curves: dict, path, title="", lab=None):
-    """curves: label -> curve DataFrame. Optional lab curve (DataFrame) overlaid."""
+def stress_strain(curves: dict, path, title="", lab=None, invalid: str | None = None):
+    """curves: label -> curve DataFrame. Optional lab curve (DataFrame) overlaid;
+    ``invalid``: why the run failed its validity check (stamped on the figure)."""
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     for label, c in curves.items():
         _branches(ax, c.assign(axial_strain_pct=c["axial_strain"] * 100),
                   "axial_strain_pct", "axial_stress_MPa", label)
     if lab is not None:
         ax.plot(lab["axial_strain"] * 100, lab["axial_stress_MPa"], "k.", ms=3, label="lab")
-    finish(fig, ax, path, "axial strain (%)", "axial stress (MPa)", title)
+    finish(fig, ax, path, "axial strain (%)", "axial stress (MPa)", title, invalid=invalid)
 
 
-def porosity_permeability(curve, path, title=""):
+def porosity_permeability(curve, path, title="", invalid: str | None = None):
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
+    mark_invalid(fig, invalid)
     _branches(a1, curve, "axial_stress_MPa", "porosity", "specimen (plate height)")
     if "porosity_window" in curve:
         _branches(a1, curve, "axial_stress_MPa", "porosity_window", "central window", color="C1")

@@ -80,6 +80,8 @@ def write_result(result, out_dir, command: str | None = None) -> Path:
         write_json(d / "summary.json", s)
         (d / "case.toml").write_text(result.case.to_toml())
         name = result.case.name
-        plots.stress_strain({name: c}, d / "stress_strain.png", title=name)
-        plots.porosity_permeability(c, d / "porosity_permeability.png", title=name)
+        invalid = None if result.valid else "; ".join(result.summary["validity"]["reasons"])
+        plots.stress_strain({name: c}, d / "stress_strain.png", title=name, invalid=invalid)
+        plots.porosity_permeability(c, d / "porosity_permeability.png", title=name,
+                                    invalid=invalid)
     return Path(out_dir)

@@ -7,10 +7,13 @@ compression that differs in moduli, friction, contact model or protocol.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 import json
 import math
 import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,13 +22,15 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .analysis.curve import constrained_modulus, oedometer_curve
+from .analysis.curve import constrained_modulus, first_loading, oedometer_curve
+from .analysis.energy import energy_balance
+from .analysis.overlap import OVERLAP_LIMIT, overlap_summary, relative_overlaps
 from .analysis.permeability import kozeny_carman, void_ratio
 from .analysis.porosity import window_porosity
-from .case import Case
+from .case import Case, Stage
 from .decks import geometry, pack_context, render_pack, render_test, templates_dir, test_context
 from .effects import CATALOGUE
-from .errors import LiggghtsError
+from .errors import InvalidRunError, LiggghtsError
 from .parse import PACK_COLUMNS, TEST_COLUMNS, iter_dump, parse_marker_fields, parse_table
 from .runner import Profile, Progress, RunStore, execute
 
@@ -181,6 +186,21 @@ def check_test_table(table: pd.DataFrame, case: Case, d: Path):
                             f"scale of {max(scale, work):.3g} J): reduce the timestep", d)
 
 
+ACCEPT_INVALID: contextvars.ContextVar[bool] = contextvars.ContextVar("accept_invalid",
+                                                                    default=False)
+
+
+@contextlib.contextmanager
+def accepting_invalid_runs(accept: bool = True):
+    """Within the block, judging or fitting with an invalid run warns instead of
+    refusing (a command's ``--accept-invalid``)."""
+    token = ACCEPT_INVALID.set(accept)
+    try:
+        yield
+    finally:
+        ACCEPT_INVALID.reset(token)
+
+
 @dataclass
 class Result:
     case: Case
@@ -188,6 +208,24 @@ class Result:
     summary: dict
     snapshots: pd.DataFrame      # window porosity at each particle snapshot
     run_dir: Path | None = None
+
+    @property
+    def valid(self) -> bool:
+        """Whether the run passed its validity check (the energy gate)."""
+        return bool(self.summary.get("valid", True))
+
+    def require_valid(self, accept_invalid: bool | None = None) -> "Result":
+        """The result itself when valid, or when invalid runs are accepted (said on
+        stderr); else InvalidRunError, which names why and the option that accepts it.
+        ``accept_invalid`` None: the command's policy (``accepting_invalid_runs``)."""
+        if self.valid:
+            return self
+        reasons = self.summary["validity"]["reasons"]
+        if not (ACCEPT_INVALID.get() if accept_invalid is None else accept_invalid):
+            raise InvalidRunError(reasons, self.run_dir)
+        print(f"liggghts-oedo: WARNING: using an INVALID run ({self.run_dir}): "
+              + "; ".join(reasons), file=sys.stderr)
+        return self
 
 
 def stage_directions(case: Case) -> dict:
@@ -235,7 +273,7 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
     curve, seating = oedometer_curve(
         table, area=geo.area, solid_volume=solid, specific_surface=S0,
         seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
-        kc_constant=C)
+        kc_constant=C, ring_radius=geo.radius)
     curve.attrs["run_dir"] = str(run_dir)   # effects' postprocess may read their own outputs
     for name, params in case.effects.items():
         eff = CATALOGUE[name]
@@ -247,11 +285,17 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
                                              left=np.nan, right=np.nan)
         curve["permeability_window_m2"] = kozeny_carman(void_ratio(curve["porosity_window"]), S0, C)
     summary = summarise(case, curve, seating, win, atoms, done, pack_dir)
+    energy = energy_balance(curve, area=geo.area, specimen_mass=summary["pack_weight_N"] / 9.81,
+                            plate_speed=case.plate_speed, stage_labels=stage_labels(case))
+    overlap = stage_end_overlaps(case, run_dir, table)
+    summary.update({"energy": energy.to_dict(), "overlap": overlap,
+                    "validity": validity(energy, overlap)})
+    summary["valid"] = summary["validity"]["valid"]
     return Result(case, curve, summary, win, run_dir)
 
 
 def quasi_static(case: Case, curve: pd.DataFrame) -> dict:
-    """Inertial number, kinetic/elastic energy ratio, top-bottom balance."""
+    """Inertial number and top-bottom balance (the energy gate is ``energy``)."""
     psd = case.psd
     d = float(np.sum(psd.w * psd.d))
     rho = case["particle.density"]
@@ -263,17 +307,61 @@ def quasi_static(case: Case, curve: pd.DataFrame) -> dict:
     above = s > 0.1 * s.max()
     top = curve["axial_stress_MPa"].to_numpy()
     bot = curve["bottom_stress_MPa"].to_numpy()
-    # elastic energy stored ~ sigma * eps * V / 2 (lower bound of the work done)
-    vol = H * geometry(case).area
-    eps = curve["axial_strain"].to_numpy()
-    elastic = np.clip(0.5 * s * np.clip(eps, 0, None) * vol, 1e-30, None)
-    ke = curve["kinetic_energy_J"].to_numpy()
     return {
         "inertial_number_max": float(inertial.max()),
         "inertial_number_at_max_stress": float(inertial[np.argmax(s)]),
-        "kinetic_to_elastic_max_above_10pct": float((ke[above] / elastic[above]).max()) if above.any() else None,
         "top_bottom_imbalance_median": float(np.median(np.abs(top[above] - bot[above]) / top[above])) if above.any() else None,
     }
+
+
+def stage_labels(case: Case) -> dict:
+    """Stage number -> its words, as the deck numbers them (0 is the seating stage)."""
+    return {0: "seating: " + Stage("load", case["test.seating_stress"], "stress").label(),
+            **{i: s.label() for i, s in enumerate(case.stages, start=1)}}
+
+
+def stage_end_overlaps(case: Case, run_dir: Path, table: pd.DataFrame) -> dict:
+    """The largest relative contact overlap over the stage-end snapshots (the deck
+    writes one at each stage's target, so the peak stress is among them)."""
+    geo = geometry(case)
+    best: dict = {}
+    for path in sorted(Path(run_dir).glob("stage_end_*.dump")):
+        for snap in iter_dump(path):
+            top = float(np.interp(snap.step, table["step"], table["plate_z_m"]))
+            s = overlap_summary(relative_overlaps(snap.xyz, snap.radius, geo.radius, top))
+            if not best or s["max"] > best["max"]:
+                best = {**s, "stage": int(path.stem.rsplit("_", 1)[1])}
+    if best:
+        best["limit"] = OVERLAP_LIMIT
+        best["beyond_contact_model"] = best["max"] > OVERLAP_LIMIT
+    return best
+
+
+def lateral_summary(curve: pd.DataFrame, lo: float, hi: float) -> dict:
+    """K0 on the virgin loading branch over the modulus range, and at the peak."""
+    if "K0" not in curve:
+        return {}
+    load = first_loading(curve)
+    s = load["axial_stress_MPa"].to_numpy() * 1e6
+    m = (s >= lo) & (s <= hi)
+    peak = int(np.argmax(curve["axial_stress_MPa"].to_numpy()))
+    return {"K0_virgin": float(np.nanmean(load["K0"].to_numpy()[m])) if m.any() else None,
+            "K0_range_MPa": [lo / 1e6, hi / 1e6],
+            "K0_at_peak": float(curve["K0"].iloc[peak]),
+            "lateral_stress_at_peak_MPa": float(curve["lateral_stress_MPa"].iloc[peak])}
+
+
+def validity(energy, overlap: dict) -> dict:
+    """The run's verdict: invalid when the energy gate fails; a contact overlap past
+    what the contact law represents is a warning (the curve is the model's, but the
+    model is outside its range)."""
+    warnings = []
+    if overlap.get("beyond_contact_model"):
+        warnings.append(f"largest contact overlap {overlap['max']:.3f} of a radius (stage "
+                        f"{overlap['stage']}) is past {OVERLAP_LIMIT:g}: the small-overlap "
+                        "contact law no longer represents the grains there")
+    return {"valid": bool(energy.valid), "reasons": [] if energy.valid else [energy.describe()],
+            "warnings": warnings}
 
 
 def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
@@ -301,6 +389,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
         "constrained_modulus": M,
         "constrained_modulus_MPa": M["secant_MPa"],
         "quasi_static": quasi_static(case, curve),
+        "lateral": lateral_summary(curve, *(1e6 * x for x in M["range_MPa"])),
         "timestep_s": done.get("timestep_s"),
         "timestep_rayleigh_fraction": (float(np.nanmax(curve["dt_rayleigh_fraction"]))
                                        if "dt_rayleigh_fraction" in curve else None),

@@ -4,6 +4,10 @@ The strain origin is the seating point: the first time the top-plate stress
 reaches the seating stress (interpolated between output rows). The initial
 height H0 is the plate height there (the bottom plate is at z = 0), and the
 initial porosity is taken there too.
+
+Lateral stress is the outward radial force on the ring over its wetted area
+2 pi R H, and K0 its ratio to the vertical stress, taken as the mean of the top and
+bottom plate stresses (the ring sees the vertical stress of the whole height).
 """
 from __future__ import annotations
 
@@ -63,10 +67,15 @@ def branch_labels(stage_dirs: dict, stages) -> np.ndarray:
     return np.array(out, dtype=object)
 
 
+OPTIONAL_COLUMNS = ("ring_radial_force_N", "spin_energy_J")
+
+
 def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
                     specific_surface: float, seating_stress: float,
-                    stage_directions: dict, kc_constant: float = 5.0) -> tuple[pd.DataFrame, dict]:
-    """The curve from the seating point on, and the seating facts."""
+                    stage_directions: dict, kc_constant: float = 5.0,
+                    ring_radius: float | None = None) -> tuple[pd.DataFrame, dict]:
+    """The curve from the seating point on, and the seating facts. With the ring's
+    radial force in the table and ``ring_radius``, also lateral stress and K0."""
     t = table
     stress = t["top_force_N"].to_numpy() / area
     unloads = [s for s, d in stage_directions.items() if d == "unload"]
@@ -90,16 +99,20 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
         "kinetic_energy_J": rows["kinetic_energy_J"].to_numpy(),
         "particles": rows["particles"].to_numpy(),
     })
+    extra = [c for c in OPTIONAL_COLUMNS if c in t]
+    for c in extra:
+        out[c] = rows[c].to_numpy()
     # prepend the interpolated seating point itself, so strain starts at 0
     seat = {c: _interp_at(t[c], fi) for c in ("step", "time", "top_force_N",
                                               "bottom_force_N", "ring_force_N",
-                                              "kinetic_energy_J")}
+                                              "kinetic_energy_J", *extra)}
     first = pd.DataFrame([{
         "step": int(round(seat["step"])), "time_s": seat["time"], "stage": int(t["stage"].iloc[min(i0, len(t) - 1)]) if i0 < len(t) else 0,
         "plate_z_m": H0, "axial_strain": 0.0, "axial_stress_MPa": seating_stress / 1e6,
         "bottom_stress_MPa": seat["bottom_force_N"] / area / 1e6,
         "ring_force_N": seat["ring_force_N"], "kinetic_energy_J": seat["kinetic_energy_J"],
         "particles": int(t["particles"].iloc[0]),
+        **{c: seat[c] for c in extra},
     }])
     if i0 > fi:
         out = pd.concat([first, out], ignore_index=True)
@@ -108,12 +121,23 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
     out["void_ratio"] = void_ratio(porosity)
     out["permeability_m2"] = kozeny_carman(out["void_ratio"].to_numpy(), specific_surface, kc_constant)
     out["branch"] = branch_labels(stage_directions, out["stage"].to_numpy())
+    if "ring_radial_force_N" in out and ring_radius is not None:
+        out["lateral_stress_MPa"] = lateral_stress(out["ring_radial_force_N"].to_numpy(),
+                                                   ring_radius, out["plate_z_m"].to_numpy()) / 1e6
+        vertical = 0.5 * (out["axial_stress_MPa"] + out["bottom_stress_MPa"]).to_numpy()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out["K0"] = np.where(vertical > 0, out["lateral_stress_MPa"] / vertical, np.nan)
     if "dt_rayleigh_fraction" in t:
         out["dt_rayleigh_fraction"] = t["dt_rayleigh_fraction"].iloc[max(0, i0 - 1):].to_numpy()[-len(out):]
     seating = {"seating_stress_MPa": seating_stress / 1e6, "initial_height_m": H0,
                "seating_step": seat["step"], "plate_travel_before_seating_m":
                float(t["plate_z_m"].iloc[0] - H0)}
     return out, seating
+
+
+def lateral_stress(radial_force, ring_radius: float, height):
+    """Mean normal stress on the ring (Pa): outward radial force over 2 pi R H."""
+    return np.asarray(radial_force, float) / (2 * np.pi * ring_radius * np.asarray(height, float))
 
 
 def first_loading(curve: pd.DataFrame) -> pd.DataFrame:
