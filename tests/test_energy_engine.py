@@ -99,5 +99,27 @@ def test_overlap_is_measured_at_the_peak(runs_20):
     ov = today.summary["overlap"]
     assert ov["stage"] == 3                    # the last stage ends at the peak stress
     # Hertz at 20 MPa, 25 GPa: a few per cent of a radius, within the contact law's range
-    assert 0.01 < ov["max"] < ov["limit"] and not ov["beyond_contact_model"]
+    assert 0.01 < ov["p99"] < ov["max"] < 2 * ov["limit"] and ov["p99"] < ov["limit"]
+    assert not ov["beyond_contact_model"]
     assert today.summary["validity"]["warnings"] == []
+
+
+@liggghts
+def test_a_fast_plate_fails_the_gate_and_the_deck_says_where(case_20, runs_20, engine_store):
+    """At 1 m/s (about 170 /s) the small specimen's rearrangements are dynamic: the run is
+    invalid, the stage loop's live check names the stage the analysis names, and
+    compare refuses the run unless invalid runs are accepted."""
+    from liggghts_oedo.errors import InvalidRunError
+    from liggghts_oedo.simulation import accepting_invalid_runs
+    _, _, pack_dir = runs_20
+    fast = case_20.with_values({"test.plate_speed": "1000 mm/s", "test.strain_rate": None,
+                                "test.stages": ["load to 3 MPa"]})
+    res = analyse(fast, compress(fast, engine_store, Profile(), progress=False,
+                                 pack_dir=pack_dir), pack_dir)
+    e = res.summary["energy"]
+    assert not res.valid and e["crossing"]["stage"] == 1
+    assert len(e["in_run"]) == 1 and e["in_run"][0].startswith("stage 1 (load to 3 MPa)")
+    with pytest.raises(InvalidRunError, match="--accept-invalid"):
+        res.require_valid()
+    with accepting_invalid_runs():
+        assert res.require_valid() is res

@@ -64,10 +64,11 @@ def describe_validity(s: dict) -> str:
              if s["valid"] else "; ".join(s["validity"]["reasons"])]
     if lat.get("K0_virgin") is not None:
         lines.append(f"K0 {lat['K0_virgin']:.3f} on first loading "
-                     f"({lat['K0_range_MPa'][0]:g}-{lat['K0_range_MPa'][1]:g} MPa), "
+                     f"({lat['K0_range_MPa'][0]:.3g}-{lat['K0_range_MPa'][1]:.3g} MPa), "
                      f"{lat['K0_at_peak']:.3f} at the peak")
     if ov:
-        lines.append(f"largest contact overlap {ov['max']:.3g} of a radius (limit {ov['limit']:g})")
+        lines.append(f"contact overlaps up to {ov['max']:.3g} of a radius, 99th percentile "
+                     f"{ov['p99']:.3g} (limit {ov['limit']:g})")
     lines += [f"WARNING: {w}" for w in s["validity"]["warnings"]]
     return "\n".join(lines)
 

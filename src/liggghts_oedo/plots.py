@@ -84,3 +84,26 @@ def porosity_permeability(curve, path, title="", invalid: str | None = None):
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def energy(curve, energy_summary: dict, area: float, path, title: str = ""):
+    """Kinetic energy against the quasi-static bound (a fraction of the plate's work so
+    far) and the specimen's affine motion, along the test: the energy gate drawn."""
+    from .analysis.energy import plate_work
+    s = curve["axial_stress_MPa"].to_numpy()
+    _, through = plate_work(s * 1e6, curve["plate_z_m"].to_numpy(), area)
+    step = np.arange(len(s))
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    ax.semilogy(step, curve["kinetic_energy_J"], label="kinetic energy")
+    if "spin_energy_J" in curve:
+        ax.semilogy(step, np.clip(curve["spin_energy_J"], 1e-300, None), lw=0.8,
+                    label="rigid rotation about the axis")
+    bound = energy_summary["bound"] * through
+    checked = s >= energy_summary["check_from_MPa"]
+    first = int(np.argmax(checked)) if checked.any() else len(s)
+    ax.semilogy(step[first:], bound[first:], "r--",
+                label=f"bound: {energy_summary['bound']:g} x plate work")
+    ax.axhline(energy_summary["affine_kinetic_energy_J"], color="k", lw=0.8, ls=":",
+               label="affine motion M v$^2$/6")
+    invalid = None if energy_summary["valid"] else "kinetic energy crosses the quasi-static bound"
+    finish(fig, ax, path, "output row (seating at 0)", "energy (J)", title, invalid=invalid)

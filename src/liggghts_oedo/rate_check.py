@@ -4,7 +4,9 @@ All speeds share one packing. The reference is a much slower run (default: the
 slowest speed asked for); each faster curve is compared with it on the first
 loading branch by the RMS difference of stress at matched strain, normalised by
 the reference's maximum stress. A speed passes when that misfit is below the
-tolerance; the recommendation is the fastest passing speed. The inertial
+tolerance and its run passes the energy gate; the recommendation is the fastest
+passing speed. The reference itself must pass the gate (an invalid reference is
+refused: a slow run that spins up is no reference). The inertial
 number I = (v/H) d sqrt(rho/sigma) at 10 % and 100 % of the peak stress is
 reported beside it: I < 1e-3 is the usual quasi-static regime.
 """
@@ -44,7 +46,8 @@ class RateCheck:
         for _, r in self.table.iterrows():
             lines.append(f"  {r.plate_speed_mm_s:8.3g} mm/s  misfit {r.misfit:7.3%}  "
                          f"I(10% peak) {r.inertial_number_10pct:.2e}  I(peak) "
-                         f"{r.inertial_number_peak:.2e}  {'ok' if r.passes else 'too fast'}")
+                         f"{r.inertial_number_peak:.2e}  KE/W {r.kinetic_to_work_max:.2g}  "
+                         f"{'ok' if r.passes else ('too fast' if r.valid else 'INVALID run')}")
         rec = (f"{self.recommended_speed*1e3:g} mm/s" if self.recommended_speed
                else "none of the speeds asked for")
         lines.append(f"recommended plate speed: {rec}")
@@ -67,7 +70,7 @@ def rate_check(case: Case, speeds: list[float], tolerance: float = 0.01,
         dirs = {v: compress(cases[v], store, profile, progress=False, pack_dir=pdir)
                 for v in all_speeds}
     results = {v: analyse(cases[v], dirs[v]) for v in all_speeds}
-    ref = results[reference_speed].curve
+    ref = results[reference_speed].require_valid().curve
     psd = case.psd
     d = float(np.sum(psd.w * psd.d))
     rho = case["particle.density"]
@@ -78,10 +81,14 @@ def rate_check(case: Case, speeds: list[float], tolerance: float = 0.01,
         peak = float(c["axial_stress_MPa"].max()) * 1e6
         inertial = lambda s: v / H * d * np.sqrt(rho / s)  # noqa: E731
         m = loading_misfit(ref, c)
+        energy = results[v].summary["energy"]
         rows.append({"plate_speed_mm_s": v * 1e3, "misfit": m,
                      "inertial_number_10pct": inertial(0.1 * peak),
                      "inertial_number_peak": inertial(peak),
-                     "steps": int(c["step"].iloc[-1]), "passes": m <= tolerance})
+                     "kinetic_to_work_max": energy["kinetic_to_work_max"],
+                     "valid": results[v].valid,
+                     "steps": int(c["step"].iloc[-1]),
+                     "passes": bool(m <= tolerance and results[v].valid)})
     table = pd.DataFrame(rows)
     ok = table[table["passes"]]
     rec = float(ok["plate_speed_mm_s"].max()) / 1e3 if len(ok) else None

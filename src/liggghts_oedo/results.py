@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import plots
+from .decks import geometry
 
 CURVE_COLUMNS = ["axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
                  "void_ratio", "permeability_m2", "stage", "branch"]
@@ -84,4 +85,7 @@ def write_result(result, out_dir, command: str | None = None) -> Path:
         plots.stress_strain({name: c}, d / "stress_strain.png", title=name, invalid=invalid)
         plots.porosity_permeability(c, d / "porosity_permeability.png", title=name,
                                     invalid=invalid)
+        if "energy" in result.summary:
+            plots.energy(c, result.summary["energy"], geometry(result.case).area,
+                         d / "energy.png", title=f"{name}: energy balance")
     return Path(out_dir)

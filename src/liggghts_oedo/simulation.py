@@ -163,7 +163,8 @@ def compress(case: Case, store: RunStore | None = None, profile: Profile | None 
         return {"loop_time_s": info.loop_time_s, "wall_time_s": info.wall_time_s,
                 "steps": int(table["step"].iloc[-1]), "timestep_s": ctx["_dt"],
                 "warnings": info.warnings[:20], "packing": pack_dir.name,
-                "stages_done": info.marker("OEDO_STAGE_DONE"), "version": __version__}
+                "stages_done": info.marker("OEDO_STAGE_DONE"),
+                "energy_warnings": info.marker("OEDO_ENERGY"), "version": __version__}
     return store.run("test", test_definition(case, pack_dir), build)
 
 
@@ -288,8 +289,8 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
     energy = energy_balance(curve, area=geo.area, specimen_mass=summary["pack_weight_N"] / 9.81,
                             plate_speed=case.plate_speed, stage_labels=stage_labels(case))
     overlap = stage_end_overlaps(case, run_dir, table)
-    summary.update({"energy": energy.to_dict(), "overlap": overlap,
-                    "validity": validity(energy, overlap)})
+    summary.update({"energy": {**energy.to_dict(), "in_run": done.get("energy_warnings", [])},
+                    "overlap": overlap, "validity": validity(energy, overlap)})
     summary["valid"] = summary["validity"]["valid"]
     return Result(case, curve, summary, win, run_dir)
 
@@ -333,7 +334,7 @@ def stage_end_overlaps(case: Case, run_dir: Path, table: pd.DataFrame) -> dict:
                 best = {**s, "stage": int(path.stem.rsplit("_", 1)[1])}
     if best:
         best["limit"] = OVERLAP_LIMIT
-        best["beyond_contact_model"] = best["max"] > OVERLAP_LIMIT
+        best["beyond_contact_model"] = best["p99"] > OVERLAP_LIMIT
     return best
 
 
@@ -357,9 +358,10 @@ def validity(energy, overlap: dict) -> dict:
     model is outside its range)."""
     warnings = []
     if overlap.get("beyond_contact_model"):
-        warnings.append(f"largest contact overlap {overlap['max']:.3f} of a radius (stage "
-                        f"{overlap['stage']}) is past {OVERLAP_LIMIT:g}: the small-overlap "
-                        "contact law no longer represents the grains there")
+        warnings.append(f"one contact in a hundred overlaps by more than {overlap['p99']:.3f} "
+                        f"of a radius (stage {overlap['stage']}), past {OVERLAP_LIMIT:g}: the "
+                        "small-overlap contact law no longer represents those grains (they "
+                        "would flatten, yield or crush: see the effect catalogue)")
     return {"valid": bool(energy.valid), "reasons": [] if energy.valid else [energy.describe()],
             "warnings": warnings}
 

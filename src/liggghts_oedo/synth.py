@@ -96,7 +96,7 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     from .simulation import run_case
     if not 0 <= noise < 0.2:
         raise ValueError(f"noise {noise!r} must be a fraction in [0, 0.2), e.g. 0.004 for 0.4 %")
-    result = run_case(case, store, profile, progress)
+    result = run_case(case, store, profile, progress).require_valid()   # no lab from a spin-up
     rng = np.random.default_rng(seed)
     n0 = round(float(result.summary["initial_porosity"]), 4)
     table = lab_frame(result.curve, noise, rng, n0)

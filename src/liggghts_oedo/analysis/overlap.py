@@ -3,8 +3,9 @@
 Hertz and linear contacts are small-overlap laws: the overlap is a stand-in for the
 local deformation of two spheres that stay spheres. Where it grows to a sizeable
 fraction of a radius the contact model no longer represents the grains (they would
-flatten, yield or crush), so a run reports its largest overlap and warns past
-``OVERLAP_LIMIT``. Particle-particle pairs and contacts with the ring (radius R,
+flatten, yield or crush), so a run reports its overlaps and warns when one contact in
+a hundred is past ``OVERLAP_LIMIT`` (the 99th percentile: the largest single overlap
+is one contact's accident). Particle-particle pairs and contacts with the ring (radius R,
 axis z) and the two plates (z = 0 and z = top) are counted.
 """
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-OVERLAP_LIMIT = 0.10   # largest overlap / radius a small-overlap contact law is trusted to
+OVERLAP_LIMIT = 0.10   # overlap / radius a small-overlap contact law is trusted to
 
 
 def relative_overlaps(xyz, radius, ring_radius: float | None = None,
