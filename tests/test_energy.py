@@ -98,3 +98,44 @@ def test_overlaps_of_two_spheres_and_their_walls():
     s = overlap_summary(np.concatenate([rel, rel2]))
     assert s["max"] == pytest.approx(0.1) and s["contacts"] == 3
     assert overlap_summary(np.zeros(0))["contacts"] == 0
+
+
+def test_predicted_overlaps_balance_the_mean_contact_force_and_scale_like_hertz():
+    from liggghts_oedo.analysis.overlap import K0_TYPICAL, predicted_overlaps
+    sigma, d, Es = 20e6, 0.7e-3, 1.3e10
+    mean, p99 = predicted_overlaps(sigma, d, Es)
+    r = d / 2
+    force = 4 / 3 * Es * math.sqrt(r / 2) * (mean * r) ** 1.5        # Hertz, equal spheres
+    p = sigma * (1 + 2 * K0_TYPICAL) / 3
+    assert force == pytest.approx(math.pi * d * d * p / 3.6, rel=1e-12)
+    assert p99 / mean == pytest.approx(math.log(100) ** (2 / 3))
+    # size-free, and delta/r ~ (sigma/E*)^(2/3)
+    assert predicted_overlaps(sigma, 2e-3, Es)[0] == pytest.approx(mean, rel=1e-12)
+    assert predicted_overlaps(8 * sigma, d, 8 * Es)[0] == pytest.approx(mean, rel=1e-12)
+    assert predicted_overlaps(8 * sigma, d, Es)[0] == pytest.approx(4 * mean, rel=1e-12)
+    lin_mean, lin_p99 = predicted_overlaps(sigma, d, Es, hertz=False)
+    assert math.pi * r * Es / 2 * lin_mean * r == pytest.approx(math.pi * d * d * p / 3.6)
+    assert lin_p99 / lin_mean == pytest.approx(math.log(100))
+
+
+def test_the_gate_on_a_stored_liggghts_table():
+    """The stored 120-sphere run (tests/fixtures, analytic ring, 8 /s): quasi-static, its
+    kinetic energy of the order of the specimen's own motion, K0 a dense pack's."""
+    from pathlib import Path
+
+    from liggghts_oedo.analysis.curve import oedometer_curve
+    from liggghts_oedo.parse import TEST_COLUMNS, parse_table, read_data_file
+    fixtures = Path(__file__).resolve().parent / "fixtures"
+    table = parse_table(fixtures / "test_table.txt", TEST_COLUMNS)
+    atoms = read_data_file(fixtures / "packed.data")
+    R = 0.002                                                  # the fixtures' 4 mm ring
+    curve, _ = oedometer_curve(
+        table, area=math.pi * R * R, solid_volume=float(np.sum(4 / 3 * np.pi * atoms.radius ** 3)),
+        specific_surface=6 / 0.7e-3, seating_stress=5e4,
+        stage_directions={0: "load", 1: "load", 2: "unload", 3: "load"}, ring_radius=R)
+    mass = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3 * atoms.extra["density"]))
+    e = energy_balance(curve, area=math.pi * R * R, specimen_mass=mass,
+                       plate_speed=8 * 0.0033)                  # 8 /s over the fill height
+    assert e.valid and e.kinetic_to_work_max < 0.3 * QUASI_STATIC_FRACTION
+    load = curve[(curve["stage"] == 1) & (curve["axial_stress_MPa"] > 1)]
+    assert len(load) >= 3 and load["K0"].between(0.3, 0.7).all()

@@ -102,6 +102,11 @@ def test_overlap_is_measured_at_the_peak(runs_20):
     assert 0.01 < ov["p99"] < ov["max"] < 2 * ov["limit"] and ov["p99"] < ov["limit"]
     assert not ov["beyond_contact_model"]
     assert today.summary["validity"]["warnings"] == []
+    # the mean overlap is where the stress-force relation and Hertz put it
+    from liggghts_oedo.analysis.overlap import predicted_overlaps
+    E, nu = today.case["particle.youngs_modulus"], today.case["particle.poisson_ratio"]
+    mean, _ = predicted_overlaps(20e6, 0.7e-3, E / (2 * (1 - nu ** 2)))
+    assert 0.67 < ov["mean"] / mean < 1.5, (ov, mean)
 
 
 @liggghts

@@ -395,6 +395,9 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
         "timestep_s": done.get("timestep_s"),
         "timestep_rayleigh_fraction": (float(np.nanmax(curve["dt_rayleigh_fraction"]))
                                        if "dt_rayleigh_fraction" in curve else None),
+        # the Hertz time shortens as overlaps grow: its largest fraction is at the peak
+        "timestep_hertz_fraction_max": (float(np.nanmax(curve["dt_hertz_fraction"]))
+                                        if "dt_hertz_fraction" in curve else None),
         "packing": {k: pack_facts.get(k) for k in ("settle_time_s", "settle_steps",
                                                    "bottom_force_N", "loop_time_s")},
         "pack_weight_N": weight,

@@ -127,8 +127,9 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
         vertical = 0.5 * (out["axial_stress_MPa"] + out["bottom_stress_MPa"]).to_numpy()
         with np.errstate(divide="ignore", invalid="ignore"):
             out["K0"] = np.where(vertical > 0, out["lateral_stress_MPa"] / vertical, np.nan)
-    if "dt_rayleigh_fraction" in t:
-        out["dt_rayleigh_fraction"] = t["dt_rayleigh_fraction"].iloc[max(0, i0 - 1):].to_numpy()[-len(out):]
+    for c in ("dt_rayleigh_fraction", "dt_hertz_fraction"):
+        if c in t:
+            out[c] = t[c].iloc[max(0, i0 - 1):].to_numpy()[-len(out):]
     seating = {"seating_stress_MPa": seating_stress / 1e6, "initial_height_m": H0,
                "seating_step": seat["step"], "plate_travel_before_seating_m":
                float(t["plate_z_m"].iloc[0] - H0)}

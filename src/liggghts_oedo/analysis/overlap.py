@@ -44,3 +44,26 @@ def overlap_summary(rel: np.ndarray) -> dict:
         return {"max": 0.0, "p99": 0.0, "mean": 0.0, "contacts": 0}
     return {"max": float(rel.max()), "p99": float(np.percentile(rel, 99)),
             "mean": float(rel.mean()), "contacts": int(rel.size)}
+
+
+K0_TYPICAL = 0.45          # lateral stress ratio of a dense frictional pack (Jaky, phi ~ 33 deg)
+COORDINATION_SOLIDS = 3.6  # Z phi: 6 contacts a sphere at a solid fraction of 0.6
+
+
+def predicted_overlaps(stress: float, diameter: float, effective_modulus: float,
+                       hertz: bool = True) -> tuple[float, float]:
+    """(mean, 99th percentile) relative overlap of equal spheres in a dense pack under an
+    axial stress (Pa), before a run. The mean stress p = sigma (1 + 2 K0)/3 carries a mean
+    contact force <f> = pi d^2 p / (Z phi) (Rothenburg and Bathurst's stress-force
+    relation); Hertz f = 4/3 E* sqrt(r/2) delta^1.5 or linear f = pi r E*/2 delta
+    (this package's k_n) turns it into an overlap. Contact forces have an exponential
+    tail, so the 99th-percentile force is ln(100) x the mean."""
+    r = diameter / 2
+    p = stress * (1 + 2 * K0_TYPICAL) / 3
+    f = np.pi * diameter ** 2 * p / COORDINATION_SOLIDS
+    tail = np.log(100.0)
+    if hertz:
+        delta = (3 * f / (4 * effective_modulus * np.sqrt(r / 2))) ** (2 / 3)
+        return float(delta / r), float(delta / r * tail ** (2 / 3))
+    delta = f / (np.pi * r * effective_modulus / 2)
+    return float(delta / r), float(delta / r * tail)
