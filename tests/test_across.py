@@ -180,8 +180,11 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
     standard errors: no verdict)."""
     from liggghts_oedo.runner import Profile
     fine = Case.load(SMALL_CASE)
+    # geometric similarity at one inertial number I = rate d sqrt(rho/p): the coarse
+    # specimen loads at 0.7/2 of the fine one's strain rate (the same plate speed)
     coarse = fine.with_values({"psd.sizes": ["2 mm"],
-                               "specimen.cell_diameter": f"{6 * 2 / 0.7:.4g} mm"})
+                               "specimen.cell_diameter": f"{6 * 2 / 0.7:.4g} mm",
+                               "test.strain_rate": f"{8 * 0.7 / 2:.4g} 1/s"})
     labs = [specimen_lab(engine_store.root, tmp_path / n, c, 2.0)
             for n, c in (("fine", fine), ("coarse", coarse))]
     diag = diagnose_specimens(labs, [fine, coarse], [ACROSS], store=engine_store,

@@ -51,6 +51,7 @@ def test_a_quiet_run_is_valid_and_reports_its_affine_motion():
     assert e.valid and e.crossing is None
     assert e.affine_kinetic_energy_J == pytest.approx(mass * v * v / 6)
     assert e.kinetic_to_affine_max == pytest.approx(1e-9 / (mass * v * v / 6))
+    assert e.kinetic_to_work_sustained_max == pytest.approx(e.kinetic_to_work_max) and e.bursts == 0
     # checked from 1 MPa on: the worst ratio is the first row at or past 1 MPa
     s = c["axial_stress_MPa"].to_numpy()
     i = int(np.nonzero(s >= 1.0)[0][0])
@@ -69,11 +70,26 @@ def test_a_spinning_run_is_invalid_and_says_where_and_why():
                        stage_labels={1: "load to 2 MPa"})
     assert not e.valid
     first = int(np.nonzero(hot.to_numpy())[0][0])
-    assert e.crossing["row"] == first and e.crossing["stage_label"] == "load to 2 MPa"
-    assert e.crossing["stress_MPa"] == pytest.approx(c["axial_stress_MPa"].iloc[first])
+    # the running median (0.25 % strain = 11 rows here) names it within half a window
+    assert abs(e.crossing["row"] - first) <= 5 and e.crossing["stage_label"] == "load to 2 MPa"
+    row = e.crossing["row"]
+    assert e.crossing["stress_MPa"] == pytest.approx(c["axial_stress_MPa"].iloc[row])
     assert e.spin_share_at_peak == pytest.approx(0.99)
     text = e.describe()
     assert text.startswith("INVALID") and "load to 2 MPa" in text and "rigid rotation" in text
+
+
+def test_a_burst_of_rearrangement_is_reported_but_does_not_invalidate():
+    """A loose pack collapses locally: kinetic energy jumps for a few rows and damps out.
+    The raw peak passes the bound, the sustained kinetic energy does not."""
+    c = ramp(ke=1e-9)
+    _, through = plate_work(c["axial_stress_MPa"] * 1e6, c["plate_z_m"], AREA)
+    c.loc[100:102, "kinetic_energy_J"] = 5 * QUASI_STATIC_FRACTION * through[100:103]
+    e = energy_balance(c, area=AREA, specimen_mass=2e-4, plate_speed=0.2)
+    assert e.valid and e.bursts == 1
+    assert e.kinetic_to_work_max == pytest.approx(5 * QUASI_STATIC_FRACTION)
+    assert e.kinetic_to_work_sustained_max < 0.01 * QUASI_STATIC_FRACTION
+    assert "1 transient burst" in e.describe()
 
 
 def test_a_low_stress_test_is_checked_from_half_its_peak():
@@ -136,6 +152,6 @@ def test_the_gate_on_a_stored_liggghts_table():
     mass = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3 * atoms.extra["density"]))
     e = energy_balance(curve, area=math.pi * R * R, specimen_mass=mass,
                        plate_speed=8 * 0.0033)                  # 8 /s over the fill height
-    assert e.valid and e.kinetic_to_work_max < 0.3 * QUASI_STATIC_FRACTION
+    assert e.valid and e.kinetic_to_work_sustained_max < 0.3 * QUASI_STATIC_FRACTION
     load = curve[(curve["stage"] == 1) & (curve["axial_stress_MPa"] > 1)]
     assert len(load) >= 3 and load["K0"].between(0.3, 0.7).all()

@@ -65,7 +65,7 @@ def test_faceted_ring_fails_the_gate_and_the_analytic_ring_passes(case_20, runs_
     assert before.crossing["stage"] >= 1 and before.describe().startswith("INVALID")
     e = today.summary["energy"]
     assert today.valid and e["valid"] and e["crossing"] is None
-    assert e["kinetic_to_work_max"] < QUASI_STATIC_FRACTION
+    assert e["kinetic_to_work_sustained_max"] < QUASI_STATIC_FRACTION
     # at 20 MPa the faceted specimen holds orders of magnitude more kinetic energy
     ke_before = curve["kinetic_energy_J"].iloc[-1]
     ke_today = today.curve["kinetic_energy_J"].iloc[-1]
@@ -111,19 +111,18 @@ def test_overlap_is_measured_at_the_peak(runs_20):
 
 @liggghts
 def test_a_fast_plate_fails_the_gate_and_the_deck_says_where(case_20, runs_20, engine_store):
-    """At 1 m/s (about 170 /s) the small specimen's rearrangements are dynamic: the run is
-    invalid, the stage loop's live check names the stage the analysis names, and
-    compare refuses the run unless invalid runs are accepted."""
+    """At 170 /s (about 1 m/s) the small specimen is loaded dynamically: the run is
+    invalid, says in which stage, and is refused unless invalid runs are accepted."""
     from liggghts_oedo.errors import InvalidRunError
     from liggghts_oedo.simulation import accepting_invalid_runs
     _, _, pack_dir = runs_20
-    fast = case_20.with_values({"test.plate_speed": "1000 mm/s", "test.strain_rate": None,
-                                "test.stages": ["load to 3 MPa"]})
+    fast = case_20.with_values({"test.strain_rate": "170 1/s", "test.stages": ["load to 3 MPa"]})
     res = analyse(fast, compress(fast, engine_store, Profile(), progress=False,
                                  pack_dir=pack_dir), pack_dir)
     e = res.summary["energy"]
     assert not res.valid and e["crossing"]["stage"] == 1
-    assert len(e["in_run"]) == 1 and e["in_run"][0].startswith("stage 1 (load to 3 MPa)")
+    assert e["crossing"]["stage_label"] == "load to 3 MPa"
+    assert "stage 1 (load to 3 MPa)" in res.summary["validity"]["reasons"][0]
     with pytest.raises(InvalidRunError, match="--accept-invalid"):
         res.require_valid()
     with accepting_invalid_runs():

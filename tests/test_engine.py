@@ -384,8 +384,8 @@ def test_two_ranks_use_the_decks_grid_and_reproduce_the_curve(engine_run, tmp_pa
     settling pack would leave the upper rank of a z split idle); the test on this
     specimen, taller (5.8 mm) than pi/4 of its 6 mm diameter, is split along z. No
     sphere is lost, and from the same packing the curve is the one-rank curve to
-    within the chaos of a changed summation order (measured: constrained modulus
-    327 against 337 MPa at 1 and 2 ranks, 3 %)."""
+    within the chaos of a changed summation order. That chaos lives in the seating toe
+    (the loose top rearranges), so the strain is compared from 1 MPa on."""
     profile = Profile(np=2)
     store = RunStore(tmp_path / "runs")
     # insert/pack keeps a radius off the cut between ranks (15 % of this 6 mm ring):
@@ -401,11 +401,12 @@ def test_two_ranks_use_the_decks_grid_and_reproduce_the_curve(engine_run, tmp_pa
     assert mpi_grid(test_dir / "log.liggghts") == (1, 1, 2)
     two = simulation.analyse(case, test_dir, engine_run.pack_dir)
     assert two.summary["particle_count"] == 500
-    one = engine_run.result.curve
-    first_load = one[one["step"] <= one["step"].iloc[int(np.argmax(one["axial_stress_MPa"].to_numpy() >= 5.0))]]
-    strain_one = np.interp(5.0 * 0.8, first_load["axial_stress_MPa"], first_load["axial_strain"])
-    c2 = two.curve
-    strain_two = np.interp(5.0 * 0.8, c2["axial_stress_MPa"], c2["axial_strain"])
-    assert strain_two == pytest.approx(strain_one, rel=0.08)
+    def strain_past_the_toe(c):
+        first = c[c["stage"] <= 1]
+        s = np.maximum.accumulate(first["axial_stress_MPa"].to_numpy())
+        lo, hi = np.interp([1.0, 4.0], s, first["axial_strain"])
+        return float(hi - lo)
+    assert strain_past_the_toe(two.curve) == pytest.approx(
+        strain_past_the_toe(engine_run.result.curve), rel=0.08)
     m1 = engine_run.result.summary["constrained_modulus_MPa"]
     assert two.summary["constrained_modulus_MPa"] == pytest.approx(m1, rel=0.25)

@@ -59,8 +59,10 @@ def cmd_run(args):
 def describe_validity(s: dict) -> str:
     """The printed lines of a run's energy gate, K0 and overlap (summary.json's words)."""
     e, lat, ov = s["energy"], s.get("lateral", {}), s.get("overlap", {})
-    lines = [f"VALID: kinetic energy at most {e['kinetic_to_work_max']:.2g} of the plate's work "
-             f"(bound {e['bound']:g}), {e['kinetic_to_affine_max']:.2g} x the specimen's own motion"
+    lines = [f"VALID: sustained kinetic energy at most {e['kinetic_to_work_sustained_max']:.2g} "
+             f"of the plate's work (bound {e['bound']:g}), {e['kinetic_to_affine_max']:.2g} x "
+             f"the specimen's own motion; {e['bursts']} transient burst(s) of rearrangement "
+             f"(raw peak {e['kinetic_to_work_max']:.2g})"
              if s["valid"] else "; ".join(s["validity"]["reasons"])]
     if lat.get("K0_virgin") is not None:
         lines.append(f"K0 {lat['K0_virgin']:.3f} on first loading "

@@ -16,7 +16,6 @@ from pathlib import Path
 import jinja2
 import numpy as np
 
-from .analysis.energy import CHECK_FROM_STRESS, QUASI_STATIC_FRACTION
 from .case import Case, Stage
 from .effects import CATALOGUE
 
@@ -445,7 +444,6 @@ def test_context(case: Case, packing_file: str = "packed.data",
             "condition": f"${{{var}}} {op} {_fmt(tgt)}", "chunk": chunk,
             "max_chunks": max_chunks_total,
             "report": "stress ${sig_top_now} Pa, strain ${strain_now}",
-            "energy": {"bound": _fmt(QUASI_STATIC_FRACTION), "check_from": _fmt(CHECK_FROM_STRESS)},
             "loop_lines": loop_lines,
         })
     travel += 0.5 * dmax  # seating toe

@@ -9,6 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .analysis.energy import plate_work, sustained  # noqa: E402
+
 BRANCH_STYLE = {"load": "-", "unload": "--", "reload": "-."}
 
 
@@ -89,12 +91,13 @@ def porosity_permeability(curve, path, title="", invalid: str | None = None):
 def energy(curve, energy_summary: dict, area: float, path, title: str = ""):
     """Kinetic energy against the quasi-static bound (a fraction of the plate's work so
     far) and the specimen's affine motion, along the test: the energy gate drawn."""
-    from .analysis.energy import plate_work
     s = curve["axial_stress_MPa"].to_numpy()
     _, through = plate_work(s * 1e6, curve["plate_z_m"].to_numpy(), area)
     step = np.arange(len(s))
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    ax.semilogy(step, curve["kinetic_energy_J"], label="kinetic energy")
+    ax.semilogy(step, curve["kinetic_energy_J"], lw=0.8, label="kinetic energy")
+    ax.semilogy(step, sustained(curve["kinetic_energy_J"], curve["axial_strain"]),
+                label="sustained (running median): gated")
     if "spin_energy_J" in curve:
         ax.semilogy(step, np.clip(curve["spin_energy_J"], 1e-300, None), lw=0.8,
                     label="rigid rotation about the axis")

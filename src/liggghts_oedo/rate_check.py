@@ -85,7 +85,7 @@ def rate_check(case: Case, speeds: list[float], tolerance: float = 0.01,
         rows.append({"plate_speed_mm_s": v * 1e3, "misfit": m,
                      "inertial_number_10pct": inertial(0.1 * peak),
                      "inertial_number_peak": inertial(peak),
-                     "kinetic_to_work_max": energy["kinetic_to_work_max"],
+                     "kinetic_to_work_max": energy["kinetic_to_work_sustained_max"],
                      "valid": results[v].valid,
                      "steps": int(c["step"].iloc[-1]),
                      "passes": bool(m <= tolerance and results[v].valid)})

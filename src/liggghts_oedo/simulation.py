@@ -163,8 +163,7 @@ def compress(case: Case, store: RunStore | None = None, profile: Profile | None 
         return {"loop_time_s": info.loop_time_s, "wall_time_s": info.wall_time_s,
                 "steps": int(table["step"].iloc[-1]), "timestep_s": ctx["_dt"],
                 "warnings": info.warnings[:20], "packing": pack_dir.name,
-                "stages_done": info.marker("OEDO_STAGE_DONE"),
-                "energy_warnings": info.marker("OEDO_ENERGY"), "version": __version__}
+                "stages_done": info.marker("OEDO_STAGE_DONE"), "version": __version__}
     return store.run("test", test_definition(case, pack_dir), build)
 
 
@@ -289,8 +288,8 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
     energy = energy_balance(curve, area=geo.area, specimen_mass=summary["pack_weight_N"] / 9.81,
                             plate_speed=case.plate_speed, stage_labels=stage_labels(case))
     overlap = stage_end_overlaps(case, run_dir, table)
-    summary.update({"energy": {**energy.to_dict(), "in_run": done.get("energy_warnings", [])},
-                    "overlap": overlap, "validity": validity(energy, overlap)})
+    summary.update({"energy": energy.to_dict(), "overlap": overlap,
+                    "validity": validity(energy, overlap)})
     summary["valid"] = summary["validity"]["valid"]
     return Result(case, curve, summary, win, run_dir)
 
