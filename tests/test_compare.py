@@ -171,7 +171,9 @@ def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
           "--set", "effects.apparatus_compliance.modulus=2GPa", "--noise", "0.4%",
           "-o", str(lab_dir), "--truth", str(truth), "--runs", str(engine_run.store.root),
           "--no-progress"])
-    assert sorted(p.name for p in lab_dir.iterdir()) == ["curve.csv", "meta.json"]
+    # the marker lists the files the package wrote (and nothing of the truth)
+    assert sorted(p.name for p in lab_dir.iterdir()) == [".liggghts-oedo", "curve.csv",
+                                                         "meta.json"]
     blob = "".join(p.read_text() for p in lab_dir.iterdir()).lower()
     for word in ("compliance", "effect", "youngs", "modulus", "small_0p7mm", "truth", "gpa"):
         assert word not in blob, word

@@ -35,3 +35,12 @@ class LiggghtsError(OedoError, RuntimeError):
         if run_dir is not None:
             message = f"{message}\n  run directory kept for inspection: {run_dir}"
         super().__init__(message)
+
+
+class OutputError(OedoError):
+    """An output path that cannot be written without losing files the package did not write,
+    or that cannot be created at all."""
+
+
+class UsageError(OedoError, ValueError):
+    """A command-line option value that cannot be used (exit status 2, like argparse)."""

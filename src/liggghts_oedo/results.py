@@ -1,4 +1,14 @@
-"""Write a result folder (results/<case>/) atomically, with the command that made it."""
+"""Write a result folder (results/<case>/) atomically, with the command that made it.
+
+Every output of the package goes through ``ResultFolder`` (a folder) or ``OutputFile``
+(one file), so one rule keeps a user's files safe: a result folder carries a marker,
+``.liggghts-oedo``, listing the files the package wrote into it. A folder is replaced
+only when every file in it is listed there (or it is empty); anything else is refused
+before the work starts, naming the folder and ``--force``. ``--force`` never deletes
+what the package did not write: it moves that folder (or file) aside to
+``<name>.old-<date>`` and writes the new one in its place. A folder is built beside its
+target and renamed into place when complete, so it is never half written.
+"""
 from __future__ import annotations
 
 import json
@@ -12,10 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import plots
+from . import __version__, plots
+from .decks import render_pack, render_test
+from .errors import OutputError
 
 CURVE_COLUMNS = ["axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
                  "void_ratio", "permeability_m2", "stage", "branch"]
+MARKER = ".liggghts-oedo"
+FORCE_HINT = "--force"
 
 
 def command_line() -> str:
@@ -37,38 +51,248 @@ def write_json(path, obj):
     Path(path).write_text(json.dumps(obj, indent=2, default=_json_default) + "\n")
 
 
-class ResultFolder:
-    """Build the folder beside its target, then swap it in: never half written."""
+# ---------------------------------------------------------------------------
+# ownership: which files in a folder the package wrote
 
-    def __init__(self, target, command: str | None = None):
-        self.target = Path(target)
+def files_in(folder: Path) -> set[str]:
+    """Every file (and symlink) under ``folder``, as relative POSIX paths."""
+    out = set()
+    for root, dirs, files in os.walk(folder):
+        for name in files + [d for d in dirs if os.path.islink(os.path.join(root, d))]:
+            out.add(Path(os.path.relpath(os.path.join(root, name), folder)).as_posix())
+    return out
+
+
+def listed_files(folder: Path) -> set[str] | None:
+    """The files the marker of ``folder`` says the package wrote (None: no valid marker)."""
+    try:
+        doc = json.loads((Path(folder) / MARKER).read_text())
+        return {str(f) for f in doc["files"]}
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def foreign_files(folder: Path) -> list[str]:
+    """Files in ``folder`` that its marker does not list (all of them without a marker)."""
+    listed = listed_files(folder) or set()
+    return sorted(files_in(folder) - listed - {MARKER})
+
+
+def _aside_name(path: Path) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    aside, k = path.with_name(f"{path.name}.old-{stamp}"), 1
+    while os.path.lexists(aside):
+        aside, k = path.with_name(f"{path.name}.old-{stamp}-{k}"), k + 1
+    return aside
+
+
+def _check_parent(target: Path):
+    """The first existing ancestor of ``target`` must be a writable folder."""
+    p = target.absolute().parent
+    while not os.path.lexists(p):
+        p = p.parent
+    if not p.is_dir():
+        raise OutputError(f"{target}: cannot be created: {p} is a file, not a folder; "
+                          "choose another output path")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise OutputError(f"{target}: cannot be created: {p} is not writable; "
+                          "choose another output path")
+
+
+def check_output(target, force: bool = False, kind: str = "folder") -> Path:
+    """Refuse, before any work, an output that would lose files the package did not write
+    or that cannot be created. ``kind`` is "folder" (a result folder) or "file"."""
+    target = Path(target)
+    here = Path.cwd().resolve()
+    resolved = target.resolve()
+    if str(target) in ("", ".", "..") or resolved == here or here.is_relative_to(resolved):
+        raise OutputError(f"{target}: is the current folder or holds it, which an output can "
+                          "never replace; choose a new folder, e.g. -o results/NAME")
+    aside = f"add {FORCE_HINT} to move it aside to {_aside_name(target).name} (nothing is deleted)"
+    if kind == "file":
+        if target.is_dir() and not target.is_symlink():
+            raise OutputError(f"{target}: is a folder; -o takes the file to write, e.g. "
+                              f"{target / 'case.toml'}")
+        if os.path.lexists(target) and not force:
+            raise OutputError(f"{target}: exists and liggghts-oedo will not overwrite it; "
+                              f"choose another -o, or {aside}")
+    elif os.path.lexists(target) and not force:
+        if target.is_symlink() or not target.is_dir():
+            raise OutputError(f"{target}: is a file, not a result folder; nothing was written: "
+                              f"choose another -o, or {aside}")
+        foreign = foreign_files(target)
+        if foreign:
+            what = ("is a folder liggghts-oedo did not write" if listed_files(target) is None
+                    else "holds files liggghts-oedo did not write")
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more"
+                                             if len(foreign) > 3 else "")
+            raise OutputError(f"{target}: {what} ({shown}); refused so that nothing is lost: "
+                              f"choose another -o, or {aside}")
+    _check_parent(target)
+    return target
+
+
+def _move_aside(target: Path):
+    aside = _aside_name(target)
+    os.rename(target, aside)
+    print(f"liggghts-oedo: note: {target} held files liggghts-oedo did not write; moved "
+          f"aside to {aside}", file=sys.stderr)
+
+
+def _remove_owned(folder: Path):
+    """Delete a replaced result folder: only the files its marker lists, then its empty
+    folders; anything else is left where it is (and said)."""
+    listed = (listed_files(folder) or set()) | {MARKER}
+    for rel in sorted(listed):
+        p = folder / rel
+        if p.is_file() or p.is_symlink():
+            p.unlink()
+    for root, dirs, _ in sorted(os.walk(folder, topdown=False)):
+        for d in dirs:
+            try:
+                os.rmdir(os.path.join(root, d))
+            except OSError:
+                pass
+    try:
+        os.rmdir(folder)
+    except OSError:
+        print(f"liggghts-oedo: note: {folder} kept: it held files liggghts-oedo did not "
+              "write", file=sys.stderr)
+
+
+def _make_parents(path: Path) -> list[Path]:
+    """Create the missing parents of ``path``; return them, deepest first, for undoing."""
+    made, p = [], path.absolute().parent
+    while not p.exists():
+        made.append(p)
+        p = p.parent
+    try:
+        path.absolute().parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be created: {exc.strerror}") from None
+    return made
+
+
+def _remove_made(made: list[Path]):
+    for p in made:
+        try:
+            p.rmdir()
+        except OSError:
+            break
+
+
+class ResultFolder:
+    """A result folder, checked when made (before the work), built beside its target and
+    swapped in when complete, with its marker and (``record_command``) COMMAND.txt."""
+
+    def __init__(self, target, command: str | None = None, force: bool = False,
+                 record_command: bool = True):
+        self.target = check_output(target, force)
+        self.force = force
+        self.record_command = record_command
         self.command = command or command_line()
 
     def __enter__(self) -> Path:
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=self.target.parent))
+        self._made = _make_parents(self.target)
+        try:
+            self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.",
+                                             dir=self.target.absolute().parent))
+        except OSError as exc:
+            _remove_made(self._made)
+            raise OutputError(f"{self.target}: cannot be created: {exc.strerror}") from None
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
-            shutil.rmtree(self.tmp, ignore_errors=True)
+            self._undo()
             return False
-        (self.tmp / "COMMAND.txt").write_text(
-            f"# made by liggghts-oedo on {time.strftime('%Y-%m-%d %H:%M:%S')}; regenerate with:\n"
-            f"{self.command}\n")
         old = None
-        if self.target.exists():
-            old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
-            os.rename(self.target, old)
-        os.rename(self.tmp, self.target)
+        try:
+            if self.record_command:
+                (self.tmp / "COMMAND.txt").write_text(
+                    f"# made by liggghts-oedo on {time.strftime('%Y-%m-%d %H:%M:%S')}; "
+                    f"regenerate with:\n{self.command}\n")
+            (self.tmp / MARKER).write_text(json.dumps(
+                {"written_by": f"liggghts-oedo {__version__}",
+                 "files": sorted(files_in(self.tmp) - {MARKER})}, indent=1) + "\n")
+            check_output(self.target, self.force)   # again: it may have changed meanwhile
+            if os.path.lexists(self.target):
+                if self.target.is_dir() and not self.target.is_symlink() \
+                        and not foreign_files(self.target):
+                    old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
+                    os.rename(self.target, old)
+                else:
+                    _move_aside(self.target)
+            os.rename(self.tmp, self.target)
+        except BaseException as err:
+            self._undo()
+            if isinstance(err, OSError):
+                raise OutputError(f"{self.target}: cannot be written: {err}") from None
+            raise
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            _remove_owned(old)
         return False
 
+    def _undo(self):
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        _remove_made(self._made)
 
-def write_result(result, out_dir, command: str | None = None) -> Path:
-    """results/<case>/: curve.csv, summary.json, snapshots.csv, three PNG plots."""
-    with ResultFolder(out_dir, command) as d:
+
+class OutputFile:
+    """One output file (a case file): checked when made, written beside its target and
+    renamed into place; an existing file is moved aside only with ``force``."""
+
+    def __init__(self, target, force: bool = False):
+        self.target = check_output(target, force, kind="file")
+        self.force = force
+
+    def write(self, text: str) -> Path:
+        made = _make_parents(self.target)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.target.name}.",
+                                   dir=self.target.absolute().parent)
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            check_output(self.target, self.force, kind="file")
+            if os.path.lexists(self.target):
+                _move_aside(self.target)
+            os.rename(tmp, self.target)
+        except BaseException as err:
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            _remove_made(made)
+            if isinstance(err, OSError):
+                raise OutputError(f"{self.target}: cannot be written: {err}") from None
+            raise
+        return self.target
+
+
+def _keep_runs(result, d: Path):
+    """The decks LIGGGHTS ran and its logs, from the run store, so that a LIGGGHTS user can
+    rerun the test by hand: decks/pack/, decks/test/ (with the packing it reads),
+    log.pack.liggghts, log.test.liggghts."""
+    test_dir = Path(result.run_dir)
+    done = json.loads((test_dir / "done.json").read_text()) if (
+        test_dir / "done.json").exists() else {}
+    pack_dir = test_dir.parent / done["packing"] if done.get("packing") else None
+    runs = [("test", test_dir, list(render_test(result.case).files) + ["packed.data"])]
+    if pack_dir is not None and pack_dir.is_dir():
+        runs.insert(0, ("pack", pack_dir, list(render_pack(result.case).files)))
+    for kind, run_dir, names in runs:
+        for name in names:
+            if (run_dir / name).is_file():
+                (d / "decks" / kind).mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(run_dir / name, d / "decks" / kind / name)
+        if (run_dir / "log.liggghts").is_file():
+            shutil.copyfile(run_dir / "log.liggghts", d / f"log.{kind}.liggghts")
+
+
+def write_result(result, out_dir, command: str | None = None, force: bool = False) -> Path:
+    """results/<case>/: curve.csv, summary.json, snapshots.csv, plots, the case, the decks
+    run and their logs. ``out_dir`` is a path or a ResultFolder made (checked) before."""
+    folder = out_dir if isinstance(out_dir, ResultFolder) else ResultFolder(out_dir, command,
+                                                                            force)
+    with folder as d:
         c = result.curve
         cols = CURVE_COLUMNS + [k for k in c.columns if k not in CURVE_COLUMNS]
         c[cols].to_csv(d / "curve.csv", index=False, float_format="%.8g")
@@ -77,9 +301,10 @@ def write_result(result, out_dir, command: str | None = None) -> Path:
         s = dict(result.summary)
         if result.run_dir is not None:
             s["run_dir"] = str(result.run_dir)
+            _keep_runs(result, d)
         write_json(d / "summary.json", s)
         (d / "case.toml").write_text(result.case.to_toml())
         name = result.case.name
         plots.stress_strain({name: c}, d / "stress_strain.png", title=name)
         plots.porosity_permeability(c, d / "porosity_permeability.png", title=name)
-    return Path(out_dir)
+    return folder.target

@@ -18,15 +18,14 @@ seating are not recorded.
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .case import Case
+from .errors import UsageError
+from .results import ResultFolder
 
 KNOWN_CHOICES = {"poisson_ratio": "particle.poisson_ratio", "friction": "particle.friction"}
 
@@ -65,7 +64,7 @@ def lab_meta(case: Case, result, known=()) -> dict:
                  "density_kg_m3": float(f"{case['particle.density']:.6g}")}
     for k in known:
         if k not in KNOWN_CHOICES:
-            raise ValueError(f"known={k!r}: choose from {', '.join(KNOWN_CHOICES)}")
+            raise UsageError(f"known={k!r}: choose from {', '.join(KNOWN_CHOICES)}")
         particles[k] = case[KNOWN_CHOICES[k]]
     return {
         "specimen": {"diameter_mm": float(f"{case['specimen.cell_diameter'] * 1e3:.6g}"),
@@ -82,7 +81,7 @@ def lab_meta(case: Case, result, known=()) -> dict:
 
 def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=None,
           profile=None, progress=None, truth=None, known=(), command: str | None = None,
-          record_command: bool = False) -> Path:
+          record_command: bool = False, force: bool = False) -> Path:
     """Run ``case`` (the truth) and write a lab folder at ``out_dir``.
 
     noise: standard deviation as a fraction of each channel's full scale
@@ -91,36 +90,27 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     there. known: particle properties the lab states in meta.json
     ("poisson_ratio", "friction"); none by default, so nothing that might be
     calibrated leaks. record_command: also write COMMAND.txt (the command shows
-    the truth; off by default). Returns the folder.
+    the truth; off by default). The folder is written as a result folder (see
+    results.py: refused over files the package did not write, unless ``force``).
+    Returns the folder.
     """
     from .simulation import run_case
     if not 0 <= noise < 0.2:
-        raise ValueError(f"noise {noise!r} must be a fraction in [0, 0.2), e.g. 0.004 for 0.4 %")
+        raise UsageError(f"noise {noise!r} must be a fraction in [0, 0.2), e.g. 0.004 for 0.4 %")
+    folder = ResultFolder(out_dir, command=command, force=force, record_command=False)
     result = run_case(case, store, profile, progress)
     rng = np.random.default_rng(seed)
     n0 = round(float(result.summary["initial_porosity"]), 4)
     table = lab_frame(result.curve, noise, rng, n0)
     meta = lab_meta(case, result, known)
-    out = Path(out_dir)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with folder as tmp:
         table.to_csv(tmp / "curve.csv", index=False, float_format="%.7g")
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
         if record_command and command:
             (tmp / "COMMAND.txt").write_text(
                 "# made by liggghts-oedo synth (this command states the truth); regenerate with:\n"
                 f"{command}\n")
-        old = None
-        if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.rename(out, old)
-        os.rename(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    out = folder.target
     if truth is not None:
         Path(truth).parent.mkdir(parents=True, exist_ok=True)
         Path(truth).write_text(json.dumps({
