@@ -18,7 +18,7 @@ from typing import Any
 
 from .errors import CaseError
 from .psd import PSD
-from .units import UnitError, to_si
+from .units import SI_UNIT, UnitError, to_si
 
 # --------------------------------------------------------------------------
 # Schema: section -> key -> Field. "kind" is a unit kind (see units.py) or one
@@ -35,6 +35,11 @@ class Field:
 
 
 F = Field
+# A plate faster than this is far from quasi-static in any cell (rate-check tests speeds
+# up to 1 m/s); the strain-rate bound is that speed over a 5 mm specimen.
+MAX_PLATE_SPEED = 5.0
+MAX_STRAIN_RATE = 1000.0
+MIN_FILL_LAYERS = 2          # a specimen at least this many of its largest grains high
 SCHEMA: dict[str, dict[str, Field]] = {
     "case": {
         "name": F("str", required=True, doc="short identifier, used for results/<name>/"),
@@ -95,9 +100,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "seating_stress": F("pressure", "50 kPa",
                             doc="strain origin, initial height and porosity are taken here",
                             bounds=(0.0, 1e9)),
-        "plate_speed": F("velocity", None, bounds=(1e-6, 100.0),
+        "plate_speed": F("velocity", None, bounds=(1e-6, MAX_PLATE_SPEED),
                          doc="top-plate speed (default 200 mm/s); or give strain_rate"),
-        "strain_rate": F("rate", None, bounds=(1e-6, 1e5),
+        "strain_rate": F("rate", None, bounds=(1e-6, MAX_STRAIN_RATE),
                          doc="axial strain rate; plate speed = rate x estimated fill height"),
         "stages": F("stages", ["load to 20 MPa"],
                     doc='e.g. ["load to 10 MPa", "unload to 1 MPa", "load to strain 0.03"]'),
@@ -184,6 +189,36 @@ def parse_stage(text: str) -> Stage:
     return Stage(direction, value, "stress")
 
 
+def read_text_file(path: Path) -> str:
+    """A text input (case file) as UTF-8, a byte-order mark allowed; a file in another
+    encoding, or a binary one, is a CaseError that says so."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise CaseError(path, "", f"cannot be read: {exc.strerror}") from None
+    if b"\0" in raw:
+        raise CaseError(path, "", "is a binary file, not a TOML case file")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise CaseError(path, "", f"is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line "
+                        f"{line}); save it as UTF-8, e.g. `iconv -f latin1 -t utf-8`") from None
+
+
+NAME_RE = re.compile(r"^[^./\\\x00-\x1f][^/\\\x00-\x1f]{0,199}$")
+
+
+def check_file_name(name: str, file, key: str) -> str:
+    """A case name becomes a folder name (results/<name>/): one plain path component,
+    not hidden, no separators or control characters."""
+    if not NAME_RE.match(name):
+        raise CaseError(file, key, f"{name!r} is not usable as a folder name (results/<name>/): "
+                        "write a non-empty name without '/', '\\' or control characters that "
+                        "does not start with '.', e.g. \"uniform_0p7mm_hertz\"")
+    return name
+
+
 def _closest(name: str, valid) -> str:
     close = difflib.get_close_matches(name, list(valid), n=3, cutoff=0.5)
     hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
@@ -245,9 +280,10 @@ def _convert(f: Field, raw, file, key):
 def _in_bounds(f: Field, raw, value: float, file, key) -> float:
     lo, hi = f.bounds
     if value != value or (lo is not None and value < lo) or (hi is not None and value > hi):
+        unit = SI_UNIT.get(f.kind, "SI units")
         raise CaseError(file, key, f"{raw!r} is out of range; valid: "
                         f"{lo if lo is not None else '-inf'} .. "
-                        f"{hi if hi is not None else 'inf'} (SI units)")
+                        f"{hi if hi is not None else 'inf'} ({unit})")
     return value
 
 
@@ -271,7 +307,7 @@ class Case:
         if not path.exists():
             raise CaseError(path, "", "no such case file")
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(read_text_file(path))
         except tomllib.TOMLDecodeError as exc:
             raise CaseError(path, "", f"not valid TOML: {exc}") from None
         return cls.from_dict(data, source=str(path))
@@ -288,6 +324,9 @@ class Case:
                 raise CaseError(source, section, "unknown section." +
                                 _closest(section, list(SCHEMA) + ["effects"]))
         values = {}
+        name = data["case"].get("name")
+        if isinstance(name, str):
+            check_file_name(name, source, "name")
         for section, keys in SCHEMA.items():
             given = data.get(section, {})
             if not isinstance(given, dict):
@@ -333,6 +372,11 @@ class Case:
         if v["contact.model"] == "hertz" and self.effects.get("size_dependent_stiffness") is None:
             pass
         ch, fh = v["specimen.cell_height"], v["specimen.fill_height"]
+        if fh is not None and fh < MIN_FILL_LAYERS * dmax:
+            raise CaseError(src, "specimen.fill_height",
+                            f"{fh*1e3:g} mm is less than {MIN_FILL_LAYERS} of the largest grains "
+                            f"({MIN_FILL_LAYERS*dmax*1e3:g} mm): no specimen to compress; give "
+                            f"at least {MIN_FILL_LAYERS*dmax*1e3:g} mm, or a particle_count")
         if ch is not None and fh is not None and ch < 1.2 * fh:
             raise CaseError(src, "specimen.cell_height",
                             "must be at least 1.2 x fill_height to leave room for the plate")
