@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .case import Case, Stage
+from .case import Case, Stage, _closest
 from .errors import LabDataError
 
 STRAIN = "axial_strain"
@@ -54,6 +54,19 @@ MAX_PLAUSIBLE_STRAIN = 0.5
 MAX_PLAUSIBLE_STRESS_MPA = 2000.0
 STAGE_TOLERANCE = 0.03   # a stage counts as reached within 3 % of its stress span
 DEFAULT_SEATING_KPA = 50.0
+MIN_PLAUSIBLE_STRAIN = 1e-3   # a largest strain below this is a unit mistake (or no test)
+POROSITY_STRAIN_RATIO = (0.7, 1.4)   # strain column / strain from the porosity column
+OUTLIER_SIGMAS = 10.0         # robust sigmas off the running median that make an outlier
+OUTLIER_RANGE = 0.05          # ... and at least this fraction of the strain range
+
+# The keys meta.json may hold, by section ("columns" maps the CSV's own column names).
+META_KEYS = {
+    "specimen": ("diameter_mm", "height_mm", "initial_porosity"),
+    "particles": ("sizes_mm", "fractions", "density_kg_m3", "poisson_ratio", "friction",
+                  "youngs_modulus_GPa"),
+    "test": ("type", "loading_rate_mm_s", "seating_stress_kPa", "stages"),
+    "columns": None,
+}
 
 
 @dataclass
@@ -67,6 +80,7 @@ class LabTest:
     particles: dict = field(default_factory=dict)   # sizes_m, fractions, density, ...
     test: dict = field(default_factory=dict)        # loading_rate_m_s, seating_stress_Pa
     notes: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)   # the data may be right: said, not refused
 
     @property
     def initial_porosity(self) -> float | None:
@@ -125,7 +139,10 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
         meta_path = path / "meta.json"
         if meta is None and meta_path.exists():
             try:
-                meta = json.loads(meta_path.read_text())
+                meta = json.loads(meta_path.read_bytes().decode("utf-8-sig"))
+            except UnicodeDecodeError as exc:
+                raise LabDataError(f"{meta_path}: not UTF-8 text (byte {exc.start}); save it "
+                                   "as UTF-8") from None
             except json.JSONDecodeError as exc:
                 raise LabDataError(f"{meta_path}: not valid JSON ({exc})") from None
         name = path.name
@@ -135,6 +152,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     if not isinstance(meta, dict):
         raise LabDataError(f"{meta_path}: must hold a JSON object")
     mfile = meta_path or "meta"
+    _check_meta_keys(meta, mfile)
     columns = _section(meta, "columns", mfile)
     strain_col = strain_column or STRAIN
     stress_col = stress_column or STRESS
@@ -147,6 +165,10 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
             _fail(csv_path, f"missing column {col!r}; the columns are "
                   f"{', '.join(map(repr, table.columns))} (name yours with --strain-column/"
                   "--stress-column, or rename them to axial_strain and axial_stress_MPa)")
+    for col in columns:   # a misspelled column would drop its unit declaration silently
+        if col not in table.columns and col not in (STRAIN, STRESS):
+            raise LabDataError(f"{mfile}: [columns.{col}] names no column of {csv_path}." +
+                               _closest(col, table.columns).replace("Valid keys", "Its columns"))
     curve = pd.DataFrame({STRAIN: _numeric(table, strain_col, csv_path),
                           STRESS: _numeric(table, stress_col, csv_path)})
     for col in OPTIONAL:
@@ -172,6 +194,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
 
     stage_list = _stages(stages if stages is not None else test_meta.get("stages"), mfile)
     _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
+    warnings = _strain_warnings(curve, csv_path, strain_col, s_unit)
     _check_stress(curve, csv_path, stress_col, stage_list, p_unit)
 
     test = {}
@@ -199,7 +222,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     curve["stage"] = stage_col
     curve["branch"] = branch_names(stage_list, stage_col)
     return LabTest(name=name, curve=curve, stages=stage_list, path=path, specimen=specimen,
-                   particles=particles, test=test, notes=notes)
+                   particles=particles, test=test, notes=notes, warnings=warnings)
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
@@ -209,8 +232,22 @@ def _read_csv(path: Path) -> pd.DataFrame:
         raise LabDataError(f"{path}: cannot read as CSV ({exc})") from None
     except pd.errors.EmptyDataError:
         raise LabDataError(f"{path}: the file is empty") from None
-    table.columns = [str(c).strip() for c in table.columns]
+    table.columns = [str(c).strip().lstrip("\ufeff") for c in table.columns]
     return table
+
+
+def _check_meta_keys(meta: dict, file):
+    """Unknown meta.json keys fail with the closest valid names: a misspelled key would
+    otherwise drop what it says (a unit declaration, the specimen size) silently."""
+    for key, value in meta.items():
+        if key not in META_KEYS:
+            raise LabDataError(f"{file}: [{key}] unknown key." + _closest(key, META_KEYS))
+        valid = META_KEYS[key]
+        if valid is None or not isinstance(value, dict):
+            continue
+        for k in value:
+            if k not in valid:
+                raise LabDataError(f"{file}: [{key}.{k}] unknown key." + _closest(k, valid))
 
 
 def _numeric(table: pd.DataFrame, col: str, file) -> np.ndarray:
@@ -258,6 +295,41 @@ def _check_strain(curve, file, col, n0, declared):
                   f"{n0:g}: a strain written in percent? {hint}", row=i, column=col)
     if float(e.max()) <= 0:
         _fail(file, "the strain never becomes positive: compression must be positive", column=col)
+    if declared in ("%", "percent", "pct") and emax < MIN_PLAUSIBLE_STRAIN:
+        _fail(file, f"the largest strain is {emax * 100:g} % ({emax:g}), implausibly small for "
+              f"an oedometer: the column is declared in percent, are its values fractions? "
+              f"Then declare \"columns\": {{\"{col}\": \"1\"}} in meta.json, or --strain-unit 1",
+              row=i, column=col)
+
+
+def _strain_warnings(curve, file, col, declared) -> list[str]:
+    """What may be right but looks wrong: a strain column the curve's own porosity column
+    contradicts, a strain far off its neighbours."""
+    out = []
+    e = curve[STRAIN].to_numpy()
+    if "porosity" in curve:
+        n = curve["porosity"].to_numpy()
+        from_n = 1 - (1 - n[0]) / (1 - n)
+        de = e - e[0]
+        if float(np.dot(from_n, from_n)) > 0 and np.all(n < 1):
+            k = float(np.dot(de, from_n) / np.dot(from_n, from_n))
+            lo, hi = POROSITY_STRAIN_RATIO
+            if not lo <= k <= hi:
+                unit = f"declared {declared!r}" if declared is not None else "undeclared"
+                out.append(f"{_where(file, column=col)}: the strain ({unit}) is {k:.3g} x the "
+                           f"strain the porosity column gives (largest {float(de.max()):.4g} "
+                           f"against {float(from_n.max()):.4g}); check the strain unit "
+                           "(percent is \"%\" in meta.json columns, or --strain-unit %) and the "
+                           "porosity column")
+    if len(e) >= 5:
+        med = pd.Series(e).rolling(5, center=True, min_periods=3).median().to_numpy()
+        d = e - med
+        sigma = 1.4826 * float(np.median(np.abs(d)))
+        limit = max(OUTLIER_SIGMAS * sigma, OUTLIER_RANGE * float(e.max() - e.min()))
+        for i in np.nonzero(np.abs(d) > limit)[0][:3]:
+            out.append(f"{_where(file, int(i), col)}: strain {e[i]:g} is far from its "
+                       f"neighbours (running median {med[i]:.4g}): an outlier? It is kept")
+    return out
 
 
 def _check_stress(curve, file, col, stages, declared):
@@ -532,6 +604,12 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
     psd_obj = (PSD(tuple(pa["sizes_m"]), tuple(pa["fractions"])) if "sizes_m" in pa
                else template_case.psd)
     D, H, n0 = sp["diameter_m"], sp["height_m"], sp["initial_porosity"]
+    dmax = float(psd_obj.d.max())
+    if 4 * dmax > D:
+        where = (lab.path / "meta.json") if lab.path is not None and lab.path.is_dir() else src
+        raise LabDataError(f"{where}: [particles.sizes_mm] the largest size, {dmax * 1e3:g} mm, "
+                           f"is more than a quarter of the specimen diameter ({D * 1e3:g} mm): "
+                           "sizes in micrometres? sizes_mm takes millimetres (700 um is 0.7)")
     vp = psd_obj.mean_particle_volume()
     N = (1 - n0) * math.pi * D ** 2 / 4 * H / vp
     d50 = psd_obj.percentile_diameter(50)
