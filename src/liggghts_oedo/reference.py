@@ -23,7 +23,12 @@ def rendered_files(case: Case) -> dict:
 def render_reference_decks(decks_dir: Path, check: bool = False) -> list[Path]:
     decks_dir = Path(decks_dir)
     written, drift = [], []
-    for case_file in sorted(decks_dir.glob("*/case.toml")):
+    case_files = sorted(decks_dir.glob("*/case.toml"))
+    if not case_files:
+        raise OedoError(f"{decks_dir}: " + ("no such folder" if not decks_dir.is_dir() else
+                        "holds no reference case (<case>/case.toml)") +
+                        "; --decks names the folder of the reference cases, e.g. decks")
+    for case_file in case_files:
         case = Case.load(case_file)
         for rel, text in rendered_files(case).items():
             path = case_file.parent / rel

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Callable
 
 from .case import stable_hash
-from .errors import LiggghtsError, OedoError
+from .errors import LiggghtsError, OedoError, OutputError
 from .parse import LogInfo, parse_log
 
 INSTALL_HINT = ("install it with `sudo apt-get install -y liggghts` (Debian/Ubuntu), "
@@ -38,10 +38,15 @@ class Profile:
     mpirun: str = field(default_factory=lambda: os.environ.get("LIGGGHTS_OEDO_MPIRUN", "mpirun"))
 
     def resolve(self) -> str:
+        if os.sep in self.binary and os.path.isdir(self.binary):
+            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} is a folder, not a program; "
+                                f"{INSTALL_HINT}")
         path = shutil.which(self.binary) if os.sep not in self.binary else (
-            self.binary if os.access(self.binary, os.X_OK) else None)
+            self.binary if os.path.isfile(self.binary) and os.access(self.binary, os.X_OK)
+            else None)
         if not path:
-            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} not found; {INSTALL_HINT}")
+            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} not found (or not an "
+                                f"executable file); {INSTALL_HINT}")
         return path
 
     def command(self, deck: str) -> list[str]:
@@ -63,21 +68,53 @@ class Profile:
         return env
 
 
+def note(message: str):
+    """A line for the user on stderr (a reused run, a folder moved aside)."""
+    print(f"liggghts-oedo: {message}", file=sys.stderr, flush=True)
+
+
 class Progress:
-    """A progress bar fed with thermo rows (step, stress) from the live screen output."""
+    """Progress fed with thermo rows (step, stress) from the live screen output: a bar on a
+    terminal; without one (nohup, Slurm, CI logs) a line every ``LINE_INTERVAL`` seconds
+    with the stage, the stress, the percentage and the time left. ``enabled`` None: the
+    bar or the lines by whether stderr is a terminal; False: nothing; True: the bar."""
+
+    LINE_INTERVAL = float(os.environ.get("LIGGGHTS_OEDO_PROGRESS_INTERVAL", "30"))
 
     def __init__(self, label: str, total_steps: float, enabled: bool | None = None,
                  stage_names: dict | None = None):
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        tty = sys.stderr.isatty()
+        self.enabled = tty if enabled is None else enabled
+        self.lines = enabled is None and not tty
         self.bar = None
+        self.label, self.total = label, max(1, int(total_steps))
         self.stage_names = stage_names or {}
+        self.t0 = self.t_line = time.time()
         if self.enabled:
             from tqdm import tqdm
-            self.bar = tqdm(total=max(1, int(total_steps)), desc=label, unit="step",
+            self.bar = tqdm(total=self.total, desc=label, unit="step",
                             unit_scale=True, dynamic_ncols=True, leave=False)
         self.last = 0
 
+    def _line(self, step: int, info: dict):
+        now = time.time()
+        if now - self.t_line < self.LINE_INTERVAL or step <= 0:
+            return
+        self.t_line = now
+        self.total = max(self.total, int(step * 1.1))
+        parts = [self.label]
+        if "stage" in info:
+            parts.append(f"stage {self.stage_names.get(info['stage'], info['stage'])}")
+        if "sig_top" in info:
+            parts.append(f"stress {info['sig_top'] / 1e6:.2f} MPa")
+        left = (now - self.t0) / step * (self.total - step)
+        parts.append(f"{100 * step / self.total:.0f} % of ~{self.total:,} steps, "
+                     f"about {left / 60:.1f} min left")
+        print("liggghts-oedo: " + ", ".join(parts), file=sys.stderr, flush=True)
+
     def update(self, step: int, info: dict):
+        if self.lines:
+            self._line(step, info)
         if self.bar is None:
             return
         if step > self.last:
@@ -168,9 +205,14 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
 class RunStore:
     """Run directories named by a hash of their definition, written atomically."""
 
-    def __init__(self, root=None):
+    def __init__(self, root=None, quiet: bool = False):
+        self.quiet = quiet   # no line when a stored run is reused
         self.root = Path(root or os.environ.get("LIGGGHTS_OEDO_RUNS", "runs")).resolve()
-        self.root.mkdir(parents=True, exist_ok=True)
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"{self.root}: cannot be used as the run store (--runs, "
+                              f"$LIGGGHTS_OEDO_RUNS): {exc.strerror}") from None
 
     def path(self, kind: str, definition: dict) -> Path:
         return self.root / f"{kind}-{stable_hash(definition)}"
@@ -196,10 +238,10 @@ class RunStore:
         """
         final = self.path(kind, definition)
         if self.is_done(final):
-            return final
+            return self._reused(kind, final)
         with self._lock(final.name):
             if self.is_done(final):
-                return final
+                return self._reused(kind, final)
             self._raise_known_outcome(final)
             if final.exists():   # a directory without done.json: never ours to trust
                 final.rename(self.root / f"stale-{final.name}-{int(time.time())}")
@@ -234,6 +276,11 @@ class RunStore:
                         {"message": message, "run_dir": failed.name}, indent=1))
                 raise
             return final
+
+    def _reused(self, kind: str, final: Path) -> Path:
+        if not self.quiet:
+            note(f"{kind} run found in the run store, reused (not run again): {final}")
+        return final
 
     def _outcome_file(self, final: Path) -> Path:
         return self.root / f"{final.name}.outcome.json"
