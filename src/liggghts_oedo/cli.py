@@ -2,11 +2,21 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from .errors import OedoError
+from . import __version__, options
+from .errors import OedoError, UsageError
+
+EPILOG = """exit status:
+  0    success
+  1    bad data (case file, lab folder), an output refused or not writable, a failed run
+  2    usage error: unknown command or option, bad option value
+  130  interrupted (finished runs are kept and reused)
+
+outputs: a result folder holds a marker (.liggghts-oedo) listing the files written into
+it; a folder, or file, holding anything else is never replaced or deleted (--force moves
+it aside to <name>.old-<date>)."""
 
 
 def _profile(args):
@@ -25,21 +35,25 @@ def _store(args):
 
 
 def _common(p: argparse.ArgumentParser):
-    p.add_argument("--liggghts", help="LIGGGHTS binary (default: $LIGGGHTS_OEDO_BINARY or 'liggghts')")
-    p.add_argument("--np", type=int, help="MPI ranks per LIGGGHTS run (default 1)")
-    p.add_argument("--runs", help="run store directory (default: $LIGGGHTS_OEDO_RUNS or ./runs)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--liggghts", type=options.executable, metavar="PROGRAM",
+                   help="LIGGGHTS binary (default: $LIGGGHTS_OEDO_BINARY or 'liggghts')")
+    p.add_argument("--np", type=options.positive_int,
+                   help="MPI ranks per LIGGGHTS run, >= 1 (default 1)")
+    p.add_argument("--runs", metavar="DIR",
+                   help="run store directory (default: $LIGGGHTS_OEDO_RUNS or ./runs)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (nor progress lines when stderr is not a terminal)")
 
 
 def cmd_run(args):
     from .case import Case
     from .estimate import confirm_cost
-    from .results import write_result
+    from .results import ResultFolder, write_result
     from .simulation import run_case
     case = Case.load(args.case)
+    out = ResultFolder(args.output or Path("results") / case.name, force=args.force)
     confirm_cost(case, _profile(args), args.yes, args.budget_hours)
     res = run_case(case, _store(args), _profile(args), progress=not args.no_progress and None)
-    out = Path(args.output or Path("results") / case.name)
     write_result(res, out)
     s = res.summary
     print(f"{case.name}: {s['particle_count']} particles, initial porosity "
@@ -48,16 +62,19 @@ def cmd_run(args):
           f"({s['constrained_modulus']['range_MPa'][0]:g}-{s['constrained_modulus']['range_MPa'][1]:g} MPa secant), "
           f"K {s['initial_permeability_m2']*1e6:.3g} -> {s['final_permeability_m2']*1e6:.3g} mm2 "
           f"(-{s['permeability_reduction_percent']:.1f} %)")
-    print(f"results in {out}/")
+    print(f"results in {out.target}/ (decks and LIGGGHTS logs in decks/, log.*.liggghts)")
 
 
 def cmd_render(args):
     from .case import Case
     from .decks import render_pack, render_test
+    from .results import ResultFolder
     case = Case.load(args.case)
-    out = Path(args.output)
-    render_pack(case).write(out / "pack")
-    render_test(case, packing_file="../pack/packed.data").write(out / "test")
+    folder = ResultFolder(args.output, force=args.force)
+    with folder as d:
+        render_pack(case).write(d / "pack")
+        render_test(case, packing_file="../pack/packed.data").write(d / "test")
+    out = folder.target
     print(f"decks written to {out}/pack and {out}/test; run `liggghts -in pack.in` in pack/, "
           "then `liggghts -in oedometer.in` in test/")
 
@@ -66,6 +83,8 @@ def cmd_render_decks(args):
     from .reference import render_reference_decks
     for path in render_reference_decks(Path(args.decks), check=args.check):
         print(path)
+    if args.check:
+        print(f"the decks in {args.decks} match the templates")
 
 
 def cmd_estimate(args):
@@ -79,15 +98,13 @@ def cmd_rate_check(args):
     from .case import Case
     from .rate_check import rate_check
     from .results import ResultFolder, write_json
-    from .units import to_si
     case = Case.load(args.case)
-    speeds = [to_si(s if any(c.isalpha() for c in s) else f"{s} mm/s", "velocity")
-              for s in args.speeds.split(",")]
-    ref = to_si(args.reference, "velocity") if args.reference else None
-    rc = rate_check(case, speeds, args.tolerance, ref, _store(args), _profile(args))
+    folder = ResultFolder(args.output, force=args.force) if args.output else None
+    rc = rate_check(case, args.speeds, args.tolerance, args.reference, _store(args),
+                    _profile(args))
     print(rc.describe())
-    if args.output:
-        with ResultFolder(args.output) as d:
+    if folder is not None:
+        with folder as d:
             rc.table.to_csv(d / "rate_check.csv", index=False)
             write_json(d / "rate_check.json", {"recommended_speed_m_s": rc.recommended_speed,
                                                "reference_speed_m_s": rc.reference_speed,
@@ -96,63 +113,83 @@ def cmd_rate_check(args):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="liggghts-oedo", description=__doc__)
-    sub = ap.add_subparsers(dest="command", required=True)
+    ap = argparse.ArgumentParser(prog="liggghts-oedo", description=__doc__, epilog=EPILOG,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                    help="print the version and exit")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                            help="one of the commands below; COMMAND --help for its options")
 
-    p = sub.add_parser("run", help="pack, compress and analyse a case; write results/<case>/")
-    p.add_argument("case")
+    def command(name, **kw):
+        return sub.add_parser(name, epilog=EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
+
+    p = command("run", help="pack, compress and analyse a case; write results/<case>/")
+    p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("-o", "--output", help="result folder (default results/<case name>)")
+    options.add_force(p)
     p.add_argument("--yes", action="store_true", help="run even if the cost estimate is over budget")
-    p.add_argument("--budget-hours", type=float, default=2.0,
+    p.add_argument("--budget-hours", type=options.positive_float, default=2.0,
                    help="ask for --yes above this many core-hours (default 2)")
     _common(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("render", help="write the decks (pack/ and test/) without running them")
-    p.add_argument("case")
-    p.add_argument("-o", "--output", required=True)
+    p = command("render", help="write the decks (pack/ and test/) without running them")
+    p.add_argument("case", help="case file (or folder holding case.toml)")
+    p.add_argument("-o", "--output", required=True, help="folder to write pack/ and test/ into")
+    options.add_force(p)
     p.set_defaults(func=cmd_render)
 
-    p = sub.add_parser("render-decks", help="re-render decks/<case>/ of every reference case")
-    p.add_argument("--decks", default="decks")
+    p = command("render-decks", help="re-render decks/<case>/ of every reference case")
+    p.add_argument("--decks", default="decks",
+                   help="folder of the reference cases, <case>/case.toml (default decks)")
     p.add_argument("--check", action="store_true", help="fail if a rendered deck drifted")
     p.set_defaults(func=cmd_render_decks)
 
-    p = sub.add_parser("estimate", help="print the cost estimate of a case")
-    p.add_argument("case")
+    p = command("estimate", help="print the cost estimate of a case")
+    p.add_argument("case", help="case file (or folder holding case.toml)")
     _common(p)
     p.set_defaults(func=cmd_estimate)
 
-    p = sub.add_parser("rate-check", help="fastest plate speed whose curve matches a slow one")
-    p.add_argument("case")
-    p.add_argument("--speeds", default="1000,500,200,100,25",
+    p = command("rate-check", help="fastest plate speed whose curve matches a slow one")
+    p.add_argument("case", help="case file (or folder holding case.toml)")
+    p.add_argument("--speeds", type=options.speeds, default="1000,500,200,100,25",
                    help="comma-separated plate speeds (mm/s unless a unit is given)")
-    p.add_argument("--reference", help="reference speed (default: the slowest)")
-    p.add_argument("--tolerance", type=float, default=0.01,
+    p.add_argument("--reference", type=options.speed,
+                   help="reference speed (mm/s unless a unit is given; default: the slowest)")
+    p.add_argument("--tolerance", type=options.positive_float, default=0.01,
                    help="allowed RMS stress misfit / peak stress (default 0.01)")
     p.add_argument("-o", "--output", help="folder for rate_check.csv/json")
+    options.add_force(p)
     _common(p)
     p.set_defaults(func=cmd_rate_check)
 
-    from . import cli_lab, diagnose
+    from . import cli_lab, diagnose, reproduce
     from .effects import cli as effects_cli
-    cli_lab.add_commands(sub, _common)
-    diagnose.add_commands(sub, _common)
-    effects_cli.add_commands(sub, _common)
-    from . import reproduce
-    reproduce.add_commands(sub, _common)
+    for module in (cli_lab, diagnose, effects_cli, reproduce):
+        module.add_commands(sub, _common)
+    for p in sub.choices.values():
+        if p.epilog is None:
+            p.epilog, p.formatter_class = EPILOG, argparse.RawDescriptionHelpFormatter
     return ap
 
 
 def main(argv=None):
+    """Run one command; exit 1 on bad data or a failed run, 2 on a usage error (see EPILOG)."""
     args = build_parser().parse_args(argv)
     args._profile = _profile
     args._store = _store
     try:
         args.func(args)
+    except UsageError as exc:
+        print(f"liggghts-oedo {args.command}: error: {exc}", file=sys.stderr)
+        sys.exit(2)
     except OedoError as exc:
         print(f"liggghts-oedo: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        sys.exit(1)
+    except OSError as exc:   # a file the system refused (permissions, a full disk)
+        print(f"liggghts-oedo: error: {exc}", file=sys.stderr)
+        sys.exit(1)
     except KeyboardInterrupt:
         print("liggghts-oedo: interrupted; finished runs are kept and will be reused",
               file=sys.stderr)

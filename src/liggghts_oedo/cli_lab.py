@@ -2,7 +2,11 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+
+from . import options
+from .errors import OedoError, UsageError
 
 
 def _lab_options(p: argparse.ArgumentParser):
@@ -14,9 +18,9 @@ def _lab_options(p: argparse.ArgumentParser):
     g.add_argument("--lab-stages", help='stage protocol of a plain CSV, e.g. '
                    '"load to 5 MPa, unload to 1 MPa, load to 10 MPa" (default: from meta.json, '
                    "else the stress reversals)")
-    g.add_argument("--seating-stress", type=float, metavar="KPA",
-                   help="seating stress of the lab test in kPa (default: meta.json, else the "
-                   "first stress of the curve)")
+    g.add_argument("--seating-stress", type=options.seating_stress_kpa, metavar="STRESS",
+                   help='seating stress of the lab test, e.g. "50 kPa" (a bare number is kPa; '
+                   "default: meta.json, else the first stress of the curve)")
 
 
 def _read_lab(args, path=None):
@@ -31,7 +35,7 @@ def _read_lab(args, path=None):
 
 
 def _executor_options(p: argparse.ArgumentParser):
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--jobs", type=options.positive_int, default=1,
                    help="compressions run at once on this machine (default 1)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler (tcp://host:8786) to run compressions on a cluster; "
@@ -50,8 +54,7 @@ def _set_values(case, items):
     for item in items or []:
         key, vals = parse_grid(case, item)
         if len(vals) != 1:
-            raise SystemExit(f"liggghts-oedo: error: --set {item!r} gives {len(vals)} values; "
-                             "only sweep takes grids")
+            raise UsageError(f"--set {item!r} gives {len(vals)} values; only sweep takes grids")
         changes[key] = vals[0]
     return case.with_values(changes) if changes else case
 
@@ -59,6 +62,8 @@ def _set_values(case, items):
 def _print_notes(lab):
     for n in lab.notes:
         print(f"note: {n}")
+    for w in lab.warnings:
+        print(f"liggghts-oedo: warning: {w}", file=sys.stderr)
 
 
 # ---------------------------------------------------------------------------
@@ -66,6 +71,8 @@ def _print_notes(lab):
 def cmd_case_from_lab(args):
     from .case import Case
     from .lab import case_from_lab
+    from .results import OutputFile
+    out = OutputFile(args.output, force=args.force)
     lab = _read_lab(args)
     _print_notes(lab)
     template = Case.load(args.template) if args.template else None
@@ -74,9 +81,7 @@ def cmd_case_from_lab(args):
                          notes=notes)
     for n in notes:
         print(f"note: {n}")
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(case.to_toml())
+    out = out.write(case.to_toml())
     g = case["specimen.cell_diameter"] * 1e3
     print(f"{out}: {case['specimen.particle_count']} particles in a {g:.4g} mm cell, "
           f"stages {', '.join(s.label() for s in case.stages)}")
@@ -101,18 +106,20 @@ def cmd_compare(args):
     from .simulation import run_case
     lab, case = _lab_and_case(args)
     if not args.use_lab_stages and not same_stress_path(case, lab):
-        raise SystemExit(
-            f"liggghts-oedo: error: {case.source}: the case's stages "
+        raise OedoError(
+            f"{case.source}: the case's stages "
             f"({', '.join(s.label() for s in case.stages)}) are not the lab's "
             f"({', '.join(lab.stage_labels())}): add --use-lab-stages, or build the case with "
             "case-from-lab")
+    folder = ResultFolder(args.output or Path("results") / f"{case.name}-vs-{lab.name}",
+                          force=args.force)
     res = run_case(case, args._store(args), args._profile(args),
                    progress=False if args.no_progress else None)
     from .compare import compare
     cmp = compare(res, lab)
     print(cmp.describe())
-    out = Path(args.output or Path("results") / f"{case.name}-vs-{lab.name}")
-    with ResultFolder(out) as d:
+    out = folder.target
+    with folder as d:
         plot_comparison(cmp, d / "comparison.png")
         write_json(d / "comparison.json", {**cmp.to_json(), "strain_error": cmp.strain_error,
                                            "toe_corrected_error": cmp.toe_corrected_error,
@@ -142,20 +149,22 @@ def cmd_calibrate(args):
         name, _, rng = b.partition("=")
         lo_hi = rng.split(":")
         if len(lo_hi) != 2:
-            raise SystemExit(f"liggghts-oedo: error: --bounds {b!r}: write key=lo:hi")
+            raise UsageError(f"--bounds {b!r}: write key=lo:hi, e.g. youngs_modulus=5GPa:100GPa")
         key, (lo,) = parse_grid(case, f"{name}={lo_hi[0]}")
         _, (hi,) = parse_grid(case, f"{name}={lo_hi[1]}")
         bounds[key] = (lo, hi)
     for p in params:   # fail early on a bad name
         make_parameter(case, p, *(bounds.get(case.resolve_key(p)) or (None, None)))
+    folder = ResultFolder(args.output or Path("results") / f"{case.name}-calibrated-{lab.name}",
+                          force=args.force)
     with _executor(args) as ex:
         cal = calibrate(case, lab, params, store=args._store(args), profile=args._profile(args),
                         executor=ex, packing_friction=args.packing_friction,
                         porosity_tol=args.porosity_tol, max_runs=args.max_runs,
                         bounds=bounds, sensitivity_runs=args.sensitivity_runs)
     print(cal.describe())
-    out = Path(args.output or Path("results") / f"{case.name}-calibrated-{lab.name}")
-    with ResultFolder(out) as d:
+    out = folder.target
+    with folder as d:
         write_json(d / "calibration.json", cal.report())
         (d / "case.toml").write_text(cal.case.to_toml())
         plot_comparison([_labelled(cal.before.comparison, "before"),
@@ -188,15 +197,17 @@ def cmd_sweep(args):
     if fixed:
         case = case.with_values(fixed)
     if not grid:
-        raise SystemExit("liggghts-oedo: error: sweep needs at least one --set key=lo:hi:n "
-                         "(or key=a,b,c)")
+        raise UsageError("sweep needs at least one --set key=lo:hi:n (or key=a,b,c)")
     lab = _read_lab(args) if args.lab else None
     if lab is not None:
         _print_notes(lab)
+    keys = list(grid)
+    folder = ResultFolder(args.output or Path("results") /
+                          f"{case.name}-sweep-{'-'.join(k.split('.')[-1] for k in keys)}",
+                          force=args.force)
     with _executor(args) as ex:
         table = sweep(case, grid, lab, store=args._store(args), profile=args._profile(args),
                       executor=ex)
-    keys = list(grid)
     cols = keys + [c for c in ("error", "initial_porosity", "constrained_modulus_MPa",
                                "max_axial_strain", "executed") if c in table]
     print(table[cols].to_string(index=False, float_format=lambda v: f"{v:.5g}"))
@@ -204,19 +215,11 @@ def cmd_sweep(args):
     print(f"{len(table)} compressions: {n_exec} run by LIGGGHTS, {len(table) - n_exec} found in "
           f"the run store; {table.attrs['packings']} packing(s) "
           f"({table.attrs['packings_executed']} run)")
-    out = Path(args.output or Path("results") / f"{case.name}-sweep-{'-'.join(k.split('.')[-1] for k in keys)}")
-    with ResultFolder(out) as d:
+    out = folder.target
+    with folder as d:
         table.to_csv(d / "sweep.csv", index=False, float_format="%.7g")
         plot_sweep(table, keys, d / "sweep.png", lab.name if lab else None)
     print(f"sweep in {out}/ (sweep.csv, sweep.png)")
-
-
-def _noise(text: str) -> float:
-    t = text.strip()
-    try:
-        return float(t[:-1]) / 100 if t.endswith("%") else float(t)
-    except ValueError:
-        raise SystemExit(f"liggghts-oedo: error: --noise {text!r}: write 0.4% or 0.004") from None
 
 
 def cmd_synth(args):
@@ -228,7 +231,11 @@ def cmd_synth(args):
         case = case.with_effect(name)
     case = _set_values(case, args.set)
     known = [k.strip() for k in (args.known or "").split(",") if k.strip()]
-    out = synth(case, args.output, noise=_noise(args.noise), seed=args.seed,
+    from .synth import KNOWN_CHOICES
+    for k in known:
+        if k not in KNOWN_CHOICES:
+            raise UsageError(f"--known {k!r}: choose from {', '.join(KNOWN_CHOICES)}")
+    out = synth(case, args.output, noise=args.noise, seed=args.seed, force=args.force,
                 store=args._store(args), profile=args._profile(args),
                 progress=False if args.no_progress else None, truth=args.truth, known=known,
                 command=command_line(), record_command=args.record_command)
@@ -242,19 +249,21 @@ def cmd_synth(args):
 def add_commands(sub, common):
     p = sub.add_parser("case-from-lab", help="build the case matching a lab test")
     p.add_argument("lab", help="lab folder (curve.csv + meta.json) or CSV file")
-    p.add_argument("-o", "--output", required=True, help="case file to write")
+    p.add_argument("-o", "--output", required=True, help="case file to write (a new file)")
+    options.add_force(p)
     p.add_argument("--template", help="case whose other settings (modulus, packing, timestep, "
                    "plate speed...) are kept")
-    p.add_argument("--max-particles", type=int, default=3000,
+    p.add_argument("--max-particles", type=options.positive_int, default=3000,
                    help="scale the cell down above this many particles (default 3000)")
     p.add_argument("--name", help="case name (default lab_<lab folder>)")
     _lab_options(p)
     p.set_defaults(func=cmd_case_from_lab)
 
     p = sub.add_parser("compare", help="run a case (if needed) and compare it with a lab curve")
-    p.add_argument("case")
-    p.add_argument("--lab", required=True)
+    p.add_argument("case", help="case file (or folder holding case.toml)")
+    p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json) or CSV file")
     p.add_argument("-o", "--output", help="folder (default results/<case>-vs-<lab>)")
+    options.add_force(p)
     p.add_argument("--json", metavar="FILE", help="write {error, regions, initial_porosity, "
                    "constrained_modulus_MPa}")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a case value")
@@ -265,8 +274,8 @@ def add_commands(sub, common):
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("calibrate", help="fit parameters of a case to a lab curve")
-    p.add_argument("case")
-    p.add_argument("--lab", required=True)
+    p.add_argument("case", help="case file (or folder holding case.toml)")
+    p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json) or CSV file")
     p.add_argument("--param", action="append", metavar="NAME",
                    help="parameter to calibrate (repeatable): youngs_modulus (default), friction, "
                    "packing_friction, any numeric case key, effects.<name>.<param>")
@@ -274,15 +283,17 @@ def add_commands(sub, common):
                    help="search bounds, e.g. youngs_modulus=5GPa:100GPa")
     p.add_argument("--packing-friction", action="store_true",
                    help="first match the lab's initial porosity with the packing friction")
-    p.add_argument("--porosity-tol", type=float, default=0.003,
+    p.add_argument("--porosity-tol", type=options.positive_float, default=0.003,
                    help="accepted initial porosity difference (default 0.003)")
-    p.add_argument("--max-runs", type=int, default=5,
+    p.add_argument("--max-runs", type=options.positive_int, default=5,
                    help="compression budget of the modulus search (default 5)")
     p.add_argument("--sensitivity-runs", action="store_true",
                    help="measure the error at +-5 %% with two more runs per parameter")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a case value first")
-    p.add_argument("--use-lab-stages", action="store_true")
+    p.add_argument("--use-lab-stages", action="store_true",
+                   help="run the case with the lab's stages and seating stress")
     p.add_argument("-o", "--output", help="folder (default results/<case>-calibrated-<lab>)")
+    options.add_force(p)
     p.add_argument("--json", metavar="FILE", help="write {parameters, error_before, error_after, "
                    "runs, packings}")
     p.add_argument("--write-case", metavar="FILE", help="write the calibrated case file")
@@ -293,25 +304,28 @@ def add_commands(sub, common):
 
     p = sub.add_parser("sweep", help="run a grid of parameter values (error against a lab "
                        "curve with --lab)")
-    p.add_argument("case")
+    p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("--set", action="append", required=True, metavar="KEY=LO:HI:N",
                    help="grid (key=lo:hi:n[:log] or key=a,b,c) or fixed value (key=value)")
-    p.add_argument("--lab")
+    p.add_argument("--lab", help="lab folder or CSV file: add each run's error against it")
     p.add_argument("-o", "--output", help="folder (default results/<case>-sweep-<keys>)")
+    options.add_force(p)
     _executor_options(p)
     _lab_options(p)
     common(p)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("synth", help="make lab-format data from a truth case (with noise)")
-    p.add_argument("case")
+    p.add_argument("case", help="the truth: case file (or folder holding case.toml)")
     p.add_argument("-o", "--output", required=True, help="lab folder to write")
+    options.add_force(p)
     p.add_argument("--effect", help="effects to switch on, comma separated (their defaults; "
                    "set parameters with --set effects.<name>.<param>=...)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a case value")
-    p.add_argument("--noise", default="0.4%",
+    p.add_argument("--noise", type=options.noise, default="0.4%",
                    help="measurement noise, fraction of each channel's full scale (default 0.4%%)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the noise (default 1)")
+    p.add_argument("--seed", type=options.non_negative_int, default=1,
+                   help="seed of the noise, >= 0 (default 1)")
     p.add_argument("--truth", metavar="FILE", help="write the truth (case, effects, noise) here")
     p.add_argument("--known", help="particle properties the lab states in meta.json: "
                    "poisson_ratio, friction (default none)")

@@ -81,6 +81,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +89,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import options
 from .calibrate import (LabObjective, Surrogate, make_parameter, modulus_exponent,
                         scaled_curve, search_modulus, search_packing_friction, tidy)
 from .case import Case
@@ -1215,14 +1217,16 @@ def add_commands(sub, common):
     p.add_argument("--case", help="case file (default: built from the lab folder; with several "
                                   "labs the material's template, each lab giving its specimen)")
     p.add_argument("--effects", help="comma-separated candidates (default: the whole catalogue)")
-    p.add_argument("--seeds", type=int, default=2,
-                   help="other packings for the packing scatter (default 2)")
+    p.add_argument("--seeds", type=options.non_negative_int, default=2,
+                   help="other packings for the packing scatter, >= 0 (default 2)")
     p.add_argument("--no-packing-friction", action="store_true",
                    help="do not fit the packing friction to the lab's initial porosity")
-    p.add_argument("--jobs", type=int, default=2, help="compressions at once (default 2)")
+    p.add_argument("--jobs", type=options.positive_int, default=2,
+                   help="compressions at once, >= 1 (default 2)")
     p.add_argument("--scheduler", help="Dask scheduler address (distributed runs)")
     p.add_argument("--json", help="write the diagnosis as JSON to this file")
     p.add_argument("-o", "--output", help="folder for diagnosis.json, ranking.csv, diagnosis.png")
+    options.add_force(p)
     common(p)
     p.set_defaults(func=cmd_diagnose)
 
@@ -1232,7 +1236,11 @@ def cmd_diagnose(args):
     from .lab import read_lab
     from .results import ResultFolder, write_json
     labs = [read_lab(p) for p in args.lab]
+    for lab in labs:
+        for w in lab.warnings:
+            print(f"liggghts-oedo: warning: {w}", file=sys.stderr)
     case = Case.load(args.case) if args.case else None
+    folder = ResultFolder(args.output, force=args.force) if args.output else None
     effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
     executor = make_executor(args.jobs, args.scheduler)
     kw = dict(store=args._store(args), profile=args._profile(args), executor=executor,
@@ -1250,8 +1258,8 @@ def cmd_diagnose(args):
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         write_json(args.json, doc)
-    if args.output:
-        with ResultFolder(args.output) as d:
+    if folder is not None:
+        with folder as d:
             write_json(d / "diagnosis.json", doc)
             pd.DataFrame([c.to_json() for c in diag.ranking]).to_csv(d / "ranking.csv",
                                                                       index=False)

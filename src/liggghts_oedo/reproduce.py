@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import options
 from .analysis.permeability import kozeny_carman, void_ratio
 from .case import Case
 from .errors import OedoError
@@ -796,7 +797,8 @@ def size_conclusion(rows: pd.DataFrame, seed_band: dict) -> dict:
 
 def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, store=None,
                     profile=None, jobs: int = 1, lab_dir=None, log=print,
-                    budget_hours: float | None = None, progress: bool | None = None) -> Path:
+                    budget_hours: float | None = None, progress: bool | None = None,
+                    force: bool = False) -> Path:
     """Run (or reuse) every run of the reproduction and write the result folder.
 
     progress: a bar per LIGGGHTS run (None: when stderr is a terminal; never with jobs > 1).
@@ -810,6 +812,7 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
     profile = profile or Profile()
     out_dir = Path(out_dir or ("results/paper" if settings.name == "full" else
                                f"results/paper-{settings.name}"))
+    folder = ResultFolder(out_dir, force=force)
     cases = load_paper_cases(decks_dir)
     specs = plan(settings, cases)
     cost = add_calibration_estimate(planned_cost(specs, store, profile), settings, cases, store,
@@ -839,7 +842,7 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
     if settings.calibration:
         calib = run_calibration(settings, cases, store, profile, lab_dir, log)
 
-    with ResultFolder(out_dir) as d:
+    with folder as d:
         (d / "curves").mkdir()
         for key, rec in records.items():
             c = rec.result.curve
@@ -1372,7 +1375,7 @@ def cmd_reproduce(args):
         return
     reproduce_paper(settings, args.decks, args.output, store, profile, args.jobs, args.lab,
                     budget_hours=None if args.yes else args.budget_hours,
-                    progress=False if args.no_progress else None)
+                    progress=False if args.no_progress else None, force=args.force)
 
 
 def add_commands(sub, common):
@@ -1384,15 +1387,18 @@ def add_commands(sub, common):
                    help="tiny cells and short protocols: the whole pipeline in minutes "
                         "(writes results/paper-quick/)")
     p.add_argument("-o", "--output", help="result folder (default results/paper or results/paper-quick)")
+    options.add_force(p)
     p.add_argument("--decks", default="decks", help="folder holding paper_*/case.toml")
-    p.add_argument("--jobs", type=int, default=1, help="LIGGGHTS runs at a time (default 1)")
+    p.add_argument("--jobs", type=options.positive_int, default=1,
+                   help="LIGGGHTS runs at a time, >= 1 (default 1)")
     p.add_argument("--lab", help="lab folder to calibrate E against (default: a lab-format curve "
                                  "made by liggghts_oedo.synth from the E = 32 GPa case)")
     p.add_argument("--estimate", action="store_true", help="print the plan and its cost, run nothing")
-    p.add_argument("--no-calibration", action="store_true")
-    p.add_argument("--no-renders", action="store_true")
+    p.add_argument("--no-calibration", action="store_true",
+                   help="skip the calibration of E against the lab curve")
+    p.add_argument("--no-renders", action="store_true", help="skip the particle renders")
     p.add_argument("--yes", action="store_true", help="run even above --budget-hours")
-    p.add_argument("--budget-hours", type=float, default=4.0,
+    p.add_argument("--budget-hours", type=options.positive_float, default=4.0,
                    help="ask for --yes above this many estimated core-hours (default 4)")
     common(p)
     p.set_defaults(func=cmd_reproduce)
