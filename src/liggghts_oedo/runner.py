@@ -108,8 +108,8 @@ class Progress:
         if "sig_top" in info:
             parts.append(f"stress {info['sig_top'] / 1e6:.2f} MPa")
         left = (now - self.t0) / step * (self.total - step)
-        parts.append(f"{100 * step / self.total:.0f} % of ~{self.total:,} steps, "
-                     f"about {left / 60:.1f} min left")
+        parts.append(f"{100 * step / self.total:.0f} % of ~{self.total:,} steps, about "
+                     + (f"{left:.0f} s left" if left < 120 else f"{left / 60:.0f} min left"))
         print("liggghts-oedo: " + ", ".join(parts), file=sys.stderr, flush=True)
 
     def update(self, step: int, info: dict):
@@ -163,9 +163,11 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
                             vals = dict(zip(header, map(float, parts)))
                         except ValueError:
                             continue
+                        # LIGGGHTS names a v_x thermo column x in its header
+                        sig = vals.get("v_sig_top", vals.get("sig_top"))
+                        stage = vals.get("v_stage", vals.get("stage"))
                         progress.update(int(vals["Step"]), {k: v for k, v in (
-                            ("sig_top", vals.get("v_sig_top")),
-                            ("stage", None if "v_stage" not in vals else int(vals["v_stage"])))
+                            ("sig_top", sig), ("stage", None if stage is None else int(stage)))
                             if v is not None})
                     elif not parts or not parts[0].lstrip("-").replace(".", "").isdigit():
                         header = None if line.startswith("Loop time") else header
