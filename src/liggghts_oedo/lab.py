@@ -200,8 +200,13 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     test = {}
     if "loading_rate_mm_s" in test_meta:
         test["loading_rate_m_s"] = _positive(test_meta, "loading_rate_mm_s", mfile, "test") * 1e-3
-    seat_kpa = seating_stress_kPa if seating_stress_kPa is not None else test_meta.get(
-        "seating_stress_kPa")
+    seat_kpa = seating_stress_kPa
+    if seat_kpa is None and test_meta.get("seating_stress_kPa") is not None:
+        seat_kpa = test_meta["seating_stress_kPa"]
+        if isinstance(seat_kpa, bool) or not isinstance(seat_kpa, (int, float)) \
+                or not 0 <= seat_kpa < math.inf:
+            raise LabDataError(f"{mfile}: [test.seating_stress_kPa] must be a number >= 0 "
+                               f"(kPa), got {seat_kpa!r}")
     notes = []
     if seat_kpa is None:
         seat_kpa = round(float(curve[STRESS].iloc[0]) * 1e3, 6)
