@@ -145,7 +145,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
                                    "as UTF-8") from None
             except json.JSONDecodeError as exc:
                 raise LabDataError(f"{meta_path}: not valid JSON ({exc})") from None
-        name = path.name
+        name = path.resolve().name   # "." names the folder it is
     else:
         csv_path, meta_path, name = path, None, path.stem
     meta = meta or {}
