@@ -198,6 +198,10 @@ CASES = {
         lambda t: ["compare", case_file(t, test={"stages": ["load to 8 MPa"]}), "--lab", LAB,
                    "-o", t / "cmp", "--liggghts", fake_liggghts(t), "--runs", t / "runs"],
         1, r"the case's stages \(load to 8 MPa\) are not the lab's"),
+    "--runs naming a file": (lambda t: ["run", case_file(t), "-o", t / "out", "--runs",
+                                        case_file(t), "--liggghts", fake_liggghts(t)],
+                             1, r"case\.toml: cannot be used as the run store \(--runs, "
+                                r"\$LIGGGHTS_OEDO_RUNS\): it is a file"),
     "sweep without a grid": (lambda t: ["sweep", case_file(t), "--set", "friction=0.3"],
                              2, r"sweep needs at least one --set key=lo:hi:n"),
 }

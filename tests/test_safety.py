@@ -132,6 +132,36 @@ def test_an_output_below_a_file_is_a_clear_error(tmp_path, cli):
     assert tree(tmp_path) == before
 
 
+OUTPUT_COMMANDS = {
+    "run": ["run", SMALL_CASE],
+    "render": ["render", SMALL_CASE],
+    "compare": ["compare", SMALL_CASE, "--lab", LAB, "--use-lab-stages"],
+    "calibrate": ["calibrate", SMALL_CASE, "--lab", LAB],
+    "sweep": ["sweep", SMALL_CASE, "--set", "friction=0.3,0.4"],
+    "rate-check": ["rate-check", SMALL_CASE, "--speeds", "200,100"],
+    "diagnose": ["diagnose", "--lab", LAB, "--case", SMALL_CASE],
+    "reproduce": ["reproduce", "paper", "--decks", ROOT / "decks"],
+    "synth": ["synth", SMALL_CASE],
+}
+
+
+@pytest.mark.parametrize("command", list(OUTPUT_COMMANDS))
+def test_every_command_with_an_output_refuses_a_foreign_folder_before_any_work(
+        command, tmp_path, cli, fake_liggghts):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "data.csv").write_text("1,2\n")
+    argv = OUTPUT_COMMANDS[command] + ["-o", folder]
+    if command not in ("render", "run", "synth"):
+        argv += ["--liggghts", fake_liggghts, "--runs", tmp_path / "runs"]
+    code, err = cli(*argv)
+    assert code == 1 and f"{folder}: is a folder liggghts-oedo did not write (data.csv)" in err
+    assert "--force" in err
+    assert (folder / "data.csv").read_text() == "1,2\n"
+    assert not (tmp_path / "runs").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bin", "mine"]
+
+
 # ---------------------------------------------------------------------------
 # the rules of the mechanism
 

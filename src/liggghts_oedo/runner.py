@@ -210,11 +210,20 @@ class RunStore:
     def __init__(self, root=None, quiet: bool = False):
         self.quiet = quiet   # no line when a stored run is reused
         self.root = Path(root or os.environ.get("LIGGGHTS_OEDO_RUNS", "runs")).resolve()
+        if self.root.exists() and not self.root.is_dir():
+            self._unusable("it is a file")
+
+    def _unusable(self, why: str):
+        raise OutputError(f"{self.root}: cannot be used as the run store (--runs, "
+                          f"$LIGGGHTS_OEDO_RUNS): {why}")
+
+    def _make_root(self):
+        """Made when the first run is built, not before: a command refused on its inputs
+        leaves no run store behind."""
         try:
             self.root.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise OutputError(f"{self.root}: cannot be used as the run store (--runs, "
-                              f"$LIGGGHTS_OEDO_RUNS): {exc.strerror}") from None
+            self._unusable(exc.strerror)
 
     def path(self, kind: str, definition: dict) -> Path:
         return self.root / f"{kind}-{stable_hash(definition)}"
@@ -241,6 +250,7 @@ class RunStore:
         final = self.path(kind, definition)
         if self.is_done(final):
             return self._reused(kind, final)
+        self._make_root()
         with self._lock(final.name):
             if self.is_done(final):
                 return self._reused(kind, final)
