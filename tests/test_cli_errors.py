@@ -202,6 +202,8 @@ CASES = {
                                         case_file(t), "--liggghts", fake_liggghts(t)],
                              1, r"case\.toml: cannot be used as the run store \(--runs, "
                                 r"\$LIGGGHTS_OEDO_RUNS\): it is a file"),
+    "sweep --set without =": (lambda t: ["sweep", case_file(t), "--set", "friction"],
+                              2, r"--set 'friction': write key=value, key=lo:hi:n or key=a,b,c"),
     "sweep without a grid": (lambda t: ["sweep", case_file(t), "--set", "friction=0.3"],
                              2, r"sweep needs at least one --set key=lo:hi:n"),
 }

@@ -54,7 +54,7 @@ import numpy as np
 
 from .case import PACKING_KEYS, Case, flat_defaults
 from .compare import Comparison, Toe, align_toe, compare, same_stress_path, toe_reference
-from .errors import OedoError
+from .errors import OedoError, UsageError
 from .executors import BACKGROUND as PACK_AHEAD_PRIORITY   # packings made for later
 
 MODULUS_EXPONENTS = {   # strain at a given stress ~ modulus ** exponent (fixed fabric)
@@ -954,7 +954,7 @@ def parse_grid(case: Case, text: str) -> tuple[str, list[float]]:
     """"youngs_modulus=10GPa:40GPa:7[:log]", "friction=0.3,0.5,0.7" or "key=value"
     -> (resolved key, SI values)."""
     if "=" not in text:
-        raise CalibrationError(f"--set {text!r}: write key=value, key=lo:hi:n or key=a,b,c")
+        raise UsageError(f"--set {text!r}: write key=value, key=lo:hi:n or key=a,b,c")
     name, spec = text.split("=", 1)
     key = case.resolve_key(name.strip())
 
@@ -972,12 +972,12 @@ def parse_grid(case: Case, text: str) -> tuple[str, list[float]]:
         try:
             n = int(parts[2])
         except ValueError:
-            raise CalibrationError(f"--set {text!r}: the point count {parts[2]!r} must be "
-                                   "a whole number") from None
+            raise UsageError(f"--set {text!r}: the point count {parts[2]!r} must be "
+                             "a whole number") from None
         if n < 1:
-            raise CalibrationError(f"--set {text!r}: at least one point")
+            raise UsageError(f"--set {text!r}: at least one point")
         if len(parts) == 4 and parts[3] != "log":
-            raise CalibrationError(f"--set {text!r}: the 4th field can only be 'log'")
+            raise UsageError(f"--set {text!r}: the 4th field can only be 'log'")
         if n == 1:
             vals = [lo]
         elif len(parts) == 4:
