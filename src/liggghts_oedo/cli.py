@@ -7,6 +7,7 @@ from pathlib import Path
 
 from . import __version__, options
 from .errors import OedoError, UsageError
+from .results import ResultFolder, write_json, write_result
 
 EPILOG = """exit status:
   0    success
@@ -48,7 +49,6 @@ def _common(p: argparse.ArgumentParser):
 def cmd_run(args):
     from .case import Case
     from .estimate import confirm_cost
-    from .results import ResultFolder, write_result
     from .simulation import run_case
     case = Case.load(args.case)
     out = ResultFolder(args.output or Path("results") / case.name, force=args.force)
@@ -68,7 +68,6 @@ def cmd_run(args):
 def cmd_render(args):
     from .case import Case
     from .decks import render_pack, render_test
-    from .results import ResultFolder
     case = Case.load(args.case)
     folder = ResultFolder(args.output, force=args.force)
     with folder as d:
@@ -97,7 +96,6 @@ def cmd_estimate(args):
 def cmd_rate_check(args):
     from .case import Case
     from .rate_check import rate_check
-    from .results import ResultFolder, write_json
     case = Case.load(args.case)
     folder = ResultFolder(args.output, force=args.force) if args.output else None
     rc = rate_check(case, args.speeds, args.tolerance, args.reference, _store(args),

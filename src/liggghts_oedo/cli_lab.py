@@ -7,6 +7,8 @@ from pathlib import Path
 
 from . import options
 from .errors import OedoError, UsageError
+from .results import OutputFile, ResultFolder, command_line, write_json
+from .synth import KNOWN_CHOICES, synth
 
 
 def _lab_options(p: argparse.ArgumentParser):
@@ -71,7 +73,6 @@ def _print_notes(lab):
 def cmd_case_from_lab(args):
     from .case import Case
     from .lab import case_from_lab
-    from .results import OutputFile
     out = OutputFile(args.output, force=args.force)
     lab = _read_lab(args)
     _print_notes(lab)
@@ -102,7 +103,6 @@ def _lab_and_case(args):
 
 def cmd_compare(args):
     from .compare import plot_comparison, same_stress_path
-    from .results import ResultFolder, write_json
     from .simulation import run_case
     lab, case = _lab_and_case(args)
     if not args.use_lab_stages and not same_stress_path(case, lab):
@@ -140,7 +140,6 @@ def cmd_compare(args):
 def cmd_calibrate(args):
     from .calibrate import calibrate, make_parameter
     from .compare import plot_comparison
-    from .results import ResultFolder, write_json
     lab, case = _lab_and_case(args)
     params = args.param or ["youngs_modulus"]
     bounds = {}
@@ -188,7 +187,6 @@ def _labelled(cmp, label):
 def cmd_sweep(args):
     from .calibrate import parse_grid, plot_sweep, sweep
     from .case import Case
-    from .results import ResultFolder
     case = Case.load(args.case)
     grid, fixed = {}, {}
     for item in args.set:
@@ -224,14 +222,11 @@ def cmd_sweep(args):
 
 def cmd_synth(args):
     from .case import Case
-    from .results import command_line
-    from .synth import synth
     case = Case.load(args.case)
     for name in [e.strip() for e in (args.effect or "").split(",") if e.strip()]:
         case = case.with_effect(name)
     case = _set_values(case, args.set)
     known = [k.strip() for k in (args.known or "").split(",") if k.strip()]
-    from .synth import KNOWN_CHOICES
     for k in known:
         if k not in KNOWN_CHOICES:
             raise UsageError(f"--known {k!r}: choose from {', '.join(KNOWN_CHOICES)}")
