@@ -180,6 +180,29 @@ def test_a_result_folder_lists_its_files_and_replaces_its_own_as_a_whole(tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]   # no old or temporary copy
 
 
+def test_a_nested_result_folder_is_replaced_without_a_trace(tmp_path):
+    for text in ("1", "2"):
+        with ResultFolder(tmp_path / "res") as d:
+            (d / "decks" / "pack").mkdir(parents=True)
+            (d / "decks" / "pack" / "pack.in").write_text(text)
+    assert (tmp_path / "res" / "decks" / "pack" / "pack.in").read_text() == "2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_a_marker_never_claims_a_file_outside_its_folder(tmp_path):
+    outside = tmp_path / "precious.txt"
+    outside.write_text("mine")
+    with ResultFolder(tmp_path / "res") as d:
+        (d / "a.txt").write_text("1")
+    marker = tmp_path / "res" / MARKER
+    doc = json.loads(marker.read_text())
+    doc["files"] += ["../precious.txt", str(outside)]
+    marker.write_text(json.dumps(doc))
+    with ResultFolder(tmp_path / "res") as d:
+        (d / "b.txt").write_text("2")
+    assert outside.read_text() == "mine"
+
+
 def test_a_file_added_to_a_result_folder_blocks_its_replacement(tmp_path):
     target = tmp_path / "res"
     with ResultFolder(target) as d:

@@ -64,12 +64,14 @@ def files_in(folder: Path) -> set[str]:
 
 
 def listed_files(folder: Path) -> set[str] | None:
-    """The files the marker of ``folder`` says the package wrote (None: no valid marker)."""
+    """The files the marker of ``folder`` says the package wrote (None: no valid marker).
+    Only paths inside the folder count: a marker can never claim a file elsewhere."""
     try:
         doc = json.loads((Path(folder) / MARKER).read_text())
-        return {str(f) for f in doc["files"]}
+        files = {str(f) for f in doc["files"]}
     except (OSError, ValueError, KeyError, TypeError):
         return None
+    return {f for f in files if not Path(f).is_absolute() and ".." not in Path(f).parts}
 
 
 def foreign_files(folder: Path) -> list[str]:
@@ -147,7 +149,7 @@ def _remove_owned(folder: Path):
         p = folder / rel
         if p.is_file() or p.is_symlink():
             p.unlink()
-    for root, dirs, _ in sorted(os.walk(folder, topdown=False)):
+    for root, dirs, _ in os.walk(folder, topdown=False):   # the deepest first
         for d in dirs:
             try:
                 os.rmdir(os.path.join(root, d))
