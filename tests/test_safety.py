@@ -253,6 +253,25 @@ def test_a_failed_write_keeps_the_old_folder_and_leaves_no_temporary(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
 
 
+def test_a_failed_swap_puts_the_old_folder_back(tmp_path, monkeypatch):
+    with ResultFolder(tmp_path / "res") as d:
+        (d / "a.txt").write_text("old")
+    real_rename, failed = os.rename, []
+
+    def rename(src, dst):   # the new folder cannot take its place, once
+        if not failed and ".res." in str(src) and ".old-" not in str(src) \
+                and str(dst) == str(tmp_path / "res"):
+            failed.append(src)
+            raise OSError(28, "No space left on device")
+        return real_rename(src, dst)
+    monkeypatch.setattr(os, "rename", rename)
+    with pytest.raises(OutputError, match="res: cannot be written"):
+        with ResultFolder(tmp_path / "res") as d:
+            (d / "a.txt").write_text("new")
+    assert failed and (tmp_path / "res" / "a.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
 def test_an_empty_folder_is_used(tmp_path):
     (tmp_path / "res").mkdir()
     with ResultFolder(tmp_path / "res") as d:

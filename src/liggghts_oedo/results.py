@@ -139,6 +139,7 @@ def _move_aside(target: Path):
     os.rename(target, aside)
     print(f"liggghts-oedo: note: {target} held files liggghts-oedo did not write; moved "
           f"aside to {aside}", file=sys.stderr)
+    return aside
 
 
 def _remove_owned(folder: Path):
@@ -208,7 +209,7 @@ class ResultFolder:
         if exc_type is not None:
             self._undo()
             return False
-        old = None
+        old = aside = None
         try:
             if self.record_command:
                 (self.tmp / "COMMAND.txt").write_text(
@@ -224,10 +225,13 @@ class ResultFolder:
                     old = self.target.with_name(f".{self.target.name}.old-{os.getpid()}")
                     os.rename(self.target, old)
                 else:
-                    _move_aside(self.target)
+                    aside = _move_aside(self.target)
             os.rename(self.tmp, self.target)
         except BaseException as err:
             self._undo()
+            for back in (old, aside):   # the old folder returns to its place
+                if back is not None and not os.path.lexists(self.target):
+                    os.rename(back, self.target)
             if isinstance(err, OSError):
                 raise OutputError(f"{self.target}: cannot be written: {err}") from None
             raise
