@@ -207,8 +207,7 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
 class RunStore:
     """Run directories named by a hash of their definition, written atomically."""
 
-    def __init__(self, root=None, quiet: bool = False):
-        self.quiet = quiet   # no line when a stored run is reused
+    def __init__(self, root=None):
         self.root = Path(root or os.environ.get("LIGGGHTS_OEDO_RUNS", "runs")).resolve()
         if self.root.exists() and not self.root.is_dir():
             self._unusable("it is a file")
@@ -290,8 +289,7 @@ class RunStore:
             return final
 
     def _reused(self, kind: str, final: Path) -> Path:
-        if not self.quiet:
-            note(f"{kind} run found in the run store, reused (not run again): {final}")
+        note(f"{kind} run found in the run store, reused (not run again): {final}")
         return final
 
     def _outcome_file(self, final: Path) -> Path:
