@@ -31,7 +31,7 @@ from liggghts_oedo.cli import build_parser, main
 from liggghts_oedo.lab import read_lab
 from liggghts_oedo.runner import Progress, RunStore
 
-from conftest import ROOT, SMALL_CASE, base_case, toml_text
+from conftest import ROOT, base_case, toml_text
 
 LAB = ROOT / "lab" / "small_e32_noise0p4"
 

@@ -312,11 +312,11 @@ def _strain_warnings(curve, file, col, declared) -> list[str]:
     contradicts, a strain far off its neighbours."""
     out = []
     e = curve[STRAIN].to_numpy()
-    if "porosity" in curve:
-        n = curve["porosity"].to_numpy()
+    n = curve["porosity"].to_numpy() if "porosity" in curve else None
+    if n is not None and np.all(n < 1):
         from_n = 1 - (1 - n[0]) / (1 - n)
         de = e - e[0]
-        if float(np.dot(from_n, from_n)) > 0 and np.all(n < 1):
+        if float(np.dot(from_n, from_n)) > 0:
             k = float(np.dot(de, from_n) / np.dot(from_n, from_n))
             lo, hi = POROSITY_STRAIN_RATIO
             if not lo <= k <= hi:
