@@ -46,3 +46,12 @@ class InvalidRunError(OedoError, RuntimeError):
         where = f" (run {run_dir})" if run_dir is not None else ""
         super().__init__("; ".join(reasons) + where +
                          f"; refusing to judge or fit with it ({option} accepts it)")
+
+
+class OutputError(OedoError):
+    """An output path that cannot be written without losing files the package did not write,
+    or that cannot be created at all."""
+
+
+class UsageError(OedoError, ValueError):
+    """A command-line option value that cannot be used (exit status 2, like argparse)."""

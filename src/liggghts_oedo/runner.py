@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Callable
 
 from .case import stable_hash
-from .errors import LiggghtsError, OedoError
+from .errors import LiggghtsError, OedoError, OutputError
 from .parse import LogInfo, parse_log
 
 INSTALL_HINT = ("install it with `sudo apt-get install -y liggghts` (Debian/Ubuntu), "
@@ -38,10 +38,15 @@ class Profile:
     mpirun: str = field(default_factory=lambda: os.environ.get("LIGGGHTS_OEDO_MPIRUN", "mpirun"))
 
     def resolve(self) -> str:
+        if os.sep in self.binary and os.path.isdir(self.binary):
+            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} is a folder, not a program; "
+                                f"{INSTALL_HINT}")
         path = shutil.which(self.binary) if os.sep not in self.binary else (
-            self.binary if os.access(self.binary, os.X_OK) else None)
+            self.binary if os.path.isfile(self.binary) and os.access(self.binary, os.X_OK)
+            else None)
         if not path:
-            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} not found; {INSTALL_HINT}")
+            raise LiggghtsError(f"LIGGGHTS binary {self.binary!r} not found (or not an "
+                                f"executable file); {INSTALL_HINT}")
         return path
 
     def command(self, deck: str) -> list[str]:
@@ -63,21 +68,53 @@ class Profile:
         return env
 
 
+def note(message: str):
+    """A line for the user on stderr (a reused run, a folder moved aside)."""
+    print(f"liggghts-oedo: {message}", file=sys.stderr, flush=True)
+
+
 class Progress:
-    """A progress bar fed with thermo rows (step, stress) from the live screen output."""
+    """Progress fed with thermo rows (step, stress) from the live screen output: a bar on a
+    terminal; without one (nohup, Slurm, CI logs) a line every ``LINE_INTERVAL`` seconds
+    with the stage, the stress, the percentage and the time left. ``enabled`` None: the
+    bar or the lines by whether stderr is a terminal; False: nothing; True: the bar."""
+
+    LINE_INTERVAL = float(os.environ.get("LIGGGHTS_OEDO_PROGRESS_INTERVAL", "30"))
 
     def __init__(self, label: str, total_steps: float, enabled: bool | None = None,
                  stage_names: dict | None = None):
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        tty = sys.stderr.isatty()
+        self.enabled = tty if enabled is None else enabled
+        self.lines = enabled is None and not tty
         self.bar = None
+        self.label, self.total = label, max(1, int(total_steps))
         self.stage_names = stage_names or {}
+        self.t0 = self.t_line = time.time()
         if self.enabled:
             from tqdm import tqdm
-            self.bar = tqdm(total=max(1, int(total_steps)), desc=label, unit="step",
+            self.bar = tqdm(total=self.total, desc=label, unit="step",
                             unit_scale=True, dynamic_ncols=True, leave=False)
         self.last = 0
 
+    def _line(self, step: int, info: dict):
+        now = time.time()
+        if now - self.t_line < self.LINE_INTERVAL or step <= 0:
+            return
+        self.t_line = now
+        self.total = max(self.total, int(step * 1.1))
+        parts = [self.label]
+        if "stage" in info:
+            parts.append(f"stage {self.stage_names.get(info['stage'], info['stage'])}")
+        if "sig_top" in info:
+            parts.append(f"stress {info['sig_top'] / 1e6:.2f} MPa")
+        left = (now - self.t0) / step * (self.total - step)
+        parts.append(f"{100 * step / self.total:.0f} % of ~{self.total:,} steps, about "
+                     + (f"{left:.0f} s left" if left < 120 else f"{left / 60:.0f} min left"))
+        print("liggghts-oedo: " + ", ".join(parts), file=sys.stderr, flush=True)
+
     def update(self, step: int, info: dict):
+        if self.lines:
+            self._line(step, info)
         if self.bar is None:
             return
         if step > self.last:
@@ -126,9 +163,11 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
                             vals = dict(zip(header, map(float, parts)))
                         except ValueError:
                             continue
+                        # LIGGGHTS names a v_x thermo column x in its header
+                        sig = vals.get("v_sig_top", vals.get("sig_top"))
+                        stage = vals.get("v_stage", vals.get("stage"))
                         progress.update(int(vals["Step"]), {k: v for k, v in (
-                            ("sig_top", vals.get("v_sig_top")),
-                            ("stage", None if "v_stage" not in vals else int(vals["v_stage"])))
+                            ("sig_top", sig), ("stage", None if stage is None else int(stage)))
                             if v is not None})
                     elif not parts or not parts[0].lstrip("-").replace(".", "").isdigit():
                         header = None if line.startswith("Loop time") else header
@@ -170,7 +209,20 @@ class RunStore:
 
     def __init__(self, root=None):
         self.root = Path(root or os.environ.get("LIGGGHTS_OEDO_RUNS", "runs")).resolve()
-        self.root.mkdir(parents=True, exist_ok=True)
+        if self.root.exists() and not self.root.is_dir():
+            self._unusable("it is a file")
+
+    def _unusable(self, why: str):
+        raise OutputError(f"{self.root}: cannot be used as the run store (--runs, "
+                          f"$LIGGGHTS_OEDO_RUNS): {why}")
+
+    def _make_root(self):
+        """Made when the first run is built, not before: a command refused on its inputs
+        leaves no run store behind."""
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            self._unusable(exc.strerror)
 
     def path(self, kind: str, definition: dict) -> Path:
         return self.root / f"{kind}-{stable_hash(definition)}"
@@ -196,10 +248,11 @@ class RunStore:
         """
         final = self.path(kind, definition)
         if self.is_done(final):
-            return final
+            return self._reused(kind, final)
+        self._make_root()
         with self._lock(final.name):
             if self.is_done(final):
-                return final
+                return self._reused(kind, final)
             self._raise_known_outcome(final)
             if final.exists():   # a directory without done.json: never ours to trust
                 final.rename(self.root / f"stale-{final.name}-{int(time.time())}")
@@ -234,6 +287,10 @@ class RunStore:
                         {"message": message, "run_dir": failed.name}, indent=1))
                 raise
             return final
+
+    def _reused(self, kind: str, final: Path) -> Path:
+        note(f"{kind} run found in the run store, reused (not run again): {final}")
+        return final
 
     def _outcome_file(self, final: Path) -> Path:
         return self.root / f"{final.name}.outcome.json"
