@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmarks of liggghts-oedo, each a ratio measured side by side in one run.
 
-    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi] [--case CASE]
+    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi,ring] [--case CASE]
 
 1. overhead:   `liggghts-oedo run` against the same rendered decks run with bare `liggghts`
 2. throughput: particle-steps/s/core of the package's test deck against the same physics in
@@ -13,6 +13,9 @@
                `--only mpi-pack --work DIR` makes its packing beforehand;
                `--only mpi-pour`: the same pour deck at np=1 and np=2 for 150 s each,
                time per step over the steps both did, a quick stand-in)
+5. ring:       the analytic ring (with its per-particle force store and reductions) against
+               the faceted mesh ring it replaced (tests/fixtures/faceted_ring), on one packing
+               of tests/data/small_case.toml: particle-steps/s of each test deck
 The machine is shared and noisy: ratios, not absolute times, are the result.
 """
 from __future__ import annotations
@@ -238,6 +241,27 @@ def bench_mpi_pour(tmp: Path, seconds: float = 150.0):
         f"{t2:.0f} s", f"{t1:.0f} s", t2 / t1, "0.5 would be ideal")
 
 
+def bench_ring(tmp: Path):
+    """Cost of the analytic ring: today's deck against the faceted fixture deck, one packing."""
+    case = Case.load(ROOT / "tests/data/small_case.toml").with_values(
+        {"test.stages": ["load to 5 MPa", "unload to 1 MPa", "load to 20 MPa"]})
+    store = RunStore(tmp / "runs")
+    pdir = pack(case, store, progress=False)
+    tdir = compress(case, store, pack_dir=pdir, progress=False)
+    done = json.loads((tdir / "done.json").read_text())
+    n = json.loads((pdir / "done.json").read_text())["particles"]
+    ours = n * done["steps"] / done["loop_time_s"]
+    d = tmp / "faceted"
+    shutil.copytree(ROOT / "tests/fixtures/faceted_ring", d)
+    shutil.copy(pdir / "packed.data", d)
+    subprocess.run(["liggghts", "-in", "oedometer.in", "-log", "log.faceted"], cwd=d,
+                   check=True, stdout=subprocess.DEVNULL)
+    steps = int(parse_table(d / "test_table.txt")["step"].iloc[-1])
+    theirs = n * steps / loop_time(d / "log.faceted")
+    row("ring: analytic cylinder / faceted mesh (particle-steps/s/core)",
+        f"{ours/1e6:.2f} M", f"{theirs/1e6:.2f} M", ours / theirs)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default="overhead,throughput,parse")
@@ -262,6 +286,8 @@ def main():
             print(f"packed: {mpi_pack(tmp)}")
         if "mpi" in only:
             bench_mpi(tmp)
+        if "ring" in only:
+            bench_ring(tmp)
     if not ROWS:
         return
     w = max(len(r[0]) for r in ROWS)
