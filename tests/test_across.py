@@ -168,6 +168,7 @@ def specimen_lab(store_root, out, case, alpha, E=30e9, noise=0.004, reference_si
     return read_lab(out)
 
 
+@pytest.mark.slow   # two diagnoses at the study's strain rate: about 10 min on 2 cores
 @pytest.mark.liggghts
 def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, tmp_path):
     """0.7 mm (the small case) and 2 mm (the same specimen scaled by 2/0.7), each lab

@@ -315,7 +315,7 @@ def test_render_writes_a_result_folder_and_can_write_it_again(tmp_path, cli):
 @pytest.mark.liggghts
 def test_a_run_result_keeps_the_decks_it_ran_and_the_logs(engine_run, tmp_path):
     out = write_result(engine_run.result, tmp_path / "res")
-    for name in ("pack.in", "ring.stl"):
+    for name in ("pack.in", "bottom.stl"):
         assert (out / "decks" / "pack" / name).read_bytes() == \
             (engine_run.pack_dir / name).read_bytes()
     for name in ("oedometer.in", "packed.data"):
