@@ -10,7 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.compare import REGIONS, ComparisonError, compare, plot_comparison
+from liggghts_oedo.compare import (REGIONS, ComparisonError, compare, plot_comparison,
+                                   plot_compression)
 from liggghts_oedo.lab import LabTest, read_lab
 from liggghts_oedo.testing import assert_matches_lab
 
@@ -97,7 +98,8 @@ def test_regions_locate_the_misfit(lab):
 def test_json_keys_exactly(lab, tmp_path):
     cmp = compare(model_from(lab, n0=0.44), lab)
     doc = cmp.to_json()
-    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa"}
+    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa",
+                        "compression"}
     assert set(doc["regions"]) == set(REGIONS)
     assert doc["initial_porosity"] == {"model": 0.44, "lab": 0.45}
     assert set(doc["constrained_modulus_MPa"]) == {"model", "lab"}
@@ -150,7 +152,8 @@ def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
           "--runs", str(engine_run.store.root), "--json", str(out), "-o", str(tmp_path / "c"),
           "--no-progress"])
     doc = json.loads(out.read_text())
-    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa"}
+    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa",
+                        "compression"}
     assert set(doc["regions"]) == set(REGIONS)
     assert doc["error"] > 0.02          # 25 GPa against a 32 GPa specimen
     text = capsys.readouterr().out
@@ -210,3 +213,28 @@ def test_a_longer_seating_toe_is_reported_and_corrected(lab):
     assert cmp.toe_corrected_error < 0.2 * cmp.error
     assert cmp.toe["model_strain"] - cmp.toe["lab_strain"] == pytest.approx(0.001, rel=0.05)
     assert "toe-corrected error" in cmp.describe()
+
+
+def test_compression_model_beside_lab_with_the_difference(tmp_path):
+    """Lab on e-log lines Cc 0.10, Cs 0.02 from e0 = 0.8 (no porosity column: e from the
+    stated initial porosity and the strain); the model on Cc 0.12, same Cs, with its own
+    porosity column. The section holds both and model - lab."""
+    from test_compression import elog_curve
+    lab_c = elog_curve(0.8, 0.10, 0.02, s3=10.0)
+    meta = dict(META, specimen=dict(META["specimen"], initial_porosity=0.8 / 1.8),
+                test=dict(META["test"], stages=[["load", 5], ["unload", 1], ["load", 10]]))
+    lab = read_lab(write_lab(tmp_path / "elog", strain=lab_c["axial_strain"],
+                             stress=lab_c["axial_stress_MPa"], meta=meta))
+    m = elog_curve(0.8, 0.12, 0.02, s3=10.0)
+    model = m.assign(porosity=m["void_ratio"] / (1 + m["void_ratio"])).drop(columns="void_ratio")
+    doc = compare(model, lab).to_json()["compression"]
+    assert set(doc) == {"model", "lab", "difference"}
+    assert doc["lab"]["Cc"] == pytest.approx(0.10, rel=1e-6)
+    assert doc["model"]["Cc"] == pytest.approx(0.12, rel=1e-6)
+    assert doc["difference"]["Cc"] == pytest.approx(0.02, rel=1e-5)
+    assert doc["difference"]["Cs"] == [pytest.approx(0.0, abs=1e-9)]
+    assert doc["lab"]["K0_virgin"] is None and doc["difference"]["K0_virgin"] is None
+    assert doc["lab"]["Cc_range_MPa"][1] == pytest.approx(lab_c["axial_stress_MPa"][:200].max())
+    cmp = compare(model, lab)
+    assert "yield, Pacheco Silva" in cmp.describe()
+    assert plot_compression(cmp, tmp_path / "elog.png").stat().st_size > 10_000

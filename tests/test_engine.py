@@ -409,3 +409,25 @@ def test_two_ranks_use_the_decks_grid_and_reproduce_the_curve(engine_run, tmp_pa
     assert strain_two == pytest.approx(strain_one, rel=0.08)
     m1 = engine_run.result.summary["constrained_modulus_MPa"]
     assert two.summary["constrained_modulus_MPa"] == pytest.approx(m1, rel=0.25)
+
+
+@liggghts
+def test_summary_and_result_folder_carry_the_compression_quantities(engine_run, tmp_path):
+    """A real curve: a compression index and a swelling index on its e-log curve (the
+    unload swells back less than the first loading compressed), both yield stresses, the
+    secant modulus beside the summary's own, and the e-log figure in the result folder."""
+    from liggghts_oedo.results import write_result
+    res = engine_run.result
+    comp = res.summary["compression"]
+    assert comp["void_ratio_source"] == "void_ratio column"
+    assert 0 < comp["swelling"][0]["Cs"] < comp["Cc"]
+    lo, hi = comp["Cc_range_MPa"]
+    assert hi == pytest.approx(res.curve.loc[res.curve["stage"] <= 1, "axial_stress_MPa"].max())
+    assert lo == pytest.approx(hi / 10 ** 0.5)
+    assert comp["yield_casagrande_MPa"] > 0 and comp["yield_pacheco_silva_MPa"] > 0
+    assert comp["secant_modulus_MPa"] == pytest.approx(res.summary["constrained_modulus_MPa"])
+    assert comp["tangent_modulus_MPa"] > 0
+    json.dumps(comp)
+    out = write_result(res, tmp_path / "result")
+    assert (out / "e_log_stress.png").stat().st_size > 10_000
+    assert json.loads((out / "summary.json").read_text())["compression"]["Cc"] == comp["Cc"]

@@ -48,6 +48,8 @@ def cmd_run(args):
           f"({s['constrained_modulus']['range_MPa'][0]:g}-{s['constrained_modulus']['range_MPa'][1]:g} MPa secant), "
           f"K {s['initial_permeability_m2']*1e6:.3g} -> {s['final_permeability_m2']*1e6:.3g} mm2 "
           f"(-{s['permeability_reduction_percent']:.1f} %)")
+    from .results import compression_of
+    print(compression_of(res).describe())
     print(f"results in {out}/")
 
 

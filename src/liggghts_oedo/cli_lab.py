@@ -96,7 +96,7 @@ def _lab_and_case(args):
 
 
 def cmd_compare(args):
-    from .compare import plot_comparison, same_stress_path
+    from .compare import plot_comparison, plot_compression, same_stress_path
     from .results import ResultFolder, write_json
     from .simulation import run_case
     lab, case = _lab_and_case(args)
@@ -114,6 +114,7 @@ def cmd_compare(args):
     out = Path(args.output or Path("results") / f"{case.name}-vs-{lab.name}")
     with ResultFolder(out) as d:
         plot_comparison(cmp, d / "comparison.png")
+        plot_compression(cmp, d / "e_log_stress.png")
         write_json(d / "comparison.json", {**cmp.to_json(), "strain_error": cmp.strain_error,
                                            "toe_corrected_error": cmp.toe_corrected_error,
                                            "toe": cmp.toe,
@@ -127,7 +128,8 @@ def cmd_compare(args):
         (d / "case.toml").write_text(case.to_toml())
     if args.json:
         write_json(args.json, cmp.to_json())
-    print(f"comparison in {out}/ (comparison.png, comparison.json, residuals.csv)")
+    print(f"comparison in {out}/ (comparison.png, e_log_stress.png, comparison.json, "
+          "residuals.csv)")
 
 
 def cmd_calibrate(args):

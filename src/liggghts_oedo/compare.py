@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from .analysis.compression import CompressionComparison, analyse_compression
 from .analysis.curve import constrained_modulus
 from .errors import OedoError
 from .lab import STRAIN, STRESS, LabTest, branch_ranges
@@ -71,12 +72,25 @@ class Comparison:
     toe: dict | None = None                    # stress_MPa, lab_strain, model_strain
 
     def to_json(self) -> dict:
-        """The --json document: exactly error, regions, initial_porosity, constrained_modulus_MPa."""
+        """The --json document: exactly error, regions, initial_porosity,
+        constrained_modulus_MPa and compression."""
         return {"error": _num(self.error),
                 "regions": {k: _num(v) for k, v in self.regions.items()},
                 "initial_porosity": {k: _num(v) for k, v in self.initial_porosity.items()},
                 "constrained_modulus_MPa": {k: _num(v) for k, v in
-                                            self.constrained_modulus_MPa.items()}}
+                                            self.constrained_modulus_MPa.items()},
+                "compression": self.compression().to_json()}
+
+    def compression(self) -> CompressionComparison:
+        """Cc, Cs, yield stresses, tangent modulus and K0 of model and lab, over the
+        comparison's modulus range (computed when asked: calibrations compare often)."""
+        lo, hi = self.modulus_range_MPa
+        n_m, n_l = self.initial_porosity["model"], self.initial_porosity["lab"]
+        return CompressionComparison(
+            analyse_compression(self.model_curve, modulus_range=(lo * 1e6, hi * 1e6),
+                                initial_void_ratio=None if n_m is None else n_m / (1 - n_m)),
+            analyse_compression(self.lab.curve, modulus_range=(lo * 1e6, hi * 1e6),
+                                initial_void_ratio=None if n_l is None else n_l / (1 - n_l)))
 
     def worst(self) -> dict:
         """The lab point with the largest stress misfit at matched strain."""
@@ -117,6 +131,7 @@ class Comparison:
         lo, hi = self.modulus_range_MPa
         lines.append(f"  constrained modulus ({lo:g}-{hi:.4g} MPa secant, first loading): "
                      f"model {_f(M['model'], '.1f')} MPa, lab {_f(M['lab'], '.1f')} MPa")
+        lines.append(self.compression().describe())
         w = self.worst()
         lines.append(f"  largest misfit: {w['branch']} branch ({w['region']}) at strain "
                      f"{w['strain']:.3%}: model {w['stress_model_MPa']:.4g} MPa, lab "
@@ -474,3 +489,17 @@ def plot_comparison(cmps, path, title: str = ""):
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_compression(cmp: Comparison, path, title: str = ""):
+    """Model and lab on one e-log sigma' figure, with their tangent moduli."""
+    from .analysis.compression import with_void_ratio
+    from .plots import e_log_stress
+    both = cmp.compression()
+    n_m, n_l = cmp.initial_porosity["model"], cmp.initial_porosity["lab"]
+    return e_log_stress(
+        {cmp.label: (with_void_ratio(cmp.model_curve, None if n_m is None else n_m / (1 - n_m)),
+                     both.model),
+         "lab": (with_void_ratio(cmp.lab.curve, None if n_l is None else n_l / (1 - n_l)),
+                 both.lab)},
+        path, title=title or f"{cmp.label} against lab {cmp.lab.name}")

@@ -10,6 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 BRANCH_STYLE = {"load": "-", "unload": "--", "reload": "-."}
+LAB_MARKER = {"load": ".", "unload": "x", "reload": "+"}
 
 
 def _branches(ax, curve, x, y, label, color=None, **kw):
@@ -72,3 +73,63 @@ def porosity_permeability(curve, path, title=""):
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def e_log_stress(curves: dict, path, title: str = ""):
+    """Void ratio against log vertical stress (left) and the tangent constrained modulus
+    M(sigma) (right), each curve's branches in their line styles, its Casagrande (v) and
+    Pacheco Silva (s) yield stresses marked on it. curves: label -> (curve DataFrame,
+    CompressionCurve of it); a curve without void ratio or porosity (see
+    compression.with_void_ratio) shows its modulus only. The label "lab" is drawn in black."""
+    from .analysis.compression import void_ratio
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.4))
+    for i, (label, (curve, comp)) in enumerate(curves.items()):
+        colour = "k" if label == "lab" else f"C{i}"
+        e, _ = void_ratio(curve)
+        if e is not None:
+            c = curve.assign(_e=e)
+            c = c[c["axial_stress_MPa"] > 0]
+            text = (f"{label}: Cc {_num(comp.Cc, '.3f')}, "
+                    f"Cs {', '.join(_num(s.Cs, '.3f') for s in comp.swelling) or 'n/a'}")
+            if label == "lab":    # measured points, a marker per branch
+                for j, (name, part) in enumerate(c.groupby("branch", sort=False)):
+                    a1.plot(part["axial_stress_MPa"], part["_e"], LAB_MARKER.get(name, "."),
+                            color=colour, ms=3, label=f"{text} ({name})" if j == 0 else f"lab ({name})")
+            else:
+                _branches(a1, c, "axial_stress_MPa", "_e", text, color=colour, lw=1.4)
+            s = c["axial_stress_MPa"].to_numpy()
+            for value, marker, name in ((comp.yield_casagrande_MPa, "v", "Casagrande"),
+                                        (comp.yield_pacheco_silva_MPa, "s", "Pacheco Silva")):
+                if value is not None and s.min() <= value <= s.max():
+                    first = c[c["branch"] == "load"]
+                    ey = np.interp(np.log10(value), np.log10(first["axial_stress_MPa"]), first["_e"])
+                    a1.plot([value], [ey], marker, color=colour, ms=7, mfc="none",
+                            label=f"{label}: {name} {value:.3g} MPa")
+        for mc in comp.modulus_curves:
+            sub = np.array(mc.stress_MPa, float)
+            M = np.array([np.nan if v is None else v for v in mc.values], float)
+            a2.plot(sub, M, BRANCH_STYLE.get(mc.label, "-"), color=colour,
+                    label=f"{label} ({mc.label})")
+    a1.set_xscale("log")
+    a1.set_xlabel("vertical stress (MPa)")
+    a1.set_ylabel("void ratio e")
+    a1.grid(alpha=0.3, which="both")
+    a1.legend(fontsize=7)
+    finite = np.concatenate([l.get_ydata()[np.isfinite(l.get_ydata())] for l in a2.get_lines()]
+                            or [np.zeros(1)])
+    if finite.size:    # the smoothed slope of a noisy toe can run away: keep the scale readable
+        a2.set_ylim(0, 1.3 * float(np.percentile(finite, 95)) or 1)
+    a2.set_xscale("log")
+    a2.set_xlabel("vertical stress (MPa)")
+    a2.set_ylabel("tangent constrained modulus M (MPa)")
+    a2.grid(alpha=0.3, which="both")
+    a2.legend(fontsize=7, ncol=2)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return Path(path)
+
+
+def _num(v, spec):
+    return "n/a" if v is None else format(v, spec)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import plots
+from .analysis.compression import analyse_compression
 
 CURVE_COLUMNS = ["axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
                  "void_ratio", "permeability_m2", "stage", "branch"]
@@ -66,8 +67,14 @@ class ResultFolder:
         return False
 
 
+def compression_of(result):
+    """The compression quantities of a simulation Result, over its case's modulus range."""
+    return analyse_compression(result.curve,
+                               modulus_range=result.case["analysis.modulus_stress_range"])
+
+
 def write_result(result, out_dir, command: str | None = None) -> Path:
-    """results/<case>/: curve.csv, summary.json, snapshots.csv, three PNG plots."""
+    """results/<case>/: curve.csv, summary.json, snapshots.csv, the PNG plots."""
     with ResultFolder(out_dir, command) as d:
         c = result.curve
         cols = CURVE_COLUMNS + [k for k in c.columns if k not in CURVE_COLUMNS]
@@ -82,4 +89,5 @@ def write_result(result, out_dir, command: str | None = None) -> Path:
         name = result.case.name
         plots.stress_strain({name: c}, d / "stress_strain.png", title=name)
         plots.porosity_permeability(c, d / "porosity_permeability.png", title=name)
+        plots.e_log_stress({name: (c, compression_of(result))}, d / "e_log_stress.png", title=name)
     return Path(out_dir)

@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
+from .analysis.compression import analyse_compression
 from .analysis.curve import constrained_modulus, oedometer_curve
 from .analysis.permeability import kozeny_carman, void_ratio
 from .analysis.porosity import window_porosity
@@ -311,6 +312,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
                        "test_loop": done.get("loop_time_s"),
                        "test_wall": done.get("wall_time_s")},
         "steps": done.get("steps"),
+        "compression": analyse_compression(curve, modulus_range=(lo, hi)).to_json(),
     }
     if len(win):
         w0, w1 = float(win["porosity_window"].iloc[0]), float(win["porosity_window"].iloc[-1])

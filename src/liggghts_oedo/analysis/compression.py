@@ -95,6 +95,12 @@ def void_ratio(curve: pd.DataFrame, initial_void_ratio: float | None = None):
     return None, "no void_ratio or porosity column and no initial porosity"
 
 
+def with_void_ratio(curve: pd.DataFrame, initial_void_ratio: float | None = None) -> pd.DataFrame:
+    """The curve with a void_ratio column wherever ``void_ratio`` can find one."""
+    e, _ = void_ratio(curve, initial_void_ratio)
+    return curve if e is None or "void_ratio" in curve else curve.assign(void_ratio=e)
+
+
 @dataclass(frozen=True)
 class Line:
     """e = e_mean + slope (x - x_mean), fitted over [lo, hi] MPa."""
@@ -195,13 +201,21 @@ class CompressionCurve:
     notes: list = field(default_factory=list)
 
     def scalars(self) -> dict:
-        """The headline numbers, one value each (Cs: one per unload branch)."""
+        """The headline numbers, one value each (Cs: one per unload branch), the ones a
+        comparison sets side by side."""
         return {"Cc": self.Cc, "Cs": [s.Cs for s in self.swelling],
                 "yield_casagrande_MPa": self.yield_casagrande_MPa,
                 "yield_pacheco_silva_MPa": self.yield_pacheco_silva_MPa,
                 "secant_modulus_MPa": self.secant_modulus_MPa,
                 "tangent_modulus_MPa": self.tangent_modulus_MPa,
                 "K0_virgin": self.K0.virgin_mean if self.K0 else None}
+
+    def ranges(self) -> dict:
+        """The stress ranges (MPa) the scalars were taken over."""
+        return {"Cc_range_MPa": self.Cc_range_MPa,
+                "Cs_range_MPa": [s.range_MPa for s in self.swelling],
+                "modulus_range_MPa": self.modulus_range_MPa,
+                "tangent_modulus_at_MPa": self.tangent_modulus_at_MPa}
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -406,3 +420,54 @@ def lateral_ratio(curve: pd.DataFrame, branches, range_MPa) -> K0Result | None:
         if m.sum() >= 3 and np.ptp(s[idx][m]) > 0:
             out.virgin_incremental = float(np.polyfit(s[idx][m], lateral[idx][m], 1)[0])
     return out
+
+
+def difference(model: dict, lab: dict) -> dict:
+    """model - lab of each scalar (element-wise for Cs; None where either is missing)."""
+    def diff(a, b):
+        if isinstance(a, list) or isinstance(b, list):
+            a, b = a or [], b or []
+            return [diff(x, y) for x, y in zip(a, b)]
+        return None if a is None or b is None else float(a - b)
+    return {k: diff(model[k], lab[k]) for k in model}
+
+
+@dataclass
+class CompressionComparison:
+    """The compression quantities of a model curve beside a lab curve's."""
+    model: CompressionCurve
+    lab: CompressionCurve
+
+    def to_json(self) -> dict:
+        m, l = self.model.scalars(), self.lab.scalars()
+        return _jsonable({"model": {**m, **self.model.ranges()},
+                          "lab": {**l, **self.lab.ranges()},
+                          "difference": difference(m, l)})
+
+    def describe(self) -> str:
+        m, l = self.model.scalars(), self.lab.scalars()
+        d = difference(m, l)
+        rows = [("Cc", "Cc", ".4f")] + [
+            (f"Cs (unload {i + 1})", ("Cs", i), ".4f") for i in range(max(len(m["Cs"]), len(l["Cs"])))] + [
+            ("yield, Casagrande (MPa)", "yield_casagrande_MPa", ".3g"),
+            ("yield, Pacheco Silva (MPa)", "yield_pacheco_silva_MPa", ".3g"),
+            ("tangent modulus (MPa)", "tangent_modulus_MPa", ".1f"),
+            ("K0, first loading", "K0_virgin", ".3f")]
+
+        def get(doc, key):
+            if isinstance(key, tuple):
+                v = doc[key[0]]
+                return v[key[1]] if key[1] < len(v) else None
+            return doc[key]
+        lines = [f"  {'compression':<27} {'model':>9} {'lab':>9} {'model-lab':>10}"]
+        for name, key, spec in rows:
+            lines.append(f"  {name:<27} {_fmt(get(m, key), spec):>9} {_fmt(get(l, key), spec):>9} "
+                         f"{_fmt(get(d, key), '+' + spec):>10}")
+        lines.append(f"  (Cc over model {_range(self.model.Cc_range_MPa)}, lab "
+                     f"{_range(self.lab.Cc_range_MPa)} MPa; tangent modulus at "
+                     f"{_fmt(self.model.tangent_modulus_at_MPa, '.3g')} MPa)")
+        return "\n".join(lines)
+
+
+def _range(r):
+    return "n/a" if r is None else f"{r[0]:.3g}-{r[1]:.3g}"
