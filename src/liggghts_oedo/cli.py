@@ -41,6 +41,10 @@ def cmd_run(args):
     res = run_case(case, _store(args), _profile(args), progress=not args.no_progress and None)
     out = Path(args.output or Path("results") / case.name)
     write_result(res, out)
+    if args.vtk:
+        from .paraview import export_run
+        series = export_run(res.run_dir, out / "vtk")
+        print(f"ParaView: {series.snapshots} snapshots in {out / 'vtk'}/ (particles.pvd, walls.pvd)")
     s = res.summary
     print(f"{case.name}: {s['particle_count']} particles, initial porosity "
           f"{s['initial_porosity']:.4f} (window {s.get('window', {}).get('initial_porosity', float('nan')):.4f}), "
@@ -98,6 +102,7 @@ def cmd_rate_check(args):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import cli_post
     ap = argparse.ArgumentParser(prog="liggghts-oedo", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -107,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--yes", action="store_true", help="run even if the cost estimate is over budget")
     p.add_argument("--budget-hours", type=float, default=2.0,
                    help="ask for --yes above this many core-hours (default 2)")
+    cli_post.add_run_options(p)
     _common(p)
     p.set_defaults(func=cmd_run)
 
@@ -139,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import cli_lab, diagnose
     from .effects import cli as effects_cli
     cli_lab.add_commands(sub, _common)
+    cli_post.add_commands(sub, _common)
     diagnose.add_commands(sub, _common)
     effects_cli.add_commands(sub, _common)
     from . import reproduce

@@ -1,0 +1,82 @@
+"""Commands that read what is already there: compression (a lab or result folder's
+Cc, Cs, yield stresses, modulus and K0) and vtk (a run as a ParaView time series)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .cli_lab import _lab_options
+
+
+def curve_of(path, args=None):
+    """(label, curve, initial void ratio or None, modulus range in Pa, notes) of a lab
+    folder or CSV (read with the lab options of ``args``), or of a result folder
+    (curve.csv, with its case.toml's modulus range)."""
+    import pandas as pd
+
+    from .case import Case
+    from .cli_lab import _read_lab
+    from .lab import read_lab
+    path = Path(path)
+    if path.is_dir() and (path / "summary.json").exists():
+        case = path / "case.toml"
+        rng = Case.load(case)["analysis.modulus_stress_range"] if case.exists() else (2e6, 10e6)
+        return path.name, pd.read_csv(path / "curve.csv"), None, rng, []
+    lab = _read_lab(args, path) if args is not None else read_lab(path)
+    n0 = lab.initial_porosity
+    return lab.name, lab.curve, None if n0 is None else n0 / (1 - n0), (2e6, 10e6), lab.notes
+
+
+def cmd_compression(args):
+    from .analysis.compression import analyse_compression, with_void_ratio
+    from .plots import e_log_stress
+    from .results import ResultFolder, write_json
+    name, curve, e0, rng, notes = curve_of(args.path, args)
+    if args.modulus_range:
+        lo, _, hi = args.modulus_range.partition(":")
+        rng = (float(lo) * 1e6, float(hi) * 1e6)
+    for n in notes:
+        print(f"note: {n}")
+    comp = analyse_compression(curve, initial_void_ratio=e0, modulus_range=rng)
+    print(f"{name}:")
+    print(comp.describe())
+    if args.json:
+        write_json(args.json, comp.to_json())
+    if args.output:
+        with ResultFolder(args.output) as d:
+            write_json(d / "compression.json", comp.to_json())
+            e_log_stress({name: (with_void_ratio(curve, e0), comp)}, d / "e_log_stress.png",
+                         title=name)
+        print(f"compression in {args.output}/ (compression.json, e_log_stress.png)")
+
+
+def cmd_vtk(args):
+    from .paraview import export_run
+    series = export_run(args.path, args.output)
+    print(f"{series.snapshots} snapshots in {args.output}/: open {series.particles.name} and "
+          f"{series.walls.name} in ParaView")
+
+
+def add_commands(sub, common):
+    p = sub.add_parser("compression", help="Cc, Cs, yield stresses, tangent modulus and K0 of "
+                       "a lab curve or a result folder")
+    p.add_argument("path", help="lab folder (curve.csv + meta.json) or CSV, or a result folder")
+    p.add_argument("--modulus-range", metavar="LO:HI",
+                   help="stress range of the modulus and K0 in MPa (default: the result's case, "
+                   "else 2:10)")
+    p.add_argument("--json", metavar="FILE", help="write the compression section as JSON")
+    p.add_argument("-o", "--output", help="folder for compression.json and e_log_stress.png")
+    _lab_options(p)
+    p.set_defaults(func=cmd_compression)
+
+    p = sub.add_parser("vtk", help="a stored run or a result folder's run as a ParaView time "
+                       "series (.pvd + .vtu)")
+    p.add_argument("path", help="run directory (runs/test-...) or result folder")
+    p.add_argument("-o", "--output", required=True, help="folder to write")
+    p.set_defaults(func=cmd_vtk)
+
+
+def add_run_options(p: argparse.ArgumentParser):
+    p.add_argument("--vtk", action="store_true",
+                   help="also write the particles and walls as a ParaView time series into "
+                   "<result folder>/vtk/")
