@@ -15,7 +15,7 @@ from liggghts_oedo.compare import (REGIONS, ComparisonError, compare, plot_compa
 from liggghts_oedo.lab import LabTest, read_lab
 from liggghts_oedo.testing import assert_matches_lab
 
-from test_lab import META, write_lab
+from test_lab import META, protocol_curve, write_lab
 
 
 @pytest.fixture
@@ -99,7 +99,7 @@ def test_json_keys_exactly(lab, tmp_path):
     cmp = compare(model_from(lab, n0=0.44), lab)
     doc = cmp.to_json()
     assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa",
-                        "compression"}
+                        "compression", "lateral_error"}
     assert set(doc["regions"]) == set(REGIONS)
     assert doc["initial_porosity"] == {"model": 0.44, "lab": 0.45}
     assert set(doc["constrained_modulus_MPa"]) == {"model", "lab"}
@@ -153,7 +153,7 @@ def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
           "--no-progress"])
     doc = json.loads(out.read_text())
     assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa",
-                        "compression"}
+                        "compression", "lateral_error"}
     assert set(doc["regions"]) == set(REGIONS)
     assert doc["error"] > 0.02          # 25 GPa against a 32 GPa specimen
     text = capsys.readouterr().out
@@ -238,3 +238,25 @@ def test_compression_model_beside_lab_with_the_difference(tmp_path):
     cmp = compare(model, lab)
     assert "yield, Pacheco Silva" in cmp.describe()
     assert plot_compression(cmp, tmp_path / "elog.png").stat().st_size > 10_000
+
+
+def test_lateral_stress_read_and_compared(tmp_path):
+    """Lab sigma_h = 0.4 sigma_v, written in kPa (declared); the model's is 0.5 sigma_v on the
+    same axial curve. The lateral misfit is (0.5 - 0.4) sigma_v / (0.4 R) = 0.25 sigma_v / R
+    at every lab point: the headline's error of a model 25 % stiffer in axial stress. The
+    first-loading K0 differs by 0.1."""
+    e, s = protocol_curve()
+    meta = dict(META, columns=dict(META["columns"], lateral_stress_MPa="kPa"))
+    lab = read_lab(write_lab(tmp_path / "lat", meta=meta, extra={"lateral_stress_MPa": 400 * s}))
+    assert lab.curve["lateral_stress_MPa"].to_numpy() == pytest.approx(0.4 * s)
+    model = model_from(lab).assign(lateral_stress_MPa=0.5 * lab.curve["axial_stress_MPa"])
+    cmp = compare(model, lab)
+    stiffer = compare(model_from(lab, stress=1.25 * lab.curve["axial_stress_MPa"]), lab)
+    assert cmp.lateral_error == pytest.approx(stiffer.error, rel=1e-9)
+    assert cmp.error == pytest.approx(0, abs=1e-12)
+    doc = cmp.to_json()
+    assert doc["lateral_error"] == pytest.approx(stiffer.error)
+    assert doc["compression"]["lab"]["K0_virgin"] == pytest.approx(0.4)
+    assert doc["compression"]["difference"]["K0_virgin"] == pytest.approx(0.1)
+    assert "lateral stress misfit" in cmp.describe()
+    assert compare(model_from(lab), lab).lateral_error is None   # the model has none

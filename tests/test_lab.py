@@ -235,3 +235,25 @@ def test_cli_case_from_lab(tmp_path, capsys):
     case = Case.load(out)
     assert case["specimen.particle_count"] > 400
     assert "particles in a 6 mm cell" in capsys.readouterr().out
+
+
+def test_case_from_lab_without_the_specimen_size_gets_a_representative_cell(tmp_path):
+    """No diameter or height: --max-particles spheres in a cell as tall as wide. For 0.7 mm
+    spheres at porosity 0.45, 3000 of them fill (1 - n) pi D^3/4 = N pi d^3/6, so
+    D = d (2 N / (3 (1 - n)))^(1/3) = 0.7 mm x (6000/1.65)^(1/3) = 10.76 mm."""
+    meta = json.loads(json.dumps(META))
+    meta["specimen"] = {"initial_porosity": 0.45}
+    lab = read_lab(write_lab(tmp_path / "lab", meta=meta))
+    notes = []
+    case = case_from_lab(lab, max_particles=3000, notes=notes)
+    assert case["specimen.particle_count"] == 3000
+    assert case["specimen.cell_diameter"] == pytest.approx(0.7e-3 * (6000 / 1.65) ** (1 / 3),
+                                                           rel=1e-6)
+    assert any("does not state its specimen size" in n and "3,000 particles" in n for n in notes)
+    assert not any("scaled the cell" in n for n in notes)
+    # no porosity either: a typical one, said so
+    del meta["specimen"]
+    notes = []
+    case = case_from_lab(read_lab(write_lab(tmp_path / "bare", meta=meta)), notes=notes)
+    assert case["specimen.particle_count"] == 3000
+    assert any("typical value" in n for n in notes)

@@ -28,6 +28,10 @@ span. It is a fraction of the lab stress range: 0.01 = 1 %.
 - ``reloading``: reload branches below the largest stress reached before.
 
 A region the lab curve does not visit has no error (None; null in JSON).
+
+**Lateral error**: where model and lab both have ``lateral_stress_MPa``, the headline's
+measure on it (RMS lateral stress misfit at matched strain over the lab's lateral stress
+range); None otherwise. K0 itself is compared in the compression section.
 """
 from __future__ import annotations
 
@@ -39,7 +43,7 @@ import pandas as pd
 from .analysis.compression import CompressionComparison, analyse_compression
 from .analysis.curve import constrained_modulus
 from .errors import OedoError
-from .lab import STRAIN, STRESS, LabTest, branch_ranges
+from .lab import LATERAL, STRAIN, STRESS, LabTest, branch_ranges
 
 REGIONS = ("seating", "low", "mid", "high", "unloading", "reloading")
 LEVELS = {"seating": (0.0, 0.05), "low": (0.05, 0.30), "mid": (0.30, 0.65), "high": (0.65, np.inf)}
@@ -70,16 +74,18 @@ class Comparison:
     label: str = "model"
     toe_corrected_error: float | None = None   # the error with the model's toe on the lab's
     toe: dict | None = None                    # stress_MPa, lab_strain, model_strain
+    lateral_error: float | None = None         # the headline's measure on the lateral stress
 
     def to_json(self) -> dict:
         """The --json document: exactly error, regions, initial_porosity,
-        constrained_modulus_MPa and compression."""
+        constrained_modulus_MPa, compression and lateral_error."""
         return {"error": _num(self.error),
                 "regions": {k: _num(v) for k, v in self.regions.items()},
                 "initial_porosity": {k: _num(v) for k, v in self.initial_porosity.items()},
                 "constrained_modulus_MPa": {k: _num(v) for k, v in
                                             self.constrained_modulus_MPa.items()},
-                "compression": self.compression().to_json()}
+                "compression": self.compression().to_json(),
+                "lateral_error": _num(self.lateral_error)}
 
     def compression(self) -> CompressionComparison:
         """Cc, Cs, yield stresses, tangent modulus and K0 of model and lab, over the
@@ -131,6 +137,9 @@ class Comparison:
         lo, hi = self.modulus_range_MPa
         lines.append(f"  constrained modulus ({lo:g}-{hi:.4g} MPa secant, first loading): "
                      f"model {_f(M['model'], '.1f')} MPa, lab {_f(M['lab'], '.1f')} MPa")
+        if self.lateral_error is not None:
+            lines.append(f"  lateral stress misfit at matched strain: {self.lateral_error:.2%} of "
+                         "the lab's lateral stress range")
         lines.append(self.compression().describe())
         w = self.worst()
         lines.append(f"  largest misfit: {w['branch']} branch ({w['region']}) at strain "
@@ -327,7 +336,11 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
     e_mod = curve[STRAIN].to_numpy(float)
     s_mod = curve[STRESS].to_numpy(float)
 
+    lateral = LATERAL in curve and LATERAL in lab_c
+    h_mod = curve[LATERAL].to_numpy(float) if lateral else None
+    h_lab = lab_c[LATERAL].to_numpy(float) if lateral else None
     n = len(lab_c)
+    hm = np.full(n, np.nan)
     sm = np.full(n, np.nan)
     em = np.full(n, np.nan)
     w = np.zeros(n)
@@ -343,6 +356,8 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
         el, sl = e_lab[la:lb], s_lab[la:lb]
         sm[la:lb] = fn.stress_at(el)
         em[la:lb] = fn.strain_at(sl)
+        if lateral:
+            hm[la:lb] = _Branch(e_mod[ma:mb], h_mod[ma:mb], mname).stress_at(el)
         w[la:lb] = _trapezoid_weights(el)
         branch[la:lb] = lname
         if lname == "unload":
@@ -390,6 +405,11 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
         M["model"] = constrained_modulus(curve, lo, hi)["secant_MPa"]
         M["lab"] = constrained_modulus(lab_c, lo, hi)["secant_MPa"]
     err = _wrms(rs_u, w_u)
+    lateral_err = None
+    if lateral:
+        R_h = float(h_lab.max() - h_lab.min())
+        if R_h > 0:
+            lateral_err = _wrms(((hm - h_lab) / R_h)[used], w[used])
     toe_info, toe_err = None, None
     if toe_corrected:
         toe = toe_reference(lab)
@@ -406,7 +426,7 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
         normalisation={"stress_range_MPa": R_s, "strain_range": R_e},
         points=points, branches=branches, warnings=warnings, model_curve=curve, lab=lab,
         label=label or (case.name if case is not None else "model"),
-        toe_corrected_error=toe_err, toe=toe_info)
+        toe_corrected_error=toe_err, toe=toe_info, lateral_error=lateral_err)
 
 
 def _path_warnings(case, lab: LabTest) -> list[str]:

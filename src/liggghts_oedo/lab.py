@@ -4,7 +4,8 @@ A lab folder holds
 
 - ``curve.csv``: rows in test order (loading, unloading and reloading all
   included); columns ``axial_strain`` (dimensionless, from the seating point)
-  and ``axial_stress_MPa``; optional ``bottom_stress_MPa`` and ``porosity``.
+  and ``axial_stress_MPa``; optional ``bottom_stress_MPa``, ``porosity`` and
+  ``lateral_stress_MPa`` (the ring's radial stress, for K0).
   Other columns are ignored.
 - ``meta.json``::
 
@@ -38,10 +39,12 @@ import pandas as pd
 
 from .case import Case, Stage
 from .errors import LabDataError
+from .psd import PSD
 
 STRAIN = "axial_strain"
 STRESS = "axial_stress_MPa"
-OPTIONAL = ("bottom_stress_MPa", "porosity")
+LATERAL = "lateral_stress_MPa"
+OPTIONAL = ("bottom_stress_MPa", "porosity", LATERAL)
 
 STRAIN_UNITS = {"1": 1.0, "-": 1.0, "": 1.0, "dimensionless": 1.0, "fraction": 1.0,
                 "%": 0.01, "percent": 0.01, "pct": 0.01, "permil": 1e-3, "‰": 1e-3}
@@ -54,6 +57,7 @@ MAX_PLAUSIBLE_STRAIN = 0.5
 MAX_PLAUSIBLE_STRESS_MPA = 2000.0
 STAGE_TOLERANCE = 0.03   # a stage counts as reached within 3 % of its stress span
 DEFAULT_SEATING_KPA = 50.0
+DEFAULT_POROSITY = 0.40      # a representative cell's porosity when the lab states none
 
 
 @dataclass
@@ -165,10 +169,10 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
                                                  "strain")
     stress_factor = _unit_factor(p_unit, STRESS_UNITS, csv_path, stress_col, "stress")
     curve[STRESS] = curve[STRESS] * stress_factor
-    if "bottom_stress_MPa" in curve:
-        curve["bottom_stress_MPa"] *= _unit_factor(columns.get("bottom_stress_MPa", p_unit),
-                                                   STRESS_UNITS, csv_path, "bottom_stress_MPa",
-                                                   "stress")
+    for col in ("bottom_stress_MPa", LATERAL):   # in the axial stress's unit unless declared
+        if col in curve:
+            curve[col] *= _unit_factor(columns.get(col, p_unit), STRESS_UNITS, csv_path, col,
+                                       "stress")
 
     stage_list = _stages(stages if stages is not None else test_meta.get("stages"), mfile)
     _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
@@ -479,6 +483,32 @@ MAX_PARTICLES = 3000
 MIN_CELL_DIAMETERS = 12      # scaled-down cell keeps at least this many d50 across
 
 
+def _lab_psd(particles: dict, template_case: Case | None):
+    if "sizes_m" in particles:
+        return PSD(tuple(particles["sizes_m"]), tuple(particles["fractions"]))
+    return template_case.psd
+
+
+def representative_specimen(psd, initial_porosity: float | None, max_particles: int,
+                            notes: list) -> dict:
+    """A cell for a lab that does not state its specimen size: ``max_particles`` spheres,
+    as tall as it is wide (at least MIN_CELL_DIAMETERS d50 across), at the lab's initial
+    porosity, else DEFAULT_POROSITY; the choice is added to ``notes``. Without the size
+    the particle count is a choice, not the lab's, so the porosity only sets the cell."""
+    n0 = initial_porosity if initial_porosity is not None else DEFAULT_POROSITY
+    vp = psd.mean_particle_volume()
+    # a hair under the cap, so rounding never takes the count over it
+    D = (4 * max_particles * (1 - 1e-9) * vp / ((1 - n0) * math.pi)) ** (1 / 3)
+    D = max(D, MIN_CELL_DIAMETERS * psd.percentile_diameter(50), 4.2 * float(psd.d.max()))
+    N = (1 - n0) * math.pi * D ** 3 / 4 / vp
+    notes.append(f"the lab does not state its specimen size (specimen.diameter_mm and "
+                 f"height_mm): a representative cell {D * 1e3:.4g} mm wide and tall holds "
+                 f"{N:,.0f} particles (--max-particles {max_particles:,}) at porosity {n0:g}" +
+                 ("" if initial_porosity is not None else
+                  " (no initial porosity stated either: a typical value; calibrate the packing)"))
+    return {"diameter_m": D, "height_m": D, "initial_porosity": n0}
+
+
 def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
                   max_particles: int = MAX_PARTICLES, name: str | None = None,
                   notes: list | None = None) -> Case:
@@ -504,6 +534,9 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
         notes.append("no template case: particle Young's modulus starts at 25 GPa (calibrate it)")
     data["name"] = name or f"lab_{lab.name}"
     sp, pa = lab.specimen, lab.particles
+    if not ("diameter_m" in sp and "height_m" in sp) and ("sizes_m" in pa or template_case):
+        sp = representative_specimen(_lab_psd(pa, template_case), lab.initial_porosity,
+                                     max_particles, notes)
     missing = [k for k, have in (("specimen.diameter_mm", "diameter_m" in sp),
                                  ("specimen.height_mm", "height_m" in sp),
                                  ("specimen.initial_porosity", "initial_porosity" in sp))
@@ -528,9 +561,7 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
     if "youngs_modulus" in pa:
         particle["youngs_modulus"] = f"{pa['youngs_modulus'] / 1e9:.10g} GPa"
 
-    from .psd import PSD
-    psd_obj = (PSD(tuple(pa["sizes_m"]), tuple(pa["fractions"])) if "sizes_m" in pa
-               else template_case.psd)
+    psd_obj = _lab_psd(pa, template_case)
     D, H, n0 = sp["diameter_m"], sp["height_m"], sp["initial_porosity"]
     vp = psd_obj.mean_particle_volume()
     N = (1 - n0) * math.pi * D ** 2 / 4 * H / vp
