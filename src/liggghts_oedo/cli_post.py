@@ -8,36 +8,39 @@ from pathlib import Path
 from .cli_lab import _lab_options
 
 
-def curve_of(path, args=None):
-    """(label, curve, initial void ratio or None, modulus range in Pa, notes) of a lab
-    folder or CSV (read with the lab options of ``args``), or of a result folder
-    (curve.csv, with its case.toml's modulus range)."""
+def compression_of_path(path, args, modulus_range=None):
+    """(label, curve to plot, CompressionCurve, notes) of a result folder (curve.csv, over
+    its case.toml's modulus range) or of a lab folder or CSV (read with the lab options
+    of ``args``)."""
     import pandas as pd
 
+    from .analysis.compression import analyse_compression, with_void_ratio
+    from .api import compression
     from .case import Case
     from .cli_lab import _read_lab
-    from .lab import read_lab
     path = Path(path)
     if path.is_dir() and (path / "summary.json").exists():
         case = path / "case.toml"
-        rng = Case.load(case)["analysis.modulus_stress_range"] if case.exists() else (2e6, 10e6)
-        return path.name, pd.read_csv(path / "curve.csv"), None, rng, []
-    lab = _read_lab(args, path) if args is not None else read_lab(path)
+        rng = modulus_range or (Case.load(case)["analysis.modulus_stress_range"]
+                                if case.exists() else (2e6, 10e6))
+        curve = pd.read_csv(path / "curve.csv")
+        return path.name, curve, analyse_compression(curve, modulus_range=rng), []
+    lab = _read_lab(args, path)
     n0 = lab.initial_porosity
-    return lab.name, lab.curve, None if n0 is None else n0 / (1 - n0), (2e6, 10e6), lab.notes
+    curve = with_void_ratio(lab.curve, None if n0 is None else n0 / (1 - n0))
+    return lab.name, curve, compression(lab, modulus_range), lab.notes
 
 
 def cmd_compression(args):
-    from .analysis.compression import analyse_compression, with_void_ratio
     from .plots import e_log_stress
     from .results import ResultFolder, write_json
-    name, curve, e0, rng, notes = curve_of(args.path, args)
+    rng = None
     if args.modulus_range:
         lo, _, hi = args.modulus_range.partition(":")
         rng = (float(lo) * 1e6, float(hi) * 1e6)
+    name, curve, comp, notes = compression_of_path(args.path, args, rng)
     for n in notes:
         print(f"note: {n}")
-    comp = analyse_compression(curve, initial_void_ratio=e0, modulus_range=rng)
     print(f"{name}:")
     print(comp.describe())
     if args.json:
@@ -45,8 +48,7 @@ def cmd_compression(args):
     if args.output:
         with ResultFolder(args.output) as d:
             write_json(d / "compression.json", comp.to_json())
-            e_log_stress({name: (with_void_ratio(curve, e0), comp)}, d / "e_log_stress.png",
-                         title=name)
+            e_log_stress({name: (curve, comp)}, d / "e_log_stress.png", title=name)
         print(f"compression in {args.output}/ (compression.json, e_log_stress.png)")
 
 

@@ -67,10 +67,11 @@ class ResultFolder:
         return False
 
 
-def compression_of(result):
-    """The compression quantities of a simulation Result, over its case's modulus range."""
-    return analyse_compression(result.curve,
-                               modulus_range=result.case["analysis.modulus_stress_range"])
+def compression_of(result, modulus_range=None):
+    """The compression quantities of a simulation Result, over ``modulus_range`` (Pa),
+    by default its case's."""
+    return analyse_compression(result.curve, modulus_range=modulus_range or
+                               result.case["analysis.modulus_stress_range"])
 
 
 def write_result(result, out_dir, command: str | None = None) -> Path:
