@@ -197,3 +197,12 @@ def test_json_is_plain_and_complete():
     assert doc["swelling"][0]["Cs"] == pytest.approx(0.02)
     assert "M_MPa" in doc["modulus_curves"][0] and "K0" in doc["K0"]["branches"][0]
     assert doc["smoothing"].startswith("local quadratic")
+
+
+def test_a_flat_first_loading_has_no_yield_stress():
+    s = np.logspace(-1, 1, 100)
+    c = pd.DataFrame({"axial_strain": s / 300, "axial_stress_MPa": s,
+                      "void_ratio": np.full(100, 0.7), "stage": 1, "branch": "load"})
+    r = analyse_compression(c)
+    assert r.Cc == pytest.approx(0, abs=1e-12) and r.yield_casagrande_MPa is None and r.yield_pacheco_silva_MPa is None
+    assert "no yield stress" in r.notes[0]

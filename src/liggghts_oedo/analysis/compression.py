@@ -11,11 +11,11 @@ virgin branch is the first loading. x = log10 of the vertical stress in MPa thro
   each unload branch, its stress range reported.
 - **Yield stress**, on the first loading, both constructions on the same VCL:
   Casagrande (the point of largest curvature of the e-x curve smoothed over
-  +-CURVATURE_HALF_WIDTH decades, at least that far inside the branch, placed between grid
-  points by a parabola through the largest three; the curve's value
-  and tangent there from the standard smoothing; the bisector of the horizontal and the tangent
-  there meets the VCL, in units of e and decades) and Pacheco Silva (the VCL meets the
-  horizontal through the initial void ratio; down to the curve; across to the VCL).
+  +-CURVATURE_HALF_WIDTH decades, searched at least that far inside the branch and placed
+  between grid points by a parabola through the largest three; the bisector of the
+  horizontal and the tangent there, both from the standard smoothing, meets the VCL, in
+  units of e and decades) and Pacheco Silva (the VCL meets the horizontal through the
+  initial void ratio; down to the curve; across to the VCL).
 - **Tangent constrained modulus** M(sigma) = d sigma/d eps = sigma ln10 / (d eps/dx), with
   d eps/dx from the smoother, on a grid every GRID_STEP decades of each branch.
 - **K0** = sigma_h / sigma_v along each branch (smoothed the same way) and on the first
@@ -26,8 +26,8 @@ The smoother: a local quadratic least-squares fit in x with tricube weights over
 of +-SMOOTH_HALF_WIDTH decades (LOESS of degree 2), trusted where the window holds at least
 MIN_WINDOW_POINTS points spanning at least one half-width. A branch's grid (multiples of
 GRID_STEP decades) runs from the median of its MIN_WINDOW_POINTS lowest stresses to the
-median of its highest ones, so a few
-noisy points near zero stress do not stretch it over decades the test never resolved.
+median of its highest ones, so a few noisy points near zero stress do not stretch it over
+decades the test never resolved.
 """
 from __future__ import annotations
 
@@ -37,17 +37,15 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..lab import branch_ranges
+from ..lab import LATERAL, STRAIN, STRESS, branch_ranges
 from .curve import constrained_modulus
 
-STRAIN = "axial_strain"
-STRESS = "axial_stress_MPa"
-LATERAL = "lateral_stress_MPa"
 SMOOTH_HALF_WIDTH = 0.1     # decades of stress
 CURVATURE_HALF_WIDTH = 0.25  # decades: a second derivative needs a wider window
 MIN_WINDOW_POINTS = 5
 GRID_STEP = 0.05            # decades between the reported points of a curve
 CC_SPAN = 0.5               # decades: Cc over the last half log cycle of the first loading
+MIN_CC = 1e-6               # a flatter VCL (round-off on a flat curve) gives no yield stress
 SMOOTHING = (f"local quadratic least squares in log10(stress), tricube weights over "
              f"+-{SMOOTH_HALF_WIDTH:g} decade, reported every {GRID_STEP:g} decade")
 
@@ -126,8 +124,8 @@ def fit_line(x, e, lo_MPa: float, hi_MPa: float) -> Line | None:
 
 def casagrande_point(x_p: float, e_p: float, tangent: float, vcl: Line) -> float | None:
     """x where the bisector of the horizontal through (x_p, e_p) and the tangent of slope
-    ``tangent`` there meets the VCL; None if they do not meet to the right of the VCL's
-    slope (a bisector at least as steep as the VCL)."""
+    ``tangent`` there meets the VCL; None when the bisector is not flatter than the VCL
+    (the two never meet, or meet on the wrong side)."""
     bisector = math.tan(math.atan(tangent) / 2)
     if not bisector > vcl.slope:
         return None
@@ -293,6 +291,9 @@ def _vertex(y, i) -> float:
 
 def yield_stresses(x, e, vcl: Line) -> tuple[float | None, float | None, float | None, list]:
     """(Casagrande, Pacheco Silva, max-curvature stress, notes) of a first loading, MPa."""
+    if not vcl.slope < -MIN_CC:
+        return None, None, None, ["the void ratio does not fall on the first loading's last "
+                                  "half log cycle: no yield stress"]
     notes = []
     grid = _grid(x)
     h = CURVATURE_HALF_WIDTH
