@@ -206,3 +206,31 @@ def test_a_flat_first_loading_has_no_yield_stress():
     r = analyse_compression(c)
     assert r.Cc == pytest.approx(0, abs=1e-12) and r.yield_casagrande_MPa is None and r.yield_pacheco_silva_MPa is None
     assert "no yield stress" in r.notes[0]
+
+
+def test_cli_compression_of_a_lab_folder_and_of_a_result_folder(tmp_path, capsys):
+    """The shipped lab (its porosity column gives e) and the committed demo result (its
+    case's 2-10 MPa range: the secant is the summary's own constrained modulus)."""
+    import json
+
+    from liggghts_oedo.cli import main
+    from liggghts_oedo.lab import read_lab
+
+    from conftest import ROOT
+    lab_dir = ROOT / "lab" / "small_e32_noise0p4"
+    main(["compression", str(lab_dir), "--json", str(tmp_path / "lab.json"),
+          "-o", str(tmp_path / "out")])
+    doc = json.loads((tmp_path / "lab.json").read_text())
+    lab = read_lab(lab_dir)
+    first = lab.curve.iloc[: lab.branches()[0][1]]
+    assert doc["void_ratio_source"] == "porosity column"
+    assert doc["Cc_range_MPa"][1] == pytest.approx(first["axial_stress_MPa"].max())
+    assert len(doc["swelling"]) == 1 and doc["swelling"][0]["branch"] == 2
+    assert (tmp_path / "out" / "e_log_stress.png").stat().st_size > 10_000
+    demo = ROOT / "results" / "uniform_0p7mm_hertz"
+    capsys.readouterr()
+    main(["compression", str(demo)])
+    text = capsys.readouterr().out
+    secant = json.loads((demo / "summary.json").read_text())["constrained_modulus_MPa"]
+    assert f"constrained modulus 2-10 MPa: secant {secant:.1f} MPa" in text
+    assert "Casagrande" in text and "K0: absent" in text

@@ -8,6 +8,17 @@ from pathlib import Path
 from .cli_lab import _lab_options
 
 
+def mpa_range(text: str) -> tuple[float, float]:
+    """'2:10' (MPa) -> (2e6, 1e7) Pa, for argparse."""
+    try:
+        lo, hi = (float(v) * 1e6 for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: write LO:HI in MPa, e.g. 2:10") from None
+    if not 0 <= lo < hi:
+        raise argparse.ArgumentTypeError(f"{text!r}: LO must be below HI")
+    return lo, hi
+
+
 def compression_of_path(path, args, modulus_range=None):
     """(label, curve to plot, CompressionCurve, notes) of a result folder (curve.csv, over
     its case.toml's modulus range) or of a lab folder or CSV (read with the lab options
@@ -34,11 +45,7 @@ def compression_of_path(path, args, modulus_range=None):
 def cmd_compression(args):
     from .plots import e_log_stress
     from .results import ResultFolder, write_json
-    rng = None
-    if args.modulus_range:
-        lo, _, hi = args.modulus_range.partition(":")
-        rng = (float(lo) * 1e6, float(hi) * 1e6)
-    name, curve, comp, notes = compression_of_path(args.path, args, rng)
+    name, curve, comp, notes = compression_of_path(args.path, args, args.modulus_range)
     for n in notes:
         print(f"note: {n}")
     print(f"{name}:")
@@ -63,7 +70,7 @@ def add_commands(sub, common):
     p = sub.add_parser("compression", help="Cc, Cs, yield stresses, tangent modulus and K0 of "
                        "a lab curve or a result folder")
     p.add_argument("path", help="lab folder (curve.csv + meta.json) or CSV, or a result folder")
-    p.add_argument("--modulus-range", metavar="LO:HI",
+    p.add_argument("--modulus-range", metavar="LO:HI", type=mpa_range,
                    help="stress range of the modulus and K0 in MPa (default: the result's case, "
                    "else 2:10)")
     p.add_argument("--json", metavar="FILE", help="write the compression section as JSON")
