@@ -102,3 +102,18 @@ def test_a_real_run_reads_back_with_its_particles_and_walls(engine_run, tmp_path
     ring = m.points[np.unique(tris[wall == 2])]
     assert np.hypot(ring[:, 0], ring[:, 1]).min() >= np.hypot(last.points[:, 0],
                                                               last.points[:, 1]).max()
+
+
+@liggghts
+def test_run_with_vtk_writes_the_series_into_the_result_folder(engine_run, tmp_path, capsys):
+    from liggghts_oedo.cli import main
+
+    from conftest import SMALL_CASE
+    out = tmp_path / "small"
+    main(["run", str(SMALL_CASE), "--runs", str(engine_run.store.root), "-o", str(out),
+          "--vtk", "--no-progress"])
+    text = capsys.readouterr().out
+    assert "Cc " in text and "Pacheco Silva" in text and "ParaView:" in text
+    entries = pvd_entries(out / "vtk" / "particles.pvd")
+    assert len(entries) == len(list(iter_dump(engine_run.test_dir / "snapshots.dump")))
+    assert (out / "vtk" / "walls.pvd").exists() and (out / "e_log_stress.png").exists()

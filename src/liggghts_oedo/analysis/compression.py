@@ -47,7 +47,8 @@ GRID_STEP = 0.05            # decades between the reported points of a curve
 CC_SPAN = 0.5               # decades: Cc over the last half log cycle of the first loading
 MIN_CC = 1e-6               # a flatter VCL (round-off on a flat curve) gives no yield stress
 SMOOTHING = (f"local quadratic least squares in log10(stress), tricube weights over "
-             f"+-{SMOOTH_HALF_WIDTH:g} decade, reported every {GRID_STEP:g} decade")
+             f"+-{SMOOTH_HALF_WIDTH:g} decade, reported every {GRID_STEP:g} decade; "
+             f"Casagrande's curvature over +-{CURVATURE_HALF_WIDTH:g} decade")
 
 
 # ---------------------------------------------------------------------------
