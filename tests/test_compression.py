@@ -234,3 +234,13 @@ def test_cli_compression_of_a_lab_folder_and_of_a_result_folder(tmp_path, capsys
     secant = json.loads((demo / "summary.json").read_text())["constrained_modulus_MPa"]
     assert f"constrained modulus 2-10 MPa: secant {secant:.1f} MPa" in text
     assert "Casagrande" in text and "K0: absent" in text
+
+
+def test_k0_column_against_its_own_vertical_stress():
+    """A run's K0 is sigma_h over the mean plate stress, not the top one: with both columns
+    the incremental K0 is d sigma_h / d (sigma_h / K0). sigma_h = 0.45 (0.9 sigma_top)."""
+    c = elog_curve(0.8, 0.1, 0.02, k0=lambda s: 0.45 * 0.9 * s)
+    c["K0"] = 0.45
+    r = analyse_compression(c, modulus_range=(2e6, 4e6))
+    assert r.K0.virgin_mean == pytest.approx(0.45)
+    assert r.K0.virgin_incremental == pytest.approx(0.45, rel=1e-9)

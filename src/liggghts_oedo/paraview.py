@@ -4,9 +4,10 @@
 with its ``radius`` (m), ``size_class`` (the atom type: one per PSD size class), ``id``, and
 every other per-particle column the dump holds; columns named ``<p>x <p>y <p>z`` become one
 vector (``vx vy vz`` -> ``velocity`` m/s, ``fx fy fz`` -> ``force`` N, ``omegax...`` ->
-``angular_velocity`` rad/s). ``walls.pvd`` lists ``walls_<step>.vtu``: the bottom plate, the
-top plate at its height at that step and the ring, the triangles LIGGGHTS itself used (the
-run's STL files), a ``wall`` cell value telling them apart (0 bottom, 1 top, 2 ring).
+``angular_velocity`` rad/s). ``walls.pvd`` lists ``walls_<step>.vtu``: the bottom plate and
+the top plate (the run's STL meshes, the top at its height at that step) and the ring (the
+deck's analytic cylinder, drawn from the bottom plate to the top plate's highest position),
+a ``wall`` cell value telling them apart (0 bottom, 1 top, 2 ring).
 Times in the .pvd files are simulation seconds. In ParaView, show the particles with the
 Point Gaussian representation scaled by ``radius`` (or a Glyph filter, sphere, scale by
 radius, factor 2).
@@ -14,6 +15,7 @@ radius, factor 2).
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +28,7 @@ from .errors import OedoError
 from .parse import TEST_COLUMNS, Snapshot, iter_dump, parse_table
 
 WALLS = ("bottom", "top", "ring")
+RING_SEGMENTS = 96          # facets of the drawn analytic ring (drawing only)
 VECTOR_NAMES = {"v": "velocity", "f": "force", "omega": "angular_velocity", "tq": "torque"}
 
 
@@ -48,18 +51,44 @@ class VtkSeries:
     snapshots: int
 
 
-def read_walls(run_dir) -> list[Wall]:
+def read_walls(run_dir, ring_height: float) -> list[Wall]:
     """The bottom plate, top plate (at z = 0, as the deck places it before moving it) and
-    ring of a run, from its STL files."""
+    ring of a run: the plates from its STL files, the ring from its deck's analytic
+    ``zcylinder`` as a surface from z = 0 to ``ring_height`` (a run whose ring was a mesh
+    keeps its ring.stl)."""
+    run_dir = Path(run_dir)
     walls = []
     for name in WALLS:
-        path = Path(run_dir) / f"{name}.stl"
+        path = run_dir / f"{name}.stl"
+        if name == "ring" and not path.exists():
+            walls.append(cylinder("ring", deck_ring_radius(run_dir), ring_height))
+            continue
         if not path.exists():
             raise ExportError(f"{path}: no such wall mesh (is {run_dir} a compression run?)")
         with np.errstate(over="ignore"):   # meshio's binary-size probe of an ASCII STL
             mesh = meshio.read(path)
         walls.append(Wall(name, np.asarray(mesh.points, float), mesh.get_cells_type("triangle")))
     return walls
+
+
+def deck_ring_radius(run_dir) -> float:
+    """The radius (m) of the deck's ``zcylinder`` ring wall."""
+    deck = Path(run_dir) / "oedometer.in"
+    m = re.search(r"zcylinder\s+(\S+)", deck.read_text()) if deck.exists() else None
+    if m is None:
+        raise ExportError(f"{deck}: no ring (neither ring.stl nor a zcylinder wall in the deck)")
+    return float(m.group(1))
+
+
+def cylinder(name: str, radius: float, height: float, segments: int = RING_SEGMENTS) -> Wall:
+    """The side of a cylinder about the z axis, z from 0 to ``height``, in triangles."""
+    ang = 2 * np.pi * np.arange(segments) / segments
+    ring = np.c_[radius * np.cos(ang), radius * np.sin(ang)]
+    pts = np.vstack([np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, height)]])
+    i = np.arange(segments)
+    j = (i + 1) % segments
+    tris = np.vstack([np.c_[i, j, segments + j], np.c_[i, segments + j, segments + i]])
+    return Wall(name, pts, tris)
 
 
 def particle_point_data(snap: Snapshot) -> dict:
@@ -147,6 +176,8 @@ def export_run(path, out_dir) -> VtkSeries:
     run = run_dir_of(path)
     table = parse_table(run / "test_table.txt", TEST_COLUMNS)
     steps = table["step"].to_numpy(float)
-    return write_series(iter_dump(run / "snapshots.dump"), read_walls(run), out_dir,
-                        plate_z=lambda s: np.interp(s, steps, table["plate_z_m"].to_numpy()),
+    z = table["plate_z_m"].to_numpy()
+    walls = read_walls(run, float(z.max()))
+    return write_series(iter_dump(run / "snapshots.dump"), walls, out_dir,
+                        plate_z=lambda s: np.interp(s, steps, z),
                         time=lambda s: np.interp(s, steps, table["time"].to_numpy()))

@@ -390,18 +390,28 @@ def analyse_compression(curve: pd.DataFrame, *, initial_void_ratio: float | None
 
 
 def lateral_ratio(curve: pd.DataFrame, branches, range_MPa) -> K0Result | None:
-    """K0 along the branches and on the first loading over ``range_MPa``; None without
-    a ``K0`` or ``lateral_stress_MPa`` column."""
+    """K0 along the branches and on the first loading over ``range_MPa`` (of the axial
+    stress); None without a ``K0`` or ``lateral_stress_MPa`` column.
+
+    A K0 column is the curve's own ratio, whatever vertical stress it was taken against
+    (a run's is against the mean of the plates'); the incremental K0 is then the slope of
+    the lateral stress against that same vertical stress, lateral / K0. With one of the
+    two columns only, the vertical stress is the axial stress.
+    """
     s = curve[STRESS].to_numpy(float)
-    if "K0" in curve:
-        k0, source = curve["K0"].to_numpy(float), "K0 column"
-        lateral = k0 * s
-    elif LATERAL in curve:
-        lateral, source = curve[LATERAL].to_numpy(float), f"{LATERAL} / {STRESS}"
-        with np.errstate(divide="ignore", invalid="ignore"):
-            k0 = np.where(s > 0, lateral / s, np.nan)
-    else:
+    has_k0, has_lateral = "K0" in curve, LATERAL in curve
+    if not (has_k0 or has_lateral):
         return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if has_k0:
+            k0 = curve["K0"].to_numpy(float)
+            lateral = curve[LATERAL].to_numpy(float) if has_lateral else k0 * s
+            vertical = np.where(k0 > 0, lateral / k0, np.nan) if has_lateral else s
+            source = "K0 column"
+        else:
+            lateral = curve[LATERAL].to_numpy(float)
+            k0 = np.where(s > 0, lateral / s, np.nan)
+            vertical, source = s, f"{LATERAL} / {STRESS}"
     out = K0Result(source, None, None, tuple(range_MPa), [])
     for k, (a, b, label) in enumerate(branches, start=1):
         rows = _positive(curve, a, b)
@@ -416,11 +426,12 @@ def lateral_ratio(curve: pd.DataFrame, branches, range_MPa) -> K0Result | None:
     if branches and branches[0][2] == "load" and hi > lo:
         a, b, _ = branches[0]
         idx = np.arange(a, b)
-        m = (s[idx] >= lo) & (s[idx] <= hi) & np.isfinite(k0[idx]) & np.isfinite(lateral[idx])
+        m = ((s[idx] >= lo) & (s[idx] <= hi) & np.isfinite(k0[idx]) & np.isfinite(lateral[idx])
+             & np.isfinite(vertical[idx]))
         if m.sum() >= 1:
             out.virgin_mean = float(np.mean(k0[idx][m]))
-        if m.sum() >= 3 and np.ptp(s[idx][m]) > 0:
-            out.virgin_incremental = float(np.polyfit(s[idx][m], lateral[idx][m], 1)[0])
+        if m.sum() >= 3 and np.ptp(vertical[idx][m]) > 0:
+            out.virgin_incremental = float(np.polyfit(vertical[idx][m], lateral[idx][m], 1)[0])
     return out
 
 
