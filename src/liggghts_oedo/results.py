@@ -14,6 +14,7 @@ import numpy as np
 
 from . import plots
 from .analysis.compression import analyse_compression
+from .decks import geometry
 
 CURVE_COLUMNS = ["axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
                  "void_ratio", "permeability_m2", "stage", "branch"]
@@ -94,4 +95,7 @@ def write_result(result, out_dir, command: str | None = None) -> Path:
                                     invalid=invalid)
         plots.e_log_stress({name: (c, compression_of(result))}, d / "e_log_stress.png",
                            title=name, invalid=invalid)
+        if "energy" in result.summary:
+            plots.energy(c, result.summary["energy"], geometry(result.case).area,
+                         d / "energy.png", title=f"{name}: energy balance")
     return Path(out_dir)
