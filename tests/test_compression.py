@@ -244,3 +244,11 @@ def test_k0_column_against_its_own_vertical_stress():
     r = analyse_compression(c, modulus_range=(2e6, 4e6))
     assert r.K0.virgin_mean == pytest.approx(0.45)
     assert r.K0.virgin_incremental == pytest.approx(0.45, rel=1e-9)
+
+
+def test_a_straight_elog_first_loading_has_no_casagrande_point():
+    """No bend, no construction; Pacheco Silva on a straight line from e0 ends at the
+    start: the VCL meets e0 at the first stress, 0.05 MPa."""
+    r = analyse_compression(elog_curve(0.8, 0.1, 0.02))
+    assert r.yield_casagrande_MPa is None and any("straight" in n for n in r.notes)
+    assert r.yield_pacheco_silva_MPa == pytest.approx(0.05, rel=1e-6)

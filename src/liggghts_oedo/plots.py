@@ -88,14 +88,17 @@ def porosity_permeability(curve, path, title="", invalid: str | None = None):
 
 
 def e_log_stress(curves: dict, path, title: str = "", invalid: str | None = None):
-    """Void ratio against log vertical stress (left) and the tangent constrained modulus
-    M(sigma) (right), each curve's branches in their line styles, its Casagrande (v) and
-    Pacheco Silva (s) yield stresses marked on it. curves: label -> (curve DataFrame,
-    CompressionCurve of it); a curve without void ratio or porosity (see
+    """Void ratio against log vertical stress (left), the tangent constrained modulus
+    M(sigma) (middle) and K0 (right, when a curve has it), each curve's branches in their
+    line styles, its Casagrande (v) and Pacheco Silva (s) yield stresses marked on it.
+    curves: label -> (curve DataFrame, CompressionCurve of it); a curve without void
+    ratio or porosity (see
     compression.with_void_ratio) shows its modulus only. The label "lab" is drawn in black.
     ``invalid``: why the run failed its validity check (stamped on the figure)."""
     from .analysis.compression import void_ratio
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.4))
+    with_k0 = any(comp.K0 is not None for _, comp in curves.values())
+    fig, axes = plt.subplots(1, 3 if with_k0 else 2, figsize=(16 if with_k0 else 11, 4.4))
+    a1, a2 = axes[0], axes[1]
     mark_invalid(fig, invalid)
     for i, (label, (curve, comp)) in enumerate(curves.items()):
         colour = "k" if label == "lab" else f"C{i}"
@@ -124,6 +127,13 @@ def e_log_stress(curves: dict, path, title: str = "", invalid: str | None = None
             M = np.array([np.nan if v is None else v for v in mc.values], float)
             a2.plot(sub, M, BRANCH_STYLE.get(mc.label, "-"), color=colour,
                     label=f"{label} ({mc.label})")
+        for kc in (comp.K0.branches if comp.K0 is not None else []):
+            k0 = np.array([np.nan if v is None else v for v in kc.values], float)
+            axes[2].plot(kc.stress_MPa, k0, BRANCH_STYLE.get(kc.label, "-"), color=colour,
+                         label=f"{label} ({kc.label})" + (
+                             f": {comp.K0.virgin_mean:.3f} over {comp.modulus_range_MPa[0]:g}-"
+                             f"{comp.modulus_range_MPa[1]:.3g} MPa"
+                             if kc.branch == 1 and comp.K0.virgin_mean is not None else ""))
     a1.set_xscale("log")
     a1.set_xlabel("vertical stress (MPa)")
     a1.set_ylabel("void ratio e")
@@ -138,6 +148,12 @@ def e_log_stress(curves: dict, path, title: str = "", invalid: str | None = None
     a2.set_ylabel("tangent constrained modulus M (MPa)")
     a2.grid(alpha=0.3, which="both")
     a2.legend(fontsize=7, ncol=2)
+    if with_k0:
+        axes[2].set_xscale("log")
+        axes[2].set_xlabel("vertical stress (MPa)")
+        axes[2].set_ylabel("K0 = lateral / vertical stress")
+        axes[2].grid(alpha=0.3, which="both")
+        axes[2].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)

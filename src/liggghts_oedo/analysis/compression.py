@@ -46,6 +46,7 @@ MIN_WINDOW_POINTS = 5
 GRID_STEP = 0.05            # decades between the reported points of a curve
 CC_SPAN = 0.5               # decades: Cc over the last half log cycle of the first loading
 MIN_CC = 1e-6               # a flatter VCL (round-off on a flat curve) gives no yield stress
+MIN_CURVATURE = 1e-6        # per decade^2: below it a first loading is straight (round-off)
 SMOOTHING = (f"local quadratic least squares in log10(stress), tricube weights over "
              f"+-{SMOOTH_HALF_WIDTH:g} decade, reported every {GRID_STEP:g} decade; "
              f"Casagrande's curvature over +-{CURVATURE_HALF_WIDTH:g} decade")
@@ -302,7 +303,10 @@ def yield_stresses(x, e, vcl: Line) -> tuple[float | None, float | None, float |
     kappa = -curv / (1 + slope ** 2) ** 1.5
     inside = (grid >= grid[0] + h - 1e-9) & (grid <= grid[-1] - h + 1e-9) & np.isfinite(kappa)
     casa = xp = None
-    if inside.any():
+    if inside.any() and not np.nanmax(np.where(inside, kappa, -np.inf)) > MIN_CURVATURE:
+        notes.append("the first loading is straight in e-log stress: no bend for Casagrande's "
+                     "construction")
+    elif inside.any():
         i = int(np.nanargmax(np.where(inside, kappa, -np.inf)))
         xp = float(grid[i]) + _vertex(kappa, i) * GRID_STEP
         # the construction on the narrower smoothing: closer to the curve at a sharp bend
