@@ -60,9 +60,7 @@ def run(case, *, runs=None, np: int | None = None, liggghts: str | None = None,
     case = case if isinstance(case, Case) else Case.load(case)
     res = run_case(case, _store(runs), _profile(np, liggghts), progress=progress)
     if output is not None:
-        write_result(res, output)
-        if vtk:
-            export_run(res.run_dir, Path(output) / "vtk")
+        write_result(res, output, vtk=vtk)
     return res
 
 

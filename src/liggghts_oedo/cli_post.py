@@ -5,7 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .cli_lab import _lab_options
+import pandas as pd
+
+from . import options
+from .analysis.compression import analyse_compression, with_void_ratio
+from .api import compression
+from .case import Case
+from .cli_lab import _lab_options, _read_lab
+from .paraview import export_run
+from .plots import e_log_stress
+from .results import ResultFolder, write_json
 
 
 def mpa_range(text: str) -> tuple[float, float]:
@@ -23,12 +32,6 @@ def compression_of_path(path, args, modulus_range=None):
     """(label, curve to plot, CompressionCurve, notes) of a result folder (curve.csv, over
     its case.toml's modulus range) or of a lab folder or CSV (read with the lab options
     of ``args``)."""
-    import pandas as pd
-
-    from .analysis.compression import analyse_compression, with_void_ratio
-    from .api import compression
-    from .case import Case
-    from .cli_lab import _read_lab
     path = Path(path)
     if path.is_dir() and (path / "summary.json").exists():
         case = path / "case.toml"
@@ -43,8 +46,7 @@ def compression_of_path(path, args, modulus_range=None):
 
 
 def cmd_compression(args):
-    from .plots import e_log_stress
-    from .results import ResultFolder, write_json
+    folder = ResultFolder(args.output, force=args.force) if args.output else None
     name, curve, comp, notes = compression_of_path(args.path, args, args.modulus_range)
     for n in notes:
         print(f"note: {n}")
@@ -52,16 +54,16 @@ def cmd_compression(args):
     print(comp.describe())
     if args.json:
         write_json(args.json, comp.to_json())
-    if args.output:
-        with ResultFolder(args.output) as d:
+    if folder is not None:
+        with folder as d:
             write_json(d / "compression.json", comp.to_json())
             e_log_stress({name: (curve, comp)}, d / "e_log_stress.png", title=name)
         print(f"compression in {args.output}/ (compression.json, e_log_stress.png)")
 
 
 def cmd_vtk(args):
-    from .paraview import export_run
-    series = export_run(args.path, args.output)
+    with ResultFolder(args.output, force=args.force) as d:
+        series = export_run(args.path, d)
     print(f"{series.snapshots} snapshots in {args.output}/: open {series.particles.name} and "
           f"{series.walls.name} in ParaView")
 
@@ -75,6 +77,7 @@ def add_commands(sub, common):
                    "else 2:10)")
     p.add_argument("--json", metavar="FILE", help="write the compression section as JSON")
     p.add_argument("-o", "--output", help="folder for compression.json and e_log_stress.png")
+    options.add_force(p)
     _lab_options(p)
     p.set_defaults(func=cmd_compression)
 
@@ -82,6 +85,7 @@ def add_commands(sub, common):
                        "series (.pvd + .vtu)")
     p.add_argument("path", help="run directory (runs/test-...) or result folder")
     p.add_argument("-o", "--output", required=True, help="folder to write")
+    options.add_force(p)
     p.set_defaults(func=cmd_vtk)
 
 
