@@ -10,11 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.compare import REGIONS, ComparisonError, compare, plot_comparison
+from liggghts_oedo.compare import (REGIONS, ComparisonError, compare, plot_comparison,
+                                   plot_compression)
 from liggghts_oedo.lab import LabTest, read_lab
 from liggghts_oedo.testing import assert_matches_lab
 
-from test_lab import META, write_lab
+from test_lab import META, protocol_curve, write_lab
 
 
 @pytest.fixture
@@ -97,7 +98,8 @@ def test_regions_locate_the_misfit(lab):
 def test_json_keys_exactly(lab, tmp_path):
     cmp = compare(model_from(lab, n0=0.44), lab)
     doc = cmp.to_json()
-    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa"}
+    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa",
+                        "compression", "lateral_error"}
     assert set(doc["regions"]) == set(REGIONS)
     assert doc["initial_porosity"] == {"model": 0.44, "lab": 0.45}
     assert set(doc["constrained_modulus_MPa"]) == {"model", "lab"}
@@ -150,7 +152,8 @@ def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
           "--runs", str(engine_run.store.root), "--json", str(out), "-o", str(tmp_path / "c"),
           "--no-progress"])
     doc = json.loads(out.read_text())
-    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa"}
+    assert set(doc) == {"error", "regions", "initial_porosity", "constrained_modulus_MPa",
+                        "compression", "lateral_error"}
     assert set(doc["regions"]) == set(REGIONS)
     assert doc["error"] > 0.02          # 25 GPa against a 32 GPa specimen
     text = capsys.readouterr().out
@@ -212,3 +215,50 @@ def test_a_longer_seating_toe_is_reported_and_corrected(lab):
     assert cmp.toe_corrected_error < 0.2 * cmp.error
     assert cmp.toe["model_strain"] - cmp.toe["lab_strain"] == pytest.approx(0.001, rel=0.05)
     assert "toe-corrected error" in cmp.describe()
+
+
+def test_compression_model_beside_lab_with_the_difference(tmp_path):
+    """Lab on e-log lines Cc 0.10, Cs 0.02 from e0 = 0.8 (no porosity column: e from the
+    stated initial porosity and the strain); the model on Cc 0.12, same Cs, with its own
+    porosity column. The section holds both and model - lab."""
+    from test_compression import elog_curve
+    lab_c = elog_curve(0.8, 0.10, 0.02, s3=10.0)
+    meta = dict(META, specimen=dict(META["specimen"], initial_porosity=0.8 / 1.8),
+                test=dict(META["test"], stages=[["load", 5], ["unload", 1], ["load", 10]]))
+    lab = read_lab(write_lab(tmp_path / "elog", strain=lab_c["axial_strain"],
+                             stress=lab_c["axial_stress_MPa"], meta=meta))
+    m = elog_curve(0.8, 0.12, 0.02, s3=10.0)
+    model = m.assign(porosity=m["void_ratio"] / (1 + m["void_ratio"])).drop(columns="void_ratio")
+    doc = compare(model, lab).to_json()["compression"]
+    assert set(doc) == {"model", "lab", "difference"}
+    assert doc["lab"]["Cc"] == pytest.approx(0.10, rel=1e-6)
+    assert doc["model"]["Cc"] == pytest.approx(0.12, rel=1e-6)
+    assert doc["difference"]["Cc"] == pytest.approx(0.02, rel=1e-5)
+    assert doc["difference"]["Cs"] == [pytest.approx(0.0, abs=1e-9)]
+    assert doc["lab"]["K0_virgin"] is None and doc["difference"]["K0_virgin"] is None
+    assert doc["lab"]["Cc_range_MPa"][1] == pytest.approx(lab_c["axial_stress_MPa"][:200].max())
+    cmp = compare(model, lab)
+    assert "yield, Pacheco Silva" in cmp.describe()
+    assert plot_compression(cmp, tmp_path / "elog.png").stat().st_size > 10_000
+
+
+def test_lateral_stress_read_and_compared(tmp_path):
+    """Lab sigma_h = 0.4 sigma_v, written in kPa (declared); the model's is 0.5 sigma_v on the
+    same axial curve. The lateral misfit is (0.5 - 0.4) sigma_v / (0.4 R) = 0.25 sigma_v / R
+    at every lab point: the headline's error of a model 25 % stiffer in axial stress. The
+    first-loading K0 differs by 0.1."""
+    e, s = protocol_curve()
+    meta = dict(META, columns=dict(META["columns"], lateral_stress_MPa="kPa"))
+    lab = read_lab(write_lab(tmp_path / "lat", meta=meta, extra={"lateral_stress_MPa": 400 * s}))
+    assert lab.curve["lateral_stress_MPa"].to_numpy() == pytest.approx(0.4 * s)
+    model = model_from(lab).assign(lateral_stress_MPa=0.5 * lab.curve["axial_stress_MPa"])
+    cmp = compare(model, lab)
+    stiffer = compare(model_from(lab, stress=1.25 * lab.curve["axial_stress_MPa"]), lab)
+    assert cmp.lateral_error == pytest.approx(stiffer.error, rel=1e-9)
+    assert cmp.error == pytest.approx(0, abs=1e-12)
+    doc = cmp.to_json()
+    assert doc["lateral_error"] == pytest.approx(stiffer.error)
+    assert doc["compression"]["lab"]["K0_virgin"] == pytest.approx(0.4)
+    assert doc["compression"]["difference"]["K0_virgin"] == pytest.approx(0.1)
+    assert "lateral stress misfit" in cmp.describe()
+    assert compare(model_from(lab), lab).lateral_error is None   # the model has none

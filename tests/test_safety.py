@@ -142,6 +142,8 @@ OUTPUT_COMMANDS = {
     "diagnose": ["diagnose", "--lab", LAB, "--case", SMALL_CASE],
     "reproduce": ["reproduce", "paper", "--decks", ROOT / "decks"],
     "synth": ["synth", SMALL_CASE],
+    "compression": ["compression", LAB],
+    "vtk": ["vtk", ROOT / "results" / "uniform_0p7mm_hertz"],
 }
 
 
@@ -152,7 +154,7 @@ def test_every_command_with_an_output_refuses_a_foreign_folder_before_any_work(
     folder.mkdir()
     (folder / "data.csv").write_text("1,2\n")
     argv = OUTPUT_COMMANDS[command] + ["-o", folder]
-    if command not in ("render", "run", "synth"):
+    if command not in ("render", "run", "synth", "compression", "vtk"):   # no LIGGGHTS
         argv += ["--liggghts", fake_liggghts, "--runs", tmp_path / "runs"]
     code, err = cli(*argv)
     assert code == 1 and f"{folder}: is a folder liggghts-oedo did not write (data.csv)" in err

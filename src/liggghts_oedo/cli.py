@@ -5,9 +5,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import __version__, options
+from . import __version__, cli_post, options
 from .errors import OedoError, UsageError
-from .results import ResultFolder, write_json, write_result
+from .results import ResultFolder, compression_of, write_json, write_result
 from .simulation import accepting_invalid_runs
 
 EPILOG = """exit status:
@@ -58,7 +58,9 @@ def cmd_run(args):
     out = ResultFolder(args.output or Path("results") / case.name, force=args.force)
     confirm_cost(case, _profile(args), args.yes, args.budget_hours)
     res = run_case(case, _store(args), _profile(args), progress=not args.no_progress and None)
-    write_result(res, out)
+    write_result(res, out, vtk=args.vtk)
+    if args.vtk:
+        print(f"ParaView: {out.target / 'vtk'}/ (particles.pvd, walls.pvd)")
     s = res.summary
     print(f"{case.name}: {s['particle_count']} particles, initial porosity "
           f"{s['initial_porosity']:.4f} (window {s.get('window', {}).get('initial_porosity', float('nan')):.4f}), "
@@ -66,6 +68,7 @@ def cmd_run(args):
           f"({s['constrained_modulus']['range_MPa'][0]:g}-{s['constrained_modulus']['range_MPa'][1]:g} MPa secant), "
           f"K {s['initial_permeability_m2']*1e6:.3g} -> {s['final_permeability_m2']*1e6:.3g} mm2 "
           f"(-{s['permeability_reduction_percent']:.1f} %)")
+    print(compression_of(res).describe())
     print(describe_validity(s))
     print(f"results in {out.target}/ (decks and LIGGGHTS logs in decks/, log.*.liggghts)")
 
@@ -153,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--yes", action="store_true", help="run even if the cost estimate is over budget")
     p.add_argument("--budget-hours", type=options.positive_float, default=2.0,
                    help="ask for --yes above this many core-hours (default 2)")
+    cli_post.add_run_options(p)
     _common(p)
     p.set_defaults(func=cmd_run)
 
@@ -188,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import cli_lab, diagnose, reproduce
     from .effects import cli as effects_cli
-    for module in (cli_lab, diagnose, effects_cli, reproduce):
+    for module in (cli_lab, cli_post, diagnose, effects_cli, reproduce):
         module.add_commands(sub, _common)
     for p in sub.choices.values():
         if p.epilog is None:

@@ -102,7 +102,7 @@ def _lab_and_case(args):
 
 
 def cmd_compare(args):
-    from .compare import plot_comparison, same_stress_path
+    from .compare import plot_comparison, plot_compression, same_stress_path
     from .simulation import run_case
     lab, case = _lab_and_case(args)
     if not args.use_lab_stages and not same_stress_path(case, lab):
@@ -121,6 +121,7 @@ def cmd_compare(args):
     out = folder.target
     with folder as d:
         plot_comparison(cmp, d / "comparison.png")
+        plot_compression(cmp, d / "e_log_stress.png")
         write_json(d / "comparison.json", {**cmp.to_json(), "strain_error": cmp.strain_error,
                                            "toe_corrected_error": cmp.toe_corrected_error,
                                            "toe": cmp.toe,
@@ -134,7 +135,8 @@ def cmd_compare(args):
         (d / "case.toml").write_text(case.to_toml())
     if args.json:
         write_json(args.json, cmp.to_json())
-    print(f"comparison in {out}/ (comparison.png, comparison.json, residuals.csv)")
+    print(f"comparison in {out}/ (comparison.png, e_log_stress.png, comparison.json, "
+          "residuals.csv)")
 
 
 def cmd_calibrate(args):

@@ -23,8 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, plots
+from .analysis.compression import analyse_compression
 from .decks import geometry, render_pack, render_test
 from .errors import OutputError
+from .paraview import export_run
 
 CURVE_COLUMNS = ["axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
                  "void_ratio", "permeability_m2", "stage", "branch"]
@@ -293,9 +295,18 @@ def _keep_runs(result, d: Path):
             shutil.copyfile(run_dir / "log.liggghts", d / f"log.{kind}.liggghts")
 
 
-def write_result(result, out_dir, command: str | None = None, force: bool = False) -> Path:
+def compression_of(result, modulus_range=None):
+    """The compression quantities of a simulation Result, over ``modulus_range`` (Pa),
+    by default its case's."""
+    return analyse_compression(result.curve, modulus_range=modulus_range or
+                               result.case["analysis.modulus_stress_range"])
+
+
+def write_result(result, out_dir, command: str | None = None, force: bool = False,
+                 vtk: bool = False) -> Path:
     """results/<case>/: curve.csv, summary.json, snapshots.csv, plots, the case, the decks
-    run and their logs. ``out_dir`` is a path or a ResultFolder made (checked) before."""
+    run and their logs, and with ``vtk`` the ParaView series in vtk/ (paraview.py).
+    ``out_dir`` is a path or a ResultFolder made (checked) before."""
     folder = out_dir if isinstance(out_dir, ResultFolder) else ResultFolder(out_dir, command,
                                                                             force)
     with folder as d:
@@ -318,4 +329,8 @@ def write_result(result, out_dir, command: str | None = None, force: bool = Fals
         if "energy" in result.summary:
             plots.energy(c, result.summary["energy"], geometry(result.case).area,
                          d / "energy.png", title=f"{name}: energy balance")
+        plots.e_log_stress({name: (c, compression_of(result))}, d / "e_log_stress.png",
+                           title=name, invalid=invalid)
+        if vtk:
+            export_run(result.run_dir, d / "vtk")
     return folder.target
