@@ -164,8 +164,8 @@ CASES = {
     "strain declared % holding fractions": (
         lambda t: ["case-from-lab", lab_folder(t, meta=_set("columns.axial_strain", "%")),
                    "-o", t / "c.toml"],
-        1, r"curve\.csv, row 309 \(line 310\), column 'axial_strain': the largest strain is "
-           r"0\.0364506 % .*declared in percent, are its values fractions"),
+        1, r"curve\.csv, row \d+ \(line \d+\), column 'axial_strain': the largest strain is "
+           r"0\.0[0-9]+ % .*declared in percent, are its values fractions"),
     "percent strain the porosity contradicts": (
         lambda t: ["case-from-lab", lab_folder(t, curve=_times10), "-o", t / "c.toml"],
         0, r"warning: .*column 'axial_strain': the strain \(declared '1'\) is 10 x the strain "

@@ -233,7 +233,9 @@ def test_cli_compression_of_a_lab_folder_and_of_a_result_folder(tmp_path, capsys
     text = capsys.readouterr().out
     secant = json.loads((demo / "summary.json").read_text())["constrained_modulus_MPa"]
     assert f"constrained modulus 2-10 MPa: secant {secant:.1f} MPa" in text
-    assert "Casagrande" in text and "K0: absent" in text
+    assert "Casagrande" in text
+    k0 = json.loads((demo / "summary.json").read_text())["lateral"]["K0_virgin"]
+    assert f"K0 {k0:.3f}" in text and "K0: absent" not in text     # the demo has lateral stress
 
 
 def test_k0_column_against_its_own_vertical_stress():
