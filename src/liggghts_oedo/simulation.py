@@ -23,7 +23,7 @@ import pandas as pd
 
 from . import __version__
 from .analysis.compression import analyse_compression
-from .analysis.curve import constrained_modulus, first_loading, oedometer_curve
+from .analysis.curve import constrained_modulus, oedometer_curve
 from .analysis.energy import energy_balance
 from .analysis.overlap import OVERLAP_LIMIT, overlap_summary, relative_overlaps
 from .analysis.permeability import kozeny_carman, void_ratio
@@ -338,16 +338,13 @@ def stage_end_overlaps(case: Case, run_dir: Path, table: pd.DataFrame) -> dict:
     return best
 
 
-def lateral_summary(curve: pd.DataFrame, lo: float, hi: float) -> dict:
-    """K0 on the virgin loading branch over the modulus range, and at the peak."""
-    if "K0" not in curve:
+def lateral_summary(curve: pd.DataFrame, k0) -> dict:
+    """K0 on the virgin loading branch (the compression analysis's, over the modulus
+    range) and at the peak, with the lateral stress there."""
+    if "K0" not in curve or k0 is None:
         return {}
-    load = first_loading(curve)
-    s = load["axial_stress_MPa"].to_numpy() * 1e6
-    m = (s >= lo) & (s <= hi)
     peak = int(np.argmax(curve["axial_stress_MPa"].to_numpy()))
-    return {"K0_virgin": float(np.nanmean(load["K0"].to_numpy()[m])) if m.any() else None,
-            "K0_range_MPa": [lo / 1e6, hi / 1e6],
+    return {"K0_virgin": k0.virgin_mean, "K0_range_MPa": list(k0.range_MPa),
             "K0_at_peak": float(curve["K0"].iloc[peak]),
             "lateral_stress_at_peak_MPa": float(curve["lateral_stress_MPa"].iloc[peak])}
 
@@ -370,6 +367,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
     psd = case.psd
     lo, hi = case["analysis.modulus_stress_range"]
     M = constrained_modulus(curve, lo, hi)
+    compression = analyse_compression(curve, modulus_range=(lo, hi))
     n0, n1 = float(curve["porosity"].iloc[0]), float(curve["porosity"].iloc[-1])
     k0, k1 = float(curve["permeability_m2"].iloc[0]), float(curve["permeability_m2"].iloc[-1])
     pack_facts = {}
@@ -391,7 +389,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
         "constrained_modulus": M,
         "constrained_modulus_MPa": M["secant_MPa"],
         "quasi_static": quasi_static(case, curve),
-        "lateral": lateral_summary(curve, *(1e6 * x for x in M["range_MPa"])),
+        "lateral": lateral_summary(curve, compression.K0),
         "timestep_s": done.get("timestep_s"),
         "timestep_rayleigh_fraction": (float(np.nanmax(curve["dt_rayleigh_fraction"]))
                                        if "dt_rayleigh_fraction" in curve else None),
@@ -405,7 +403,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
                        "test_loop": done.get("loop_time_s"),
                        "test_wall": done.get("wall_time_s")},
         "steps": done.get("steps"),
-        "compression": analyse_compression(curve, modulus_range=(lo, hi)).to_json(),
+        "compression": compression.to_json(),
     }
     if len(win):
         w0, w1 = float(win["porosity_window"].iloc[0]), float(win["porosity_window"].iloc[-1])
