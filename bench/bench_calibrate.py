@@ -27,14 +27,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from liggghts_oedo.calibrate import calibrate, parse_grid  # noqa: E402
-from liggghts_oedo.case import Case  # noqa: E402
-from liggghts_oedo.compare import compare  # noqa: E402
-from liggghts_oedo.executors import make_executor  # noqa: E402
-from liggghts_oedo.lab import read_lab  # noqa: E402
-from liggghts_oedo.runner import RunStore  # noqa: E402
-from liggghts_oedo.simulation import run_case  # noqa: E402
-from liggghts_oedo.synth import synth  # noqa: E402
+from liggghts_oedo.inference.calibrate import calibrate, parse_grid  # noqa: E402
+from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.lab.compare import compare  # noqa: E402
+from liggghts_oedo.engine.executors import make_executor  # noqa: E402
+from liggghts_oedo.lab.format import read_lab  # noqa: E402
+from liggghts_oedo.engine.runner import RunStore  # noqa: E402
+from liggghts_oedo.engine.simulation import run_case  # noqa: E402
+from liggghts_oedo.lab.synth import synth  # noqa: E402
 
 KEY = "particle.youngs_modulus"
 

@@ -30,12 +30,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from liggghts_oedo.case import Case  # noqa: E402
-from liggghts_oedo.diagnose import diagnose, timed_log  # noqa: E402
-from liggghts_oedo.executors import make_executor  # noqa: E402
-from liggghts_oedo.lab import read_lab  # noqa: E402
-from liggghts_oedo.runner import Profile, RunStore  # noqa: E402
-from liggghts_oedo.synth import synth  # noqa: E402
+from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.inference.diagnose import diagnose, timed_log  # noqa: E402
+from liggghts_oedo.engine.executors import make_executor  # noqa: E402
+from liggghts_oedo.lab.format import read_lab  # noqa: E402
+from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.lab.synth import synth  # noqa: E402
 
 TARGET_MIN = 20.0
 CANDIDATES = ["wall_friction", "apparatus_compliance", "contact_plasticity", "particle_crushing",

@@ -37,11 +37,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from liggghts_oedo.case import Case  # noqa: E402
-from liggghts_oedo.decks import render_pack, render_test  # noqa: E402
-from liggghts_oedo.parse import iter_dump, parse_table  # noqa: E402
-from liggghts_oedo.runner import Profile, RunStore  # noqa: E402
-from liggghts_oedo.simulation import compress, pack  # noqa: E402
+from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.decks.context import render_pack, render_test  # noqa: E402
+from liggghts_oedo.analysis.parse import iter_dump, parse_table  # noqa: E402
+from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.engine.simulation import compress, pack  # noqa: E402
 
 ROWS: list[tuple[str, str, str, str]] = []
 

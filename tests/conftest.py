@@ -65,8 +65,8 @@ def write_case(tmp_path):
 
 
 def liggghts_available() -> bool:
-    from liggghts_oedo.errors import LiggghtsError
-    from liggghts_oedo.runner import Profile
+    from liggghts_oedo.core.errors import LiggghtsError
+    from liggghts_oedo.engine.runner import Profile
     try:
         Profile().resolve()
         return True
@@ -93,16 +93,16 @@ class EngineRun:
 
 @pytest.fixture(scope="session")
 def engine_store(tmp_path_factory):
-    from liggghts_oedo.runner import RunStore
+    from liggghts_oedo.engine.runner import RunStore
     return RunStore(tmp_path_factory.mktemp("runs"))
 
 
 @pytest.fixture(scope="session")
 def engine_run(engine_store) -> EngineRun:
     """tests/data/small_case.toml, packed and compressed in a session run store."""
-    from liggghts_oedo.case import Case
-    from liggghts_oedo.runner import Profile
-    from liggghts_oedo.simulation import analyse, compress, pack
+    from liggghts_oedo.case.schema import Case
+    from liggghts_oedo.engine.runner import Profile
+    from liggghts_oedo.engine.simulation import analyse, compress, pack
     case = Case.load(SMALL_CASE)
     pack_dir = pack(case, engine_store, Profile(), progress=False)
     test_dir = compress(case, engine_store, Profile(), progress=False, pack_dir=pack_dir)

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, SMALL_CASE
-from liggghts_oedo.across import (ACROSS, across_candidate, diagnose_specimens, judge_across,
+from liggghts_oedo.inference.across import (ACROSS, across_candidate, diagnose_specimens, judge_across,
                                   modulus_trend)
-from liggghts_oedo.case import Case
-from liggghts_oedo.diagnose import E_KEY, DiagnosisError
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.inference.diagnose import E_KEY, DiagnosisError
 from liggghts_oedo.effects import CATALOGUE
 
 MM = 1e-3
@@ -82,7 +82,7 @@ def test_larger_grains_stiffer_is_outside_the_effect():
 
 
 def test_the_modulus_scatter_is_pooled_over_the_specimens_as_one_over_root_particles():
-    from liggghts_oedo.across import MIN_MODULUS_SCATTER, pooled_scatter
+    from liggghts_oedo.inference.across import MIN_MODULUS_SCATTER, pooled_scatter
     # two specimens of 1,200 spheres, two seeds each: 11.6 % and 6.8 % -> 9.5 % both
     s = pooled_scatter([0.116, 0.068], [1200, 1200])
     assert s == pytest.approx([math.sqrt((0.116 ** 2 + 0.068 ** 2) / 2)] * 2)
@@ -113,7 +113,7 @@ def test_specimens_of_one_size_give_no_trend():
 
 
 def specimen(verdict, before, after, floor=0.015):
-    from liggghts_oedo.diagnose import Candidate, Diagnosis
+    from liggghts_oedo.inference.diagnose import Candidate, Diagnosis
     c = Candidate("contact_plasticity", before, after, {}, 1,
                   views={v: (before, after) for v in ("measured", "toe")},
                   significant=verdict != "none")
@@ -122,7 +122,7 @@ def specimen(verdict, before, after, floor=0.015):
 
 
 def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_all():
-    from liggghts_oedo.across import joint_candidates
+    from liggghts_oedo.inference.across import joint_candidates
     floors = {"measured": 0.015, "toe": 0.015}
     # named in both, 6 -> 1.5 % in each: the material's effect
     [j] = joint_candidates([specimen("contact_plasticity", 0.06, 0.015),
@@ -146,7 +146,7 @@ def test_one_lab_is_no_diagnosis_across_specimens(tmp_path):
 
 
 def test_the_command_line_takes_several_labs():
-    from liggghts_oedo.cli import build_parser
+    from liggghts_oedo.cli.main import build_parser
     args = build_parser().parse_args(["diagnose", "--lab", "a", "--lab", "b"])
     assert args.lab == ["a", "b"]
     assert build_parser().parse_args(["diagnose", "--lab", "a"]).lab == ["a"]
@@ -158,9 +158,9 @@ def specimen_lab(store_root, out, case, alpha, E=30e9, noise=0.004, reference_si
     """A lab folder of ``case`` with the size-dependent modulus hidden (alpha > 0), its
     reference size fixed for the material (uniform specimens: each is then a pack of
     modulus E (d / d_ref)^-alpha)."""
-    from liggghts_oedo.lab import read_lab
-    from liggghts_oedo.runner import RunStore
-    from liggghts_oedo.synth import synth
+    from liggghts_oedo.lab.format import read_lab
+    from liggghts_oedo.engine.runner import RunStore
+    from liggghts_oedo.lab.synth import synth
     case = case.with_values({E_KEY: E})
     if alpha:
         case = case.with_effect(ACROSS, {"exponent": alpha, "reference_size": reference_size})
@@ -179,7 +179,7 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
     calibrated modulus scatters by 14-16 % between packings (measured with alpha 1:
     24.8 and 11.9 GPa where the truth is 30 and 10.5, alpha 0.70 +- 0.20, 3.5
     standard errors: no verdict)."""
-    from liggghts_oedo.runner import Profile
+    from liggghts_oedo.engine.runner import Profile
     fine = Case.load(SMALL_CASE)
     # geometric similarity at one inertial number I = rate d sqrt(rho/p): the coarse
     # specimen loads at 0.7/2 of the fine one's strain rate (the same plate speed)
@@ -201,7 +201,7 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
         assert own["skipped"] and own["runs"] == 0
         assert spec["verdict"] == "none"
     assert "add-effect CASE size_dependent_stiffness --set exponent=" in diag.describe()
-    from liggghts_oedo.across import plot_specimens
+    from liggghts_oedo.inference.across import plot_specimens
     paths = plot_specimens(diag, tmp_path)
     assert [p.name for p in paths] == ["diagnosis_fine.png", "diagnosis_coarse.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
@@ -232,9 +232,9 @@ def test_diagnose_across_specimens_names_the_hidden_size_dependent_modulus(
     each: 31.8 and 24.0 GPa against the baseline packing's 28.6), so two specimens
     0.7 and 2 mm resolve alpha to 0.13 and name it from about 0.5 up."""
     import os
-    from liggghts_oedo.diagnose import timed_log
-    from liggghts_oedo.executors import make_executor
-    from liggghts_oedo.runner import Profile, RunStore
+    from liggghts_oedo.inference.diagnose import timed_log
+    from liggghts_oedo.engine.executors import make_executor
+    from liggghts_oedo.engine.runner import Profile, RunStore
     root = Path(os.environ.get("LIGGGHTS_OEDO_RUNS") or
                 tmp_path_factory.getbasetemp() / "diagnosis_runs")
     out = tmp_path_factory.mktemp(f"across_{'size' if alpha else 'control'}")

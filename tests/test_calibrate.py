@@ -17,12 +17,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.calibrate import (Evaluation, Parameter, make_parameter, nelder_mead,
+from liggghts_oedo.inference.calibrate import (Evaluation, Parameter, make_parameter, nelder_mead,
                                      parse_grid, search_modulus, search_packing_friction,
                                      toe_reference, tidy)
-from liggghts_oedo.case import Case
-from liggghts_oedo.compare import compare
-from liggghts_oedo.lab import read_lab
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.lab.compare import compare
+from liggghts_oedo.lab.format import read_lab
 
 from conftest import ROOT, SMALL_CASE
 from test_lab import META, write_lab
@@ -218,8 +218,8 @@ def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_
 
     Tolerance: on this 500-sphere specimen the curve is chaotic in E (calibrate's module
     docstring): the per-run estimates scatter by 10-20 %, the answer by about 10 %."""
-    from liggghts_oedo.cli import main
-    from liggghts_oedo.synth import synth
+    from liggghts_oedo.cli.main import main
+    from liggghts_oedo.lab.synth import synth
     case = engine_run.case
     lab_dir = synth(case.with_values({KEY: "32 GPa"}), tmp_path / "lab32", noise=0.004, seed=1,
                     store=engine_run.store, progress=False)
@@ -245,9 +245,9 @@ def test_calibrate_recovers_the_modulus_of_the_default_specimen(tmp_path):
     """2,000 spheres (decks/uniform_0p7mm_hertz): far less chaotic in E than the small
     specimen; the modulus of a synthetic 32 GPa specimen comes back within 6 % (measured:
     per-run estimates 30.3-33.7 GPa on eight moduli from 25 to 36 GPa)."""
-    from liggghts_oedo.calibrate import calibrate
-    from liggghts_oedo.runner import RunStore
-    from liggghts_oedo.synth import synth
+    from liggghts_oedo.inference.calibrate import calibrate
+    from liggghts_oedo.engine.runner import RunStore
+    from liggghts_oedo.lab.synth import synth
     case = Case.load(ROOT / "decks" / "uniform_0p7mm_hertz" / "case.toml")
     store = RunStore(tmp_path / "runs")
     lab = read_lab(synth(case.with_values({KEY: "32 GPa"}), tmp_path / "lab", noise=0.004,
@@ -265,9 +265,9 @@ def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
     """A specimen packed with friction 0.5 (porosity ~0.462 against ~0.453 at 0.2): the
     packing friction is found from the initial porosity in a few packings, then E (not
     checked here: on another packing of this small specimen E scatters by 10-20 %)."""
-    from liggghts_oedo.calibrate import calibrate
-    from liggghts_oedo.runner import RunStore
-    from liggghts_oedo.synth import synth
+    from liggghts_oedo.inference.calibrate import calibrate
+    from liggghts_oedo.engine.runner import RunStore
+    from liggghts_oedo.lab.synth import synth
     case = Case.load(SMALL_CASE)
     store = RunStore(tmp_path / "runs")
     truth = case.with_values({"packing.friction": 0.5, KEY: "30 GPa"})
@@ -285,7 +285,7 @@ def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
 
 def test_a_rise_of_the_measured_error_is_said_and_explained():
     from types import SimpleNamespace as NS
-    from liggghts_oedo.calibrate import rise_note
+    from liggghts_oedo.inference.calibrate import rise_note
 
     def ev(err, toe):
         return NS(error=err, comparison=NS(toe_corrected_error=toe))

@@ -7,8 +7,8 @@ import copy
 import pytest
 
 from conftest import SMALL_CASE, base_case
-from liggghts_oedo.case import Case, Stage, parse_stage
-from liggghts_oedo.errors import CaseError
+from liggghts_oedo.case.schema import Case, Stage, parse_stage
+from liggghts_oedo.core.errors import CaseError
 
 
 def edited(**sections) -> dict:

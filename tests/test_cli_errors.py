@@ -26,10 +26,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from liggghts_oedo import __version__
-from liggghts_oedo.case import SCHEMA
-from liggghts_oedo.cli import build_parser, main
-from liggghts_oedo.lab import read_lab
-from liggghts_oedo.runner import Progress, RunStore
+from liggghts_oedo.case.schema import SCHEMA
+from liggghts_oedo.cli.main import build_parser, main
+from liggghts_oedo.lab.format import read_lab
+from liggghts_oedo.engine.runner import Progress, RunStore
 
 from conftest import ROOT, base_case, toml_text
 

@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.compare import (REGIONS, ComparisonError, compare, plot_comparison,
+from liggghts_oedo.lab.compare import (REGIONS, ComparisonError, compare, plot_comparison,
                                    plot_compression)
-from liggghts_oedo.lab import LabTest, read_lab
+from liggghts_oedo.lab.format import LabTest, read_lab
 from liggghts_oedo.testing import assert_matches_lab
 
 from test_lab import META, protocol_curve, write_lab
@@ -132,7 +132,7 @@ def test_assert_matches_lab_passes_and_fails_with_where_and_how_much(lab):
 @pytest.mark.liggghts
 def test_a_run_against_itself_as_lab(engine_run, tmp_path):
     """A real curve written as a lab folder (no noise) compares to ~0 with itself."""
-    from liggghts_oedo.synth import synth
+    from liggghts_oedo.lab.synth import synth
     res = engine_run.result
     folder = synth(engine_run.case, tmp_path / "self", noise=0.0, store=engine_run.store,
                    progress=False)
@@ -144,7 +144,7 @@ def test_a_run_against_itself_as_lab(engine_run, tmp_path):
 
 @pytest.mark.liggghts
 def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
-    from liggghts_oedo.cli import main
+    from liggghts_oedo.cli.main import main
 
     from conftest import ROOT, SMALL_CASE
     out = tmp_path / "cmp.json"
@@ -166,7 +166,7 @@ def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
 def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
     """A post-processing effect (no new LIGGGHTS run) and a changed value: neither shows in
     the lab folder; the truth file, asked for, holds both."""
-    from liggghts_oedo.cli import main
+    from liggghts_oedo.cli.main import main
 
     from conftest import SMALL_CASE
     lab_dir, truth = tmp_path / "blind", tmp_path / "truth.json"
@@ -189,7 +189,7 @@ def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
 
 
 def synth_plain(engine_run, tmp_path):
-    from liggghts_oedo.synth import synth
+    from liggghts_oedo.lab.synth import synth
     return synth(engine_run.case, tmp_path / "plain", noise=0.004, store=engine_run.store,
                  progress=False)
 

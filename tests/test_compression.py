@@ -213,8 +213,8 @@ def test_cli_compression_of_a_lab_folder_and_of_a_result_folder(tmp_path, capsys
     case's 2-10 MPa range: the secant is the summary's own constrained modulus)."""
     import json
 
-    from liggghts_oedo.cli import main
-    from liggghts_oedo.lab import read_lab
+    from liggghts_oedo.cli.main import main
+    from liggghts_oedo.lab.format import read_lab
 
     from conftest import ROOT
     lab_dir = ROOT / "lab" / "small_e32_noise0p4"

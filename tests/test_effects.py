@@ -12,15 +12,15 @@ import pandas as pd
 import pytest
 
 from conftest import SMALL_CASE
-from liggghts_oedo.case import Case
-from liggghts_oedo.decks import critical_time, render_pack, render_test
-from liggghts_oedo.decks import test_context as oedometer_context   # not a test
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.decks.context import critical_time, render_pack, render_test
+from liggghts_oedo.decks.context import test_context as oedometer_context   # not a test
 from liggghts_oedo.effects import CATALOGUE, FEATURES, Effect, curve_features, register
 from liggghts_oedo.effects import crushing_step
 from liggghts_oedo.effects.apparatus_compliance import frame_strain
-from liggghts_oedo.effects.cli import write_effect
+from liggghts_oedo.case.effect_table import write_effect
 from liggghts_oedo.effects.signatures import branch_labels, residual_features
-from liggghts_oedo.errors import CaseError
+from liggghts_oedo.core.errors import CaseError
 
 NAMES = {"contact_plasticity", "particle_crushing", "wall_friction", "rolling_resistance",
          "apparatus_compliance", "size_dependent_stiffness"}
@@ -291,7 +291,7 @@ def test_add_effect_refuses_a_bad_value_and_leaves_the_file_alone(tmp_path):
 
 def test_add_effect_command_line(tmp_path, capsys):
     import argparse
-    from liggghts_oedo.effects.cli import add_commands
+    from liggghts_oedo.cli.effects import add_commands
     ap = argparse.ArgumentParser()
     add_commands(ap.add_subparsers(dest="command"), lambda p: None)
     path = tmp_path / "case.toml"
@@ -484,8 +484,8 @@ def test_signature_scores_follow_the_declared_directions():
 # ---- real runs: each DEM effect leaves its signature on the same packing ----------------
 
 def run(engine_run, case, pack_dir=None):
-    from liggghts_oedo.runner import Profile
-    from liggghts_oedo.simulation import analyse, compress
+    from liggghts_oedo.engine.runner import Profile
+    from liggghts_oedo.engine.simulation import analyse, compress
     pack_dir = pack_dir or engine_run.pack_dir
     d = compress(case, engine_run.store, Profile(), progress=False, pack_dir=pack_dir)
     return analyse(case, d, pack_dir)
@@ -530,7 +530,7 @@ def test_wall_friction_makes_the_top_stress_exceed_the_bottom_stress(engine_run)
     assert abs(fb["bottom_top_ratio"] - 1) < 0.02
     assert fe["bottom_top_ratio"] < 0.8
     c = on.curve[(on.curve["axial_stress_MPa"] > 2) & (on.curve["branch"] == "load")]
-    from liggghts_oedo.decks import geometry
+    from liggghts_oedo.decks.context import geometry
     area = geometry(on.case).area
     top, bottom = c["axial_stress_MPa"] * 1e6 * area, c["bottom_stress_MPa"] * 1e6 * area
     # the particles drag the ring down (ring_force_N < 0 while loading);
@@ -546,7 +546,7 @@ def test_particle_crushing_shrinks_particles_and_softens_at_high_stress(engine_r
     """Same packing and the same timestep (set by the comminution limit): a huge
     strength changes nothing, 30 MPa crushes a few particles above 5 MPa and the
     strain at 10 MPa grows (measured 0.036 -> 0.049, 13 particles)."""
-    from liggghts_oedo.parse import iter_dump, read_data_file
+    from liggghts_oedo.analysis.parse import iter_dump, read_data_file
     case = engine_run.case
     # min_size_ratio 0.7: one crushing per particle, and a timestep of 0.7 (not 0.5) x
     strong = run(engine_run, case.with_effect("particle_crushing", {"strength": "5 GPa",
@@ -586,8 +586,8 @@ def test_particle_crushing_shrinks_particles_and_softens_at_high_stress(engine_r
 @pytest.mark.liggghts
 def test_rolling_resistance_packs_looser(engine_run):
     """Measured: initial porosity 0.453 -> 0.486 with mu_r = 0.3 (its own packing)."""
-    from liggghts_oedo.runner import Profile
-    from liggghts_oedo.simulation import pack
+    from liggghts_oedo.engine.runner import Profile
+    from liggghts_oedo.engine.simulation import pack
     on_case = engine_run.case.with_effect("rolling_resistance", {"coefficient": 0.3})
     pack_dir = pack(on_case, engine_run.store, Profile(), progress=False)
     assert pack_dir != engine_run.pack_dir
@@ -606,8 +606,8 @@ def test_size_dependent_stiffness_stiffens_a_two_size_pack(engine_run, two_sizes
     two-size pack is dominated by rearrangements and moved either way). Both runs at
     the same timestep: this small pack is sensitive to it (measured: a 14 % smaller
     timestep moved the strain at 2 MPa by 30 %)."""
-    from liggghts_oedo.runner import Profile
-    from liggghts_oedo.simulation import pack
+    from liggghts_oedo.engine.runner import Profile
+    from liggghts_oedo.engine.simulation import pack
     case = two_sizes.with_values({"test.stages": ["load to 5 MPa", "unload to 1 MPa"]})
     on_case = case.with_effect("size_dependent_stiffness", {"exponent": 2.0,
                                                             "reference_size": 0.9 * MM})
@@ -627,7 +627,7 @@ def test_size_dependent_stiffness_stiffens_a_two_size_pack(engine_run, two_sizes
 
 @pytest.mark.liggghts
 def test_apparatus_compliance_on_a_real_curve_needs_no_rerun(engine_run):
-    from liggghts_oedo.simulation import analyse, test_definition
+    from liggghts_oedo.engine.simulation import analyse, test_definition
     M = 1e9
     on = engine_run.case.with_effect("apparatus_compliance", {"modulus": M})
     assert test_definition(on, engine_run.pack_dir) == test_definition(engine_run.case, engine_run.pack_dir)
@@ -645,7 +645,7 @@ def test_an_edit_of_the_crushing_step_re_keys_the_runs(tmp_path, monkeypatch):
     the templates do."""
     import liggghts_oedo.effects as effects
     from liggghts_oedo.effects.particle_crushing import SCRIPT
-    from liggghts_oedo.simulation import templates_version
+    from liggghts_oedo.engine.simulation import templates_version
     assert SCRIPT in effects.ENGINE_SCRIPTS
     before = templates_version()
     edited = tmp_path / SCRIPT.name

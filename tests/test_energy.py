@@ -140,7 +140,7 @@ def test_the_gate_on_a_stored_liggghts_table():
     from pathlib import Path
 
     from liggghts_oedo.analysis.curve import oedometer_curve
-    from liggghts_oedo.parse import TEST_COLUMNS, parse_table, read_data_file
+    from liggghts_oedo.analysis.parse import TEST_COLUMNS, parse_table, read_data_file
     fixtures = Path(__file__).resolve().parent / "fixtures"
     table = parse_table(fixtures / "test_table.txt", TEST_COLUMNS)
     atoms = read_data_file(fixtures / "packed.data")

@@ -17,16 +17,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import liggghts_oedo.simulation as simulation
+import liggghts_oedo.engine.simulation as simulation
 from conftest import SMALL_CASE
-from liggghts_oedo.case import Case
-from liggghts_oedo.decks import geometry, render_test
-from liggghts_oedo.decks import test_context as oedometer_context   # not a test
-from liggghts_oedo.errors import LiggghtsError
-from liggghts_oedo.parse import (PACK_COLUMNS, TEST_COLUMNS, parse_log, parse_marker_fields,
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.decks.context import geometry, render_test
+from liggghts_oedo.decks.context import test_context as oedometer_context   # not a test
+from liggghts_oedo.core.errors import LiggghtsError
+from liggghts_oedo.analysis.parse import (PACK_COLUMNS, TEST_COLUMNS, parse_log, parse_marker_fields,
                                  parse_table, read_data_file)
-from liggghts_oedo.runner import Profile, RunStore, execute
-from liggghts_oedo.simulation import (check_test_table, compress, pack, parallel_insertion_band,
+from liggghts_oedo.engine.runner import Profile, RunStore, execute
+from liggghts_oedo.engine.simulation import (check_test_table, compress, pack, parallel_insertion_band,
                                       run_case)
 
 GRAVITY = 9.81
@@ -417,7 +417,7 @@ def test_summary_and_result_folder_carry_the_compression_quantities(engine_run, 
     """A real curve: a compression index and a swelling index on its e-log curve (the
     unload swells back less than the first loading compressed), both yield stresses, the
     secant modulus beside the summary's own, and the e-log figure in the result folder."""
-    from liggghts_oedo.results import write_result
+    from liggghts_oedo.engine.results import write_result
     res = engine_run.result
     comp = res.summary["compression"]
     assert comp["void_ratio_source"] == "void_ratio column"

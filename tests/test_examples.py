@@ -32,7 +32,8 @@ def test_walkthrough_runs_on_the_small_case(engine_run, tmp_path, capsys):
 
 def test_the_api_is_importable_from_the_top_level_and_documented():
     import liggghts_oedo as lo
-    from liggghts_oedo import compare, diagnose   # the modules stay modules
+    from liggghts_oedo.lab import compare
+    from liggghts_oedo.inference import diagnose
     for name in lo.API:
         f = getattr(lo, name)
         assert callable(f) and f.__doc__ and len(f.__doc__) > 40, name

@@ -6,8 +6,8 @@ import pickle
 
 import pytest
 
-from liggghts_oedo.case import Case
-from liggghts_oedo.executors import (CompressJob, DaskExecutor, LocalExecutor, SerialExecutor,
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.engine.executors import (CompressJob, DaskExecutor, LocalExecutor, SerialExecutor,
                                      make_executor)
 
 from conftest import SMALL_CASE
@@ -111,7 +111,7 @@ def test_dask_executor_maps_on_a_local_cluster():
 def test_sweep_in_parallel_then_resumed_runs_nothing(engine_run):
     """A 2-point modulus sweep on 2 processes, then the same sweep again: every run is found
     by its hash (no LIGGGHTS execution, the finished run directories untouched)."""
-    from liggghts_oedo.calibrate import sweep
+    from liggghts_oedo.inference.calibrate import sweep
     case, store = engine_run.case, engine_run.store
     grid = {"particle.youngs_modulus": [22e9, 29e9]}
     with LocalExecutor(2) as ex:
@@ -153,7 +153,7 @@ def test_cli_sweep_table_and_plot_against_the_lab(engine_run, tmp_path, capsys):
     found by hash when it ran first)."""
     import pandas as pd
 
-    from liggghts_oedo.cli import main
+    from liggghts_oedo.cli.main import main
 
     from conftest import ROOT
     out = tmp_path / "sw"

@@ -13,9 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.case import Case
-from liggghts_oedo.errors import LabDataError
-from liggghts_oedo.lab import case_from_lab, read_lab, stages_from_reversals
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.errors import LabDataError
+from liggghts_oedo.lab.format import case_from_lab, read_lab, stages_from_reversals
 
 from conftest import SMALL_CASE
 
@@ -228,7 +228,7 @@ def test_case_from_lab_needs_the_specimen(tmp_path):
 
 
 def test_cli_case_from_lab(tmp_path, capsys):
-    from liggghts_oedo.cli import main
+    from liggghts_oedo.cli.main import main
     folder = write_lab(tmp_path / "lab")
     out = tmp_path / "case.toml"
     main(["case-from-lab", str(folder), "-o", str(out), "--template", str(SMALL_CASE)])

@@ -73,8 +73,8 @@ def test_the_doc_parses_and_the_checker_can_fail():
 
 
 def test_compare_json_keys_are_the_documented_ones(tmp_path):
-    from liggghts_oedo.compare import compare
-    from liggghts_oedo.lab import read_lab
+    from liggghts_oedo.lab.compare import compare
+    from liggghts_oedo.lab.format import read_lab
 
     from test_compare import model_from
     from test_lab import META, protocol_curve, write_lab
@@ -86,6 +86,6 @@ def test_compare_json_keys_are_the_documented_ones(tmp_path):
 
 @liggghts
 def test_summary_json_keys_are_the_documented_ones(engine_run, tmp_path):
-    from liggghts_oedo.results import write_result
+    from liggghts_oedo.engine.results import write_result
     folder = write_result(engine_run.result, tmp_path / "result")
     check(json.loads((folder / "summary.json").read_text()), "summary.json")

@@ -8,9 +8,9 @@ import meshio
 import numpy as np
 import pytest
 
-from liggghts_oedo.paraview import (ExportError, Wall, export_run, particle_point_data,
+from liggghts_oedo.report.paraview import (ExportError, Wall, export_run, particle_point_data,
                                     write_series)
-from liggghts_oedo.parse import Snapshot, iter_dump
+from liggghts_oedo.analysis.parse import Snapshot, iter_dump
 
 liggghts = pytest.mark.liggghts
 
@@ -79,8 +79,8 @@ def test_a_real_run_reads_back_with_its_particles_and_walls(engine_run, tmp_path
     """The small case's run exported by `liggghts-oedo vtk` from its result folder: each
     snapshot has the 500 spheres with the dump's radii and size classes, the top plate at
     the run's plate height, and the ring around them."""
-    from liggghts_oedo.cli import main
-    from liggghts_oedo.results import write_result
+    from liggghts_oedo.cli.main import main
+    from liggghts_oedo.engine.results import write_result
     res = engine_run.result
     folder = write_result(res, tmp_path / "result")
     main(["vtk", str(folder), "-o", str(tmp_path / "vtk")])
@@ -106,7 +106,7 @@ def test_a_real_run_reads_back_with_its_particles_and_walls(engine_run, tmp_path
 
 @liggghts
 def test_run_with_vtk_writes_the_series_into_the_result_folder(engine_run, tmp_path, capsys):
-    from liggghts_oedo.cli import main
+    from liggghts_oedo.cli.main import main
 
     from conftest import SMALL_CASE
     out = tmp_path / "small"

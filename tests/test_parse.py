@@ -23,8 +23,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import FIXTURES
-from liggghts_oedo.errors import LiggghtsError, ParseError
-from liggghts_oedo.parse import (PACK_COLUMNS, TEST_COLUMNS, iter_dump, parse_log,
+from liggghts_oedo.core.errors import LiggghtsError, ParseError
+from liggghts_oedo.analysis.parse import (PACK_COLUMNS, TEST_COLUMNS, iter_dump, parse_log,
                                  parse_marker_fields, parse_table, read_data_file)
 
 TEST_TABLE = FIXTURES / "test_table.txt"

@@ -16,7 +16,7 @@ from scipy.optimize import brentq
 
 from liggghts_oedo.analysis.permeability import (kozeny_carman, porosity_from_void_ratio,
                                                  void_ratio)
-from liggghts_oedo.psd import PSD
+from liggghts_oedo.core.psd import PSD
 
 MM = 1e-3
 M2_TO_MM2 = 1e6

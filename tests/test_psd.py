@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from liggghts_oedo.psd import PSD
+from liggghts_oedo.core.psd import PSD
 
 MM = 1e-3
 

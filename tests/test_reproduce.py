@@ -13,11 +13,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo import reproduce as rp
+from liggghts_oedo.studies.psd_proppant import reproduce as rp
 from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
-from liggghts_oedo.case import Case
-from liggghts_oedo.runner import RunStore
-from liggghts_oedo import simulation
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.engine.runner import RunStore
+from liggghts_oedo.engine import simulation
 
 from conftest import ROOT
 
@@ -51,7 +51,7 @@ def test_paper_cases_follow_the_study_tables(paper_cases):
 
 
 def test_full_lab_cell_cases_are_the_75_by_25_mm_specimen():
-    from liggghts_oedo.estimate import cost_estimate
+    from liggghts_oedo.engine.estimate import cost_estimate
     for pack in rp.PACKS:
         case = Case.load(DECKS / f"paper_full_hertz_{pack}" / "case.toml")
         assert case["specimen.cell_diameter"] == pytest.approx(0.075)
@@ -276,7 +276,7 @@ def test_scatter_of_seed_values():
 # contact forces and renders
 
 def test_hertz_forces_of_two_spheres_and_a_sphere_on_the_plate():
-    from liggghts_oedo.render import hertz_network
+    from liggghts_oedo.decks.render import hertz_network
     E, nu, r, delta = 1e8, 0.2, 0.35e-3, 2e-6
     xyz = np.array([[0, 0, 1e-3], [2 * r - delta, 0, 1e-3], [0, 5e-3, r - delta]])
     net = hertz_network(xyz, np.full(3, r), E, nu)
@@ -290,7 +290,7 @@ def test_hertz_forces_of_two_spheres_and_a_sphere_on_the_plate():
 
 
 def test_linear_forces_use_the_type_pair_stiffness():
-    from liggghts_oedo.render import linear_network
+    from liggghts_oedo.decks.render import linear_network
     kn = np.array([[10.0, 20.0, 30.0], [20.0, 40.0, 50.0], [30.0, 50.0, 1.0]])
     xyz = np.array([[0, 0, 1.0], [1.9, 0, 1.0], [0, 5, 0.9]])
     net = linear_network(xyz, np.array([1.0, 1.0, 1.0]), np.array([1, 2, 2]), kn)
@@ -299,7 +299,7 @@ def test_linear_forces_use_the_type_pair_stiffness():
 
 
 def test_renders_are_made_off_screen(tmp_path):
-    from liggghts_oedo.render import hertz_network, render_force_network, render_packing
+    from liggghts_oedo.decks.render import hertz_network, render_force_network, render_packing
     rng = np.random.default_rng(3)
     # a loose cubic lattice with small random overlaps: 64 spheres, two sizes
     g = np.stack(np.meshgrid(*[np.arange(4)] * 3, indexing="ij"), -1).reshape(-1, 3)
@@ -315,8 +315,8 @@ def test_renders_are_made_off_screen(tmp_path):
 def test_overlap_forces_of_a_real_packing_carry_its_weight(engine_run):
     """The Hertz forces computed from packed.data: the bottom plate carries the pack's
     weight (frictionless ring), as LIGGGHTS's own plate force says."""
-    from liggghts_oedo.parse import read_data_file
-    from liggghts_oedo.render import network_of
+    from liggghts_oedo.analysis.parse import read_data_file
+    from liggghts_oedo.decks.render import network_of
     atoms = read_data_file(engine_run.pack_dir / "packed.data")
     net = network_of(engine_run.case, atoms, "pack")
     weight = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3 * atoms.extra["density"]) * 9.81)
@@ -331,7 +331,7 @@ def test_the_study_linear_model_compresses_a_packing(engine_run):
     """Table 1's linear model (hooke/stiffness, E* = 1.9 GPa, kappa* = 2) on the session's
     packing: the deck runs with mesh walls (wall/gran takes limitForce after its meshes)
     and the plate reaches its target."""
-    from liggghts_oedo.simulation import analyse, compress
+    from liggghts_oedo.engine.simulation import analyse, compress
     case = engine_run.case.with_values({"contact.model": "linear", "contact.effective_modulus": 1.9e9,
                                         "contact.stiffness_ratio": 2.0,
                                         "test.stages": ["load to 2 MPa"]})
@@ -345,7 +345,7 @@ def test_the_study_linear_model_compresses_a_packing(engine_run):
 # command line and the whole pipeline
 
 def test_reproduce_estimate_prints_the_plan_without_running(tmp_path, capsys):
-    from liggghts_oedo.cli import main
+    from liggghts_oedo.cli.main import main
     main(["reproduce", "paper", "--estimate", "--decks", str(DECKS), "--runs", str(tmp_path)])
     out = capsys.readouterr().out
     assert "40 compressions on 21 packings" in out and "main/hertz/gap_graded" in out

@@ -13,10 +13,10 @@ import stat
 
 import pytest
 
-from liggghts_oedo.case import Case
-from liggghts_oedo.cli import main
-from liggghts_oedo.errors import CaseError, OutputError
-from liggghts_oedo.results import MARKER, OutputFile, ResultFolder, write_result
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.cli.main import main
+from liggghts_oedo.core.errors import CaseError, OutputError
+from liggghts_oedo.engine.results import MARKER, OutputFile, ResultFolder, write_result
 
 from conftest import ROOT, SMALL_CASE, base_case, toml_text
 

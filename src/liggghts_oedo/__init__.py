@@ -7,7 +7,7 @@ The Python API (``liggghts_oedo.api``) is importable from here: load_case, run, 
 compare_with_lab, calibrate_to_lab, diagnose_lab, compression, export_vtk. It is loaded on first use, so the
 command line and the submodules do not pay for it.
 """
-__version__ = "0.1.0"
+from liggghts_oedo.core.version import __version__  # noqa: F401
 
 API = ("load_case", "run", "read_lab", "compare_with_lab", "calibrate_to_lab", "diagnose_lab",
        "compression", "export_vtk")
@@ -15,7 +15,7 @@ API = ("load_case", "run", "read_lab", "compare_with_lab", "calibrate_to_lab", "
 
 def __getattr__(name):
     if name in API:
-        from . import api
+        from liggghts_oedo import api
         return getattr(api, name)
     raise AttributeError(f"module 'liggghts_oedo' has no attribute {name!r}")
 

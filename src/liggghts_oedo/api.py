@@ -17,17 +17,17 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import calibrate as _calibrate
-from . import compare as _compare
-from . import diagnose as _diagnose
-from .analysis.compression import CompressionCurve, analyse_compression
-from .case import Case
-from .lab import LabTest
-from .lab import read_lab as _read_lab
-from .paraview import VtkSeries, export_run
-from .results import compression_of, write_result
-from .runner import Profile, RunStore
-from .simulation import Result, run_case
+from liggghts_oedo.analysis.compression import CompressionCurve, analyse_compression
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.engine.results import compression_of, write_result
+from liggghts_oedo.engine.runner import Profile, RunStore
+from liggghts_oedo.engine.simulation import Result, run_case
+from liggghts_oedo.inference import calibrate as _calibrate
+from liggghts_oedo.inference import diagnose as _diagnose
+from liggghts_oedo.lab import compare as _compare
+from liggghts_oedo.lab.format import LabTest
+from liggghts_oedo.lab.format import read_lab as _read_lab
+from liggghts_oedo.report.paraview import VtkSeries, export_run
 
 
 def _store(runs) -> RunStore:

@@ -33,7 +33,10 @@ def shipped_lab_dir() -> Path:
 
 
 def _load_lab(lab):
-    from .lab import LabTest, read_lab
+    from liggghts_oedo.lab.format import (  # lazy: pytest loads this plugin in every session
+        LabTest,
+        read_lab,
+    )
     if isinstance(lab, LabTest):
         return lab
     path = Path(lab)
@@ -57,7 +60,7 @@ def assert_matches_lab(result, lab, rtol: float = 0.02, region_rtol: float | Non
     error of any region; porosity_atol: largest accepted difference of the
     initial porosity. Returns the Comparison when it passes.
     """
-    from .compare import Comparison, compare
+    from liggghts_oedo.lab.compare import Comparison, compare  # lazy (see above)
     __tracebackhide__ = True
     cmp = result if isinstance(result, Comparison) else compare(result, _load_lab(lab))
     problems = []
@@ -88,5 +91,5 @@ def oedo_lab():
 @pytest.fixture(scope="session")
 def oedo_run_store(tmp_path_factory):
     """A RunStore in a session temporary directory, shared by the tests of one session."""
-    from .runner import RunStore
+    from liggghts_oedo.engine.runner import RunStore  # lazy (see above)
     return RunStore(tmp_path_factory.mktemp("oedo_runs"))

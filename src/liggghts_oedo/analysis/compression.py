@@ -37,8 +37,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..lab import LATERAL, STRAIN, STRESS, branch_ranges
-from .curve import constrained_modulus
+from liggghts_oedo.analysis.curve import constrained_modulus
+from liggghts_oedo.core.columns import LATERAL, STRAIN, STRESS, branch_ranges
 
 SMOOTH_HALF_WIDTH = 0.1     # decades of stress
 CURVATURE_HALF_WIDTH = 0.25  # decades: a second derivative needs a wider window

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .permeability import kozeny_carman, void_ratio
+from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
 
 
 def seating_index(stress, seating_stress, first_loading_rows: int | None = None) -> float:

@@ -18,7 +18,7 @@ M_c reads directly against the constrained modulus M (in series:
 """
 from __future__ import annotations
 
-from .catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, Param, register
 
 
 def frame_strain(stress_Pa, seating_stress_Pa, modulus_Pa):

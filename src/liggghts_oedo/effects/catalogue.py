@@ -19,6 +19,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+from liggghts_oedo.effects.signatures import FEATURE_SCALES, FEATURES
+
 
 @dataclass(frozen=True)
 class Param:
@@ -74,7 +76,6 @@ class Effect:
         direction * tanh(residual / scale); the score is their mean, in
         [-1, 1], and 0.0 when no declared feature can be checked.
         """
-        from .signatures import FEATURE_SCALES
         scales = {**FEATURE_SCALES, **(scales or {})}
         terms = []
         for feat, direction in self.signature_features.items():
@@ -89,7 +90,6 @@ CATALOGUE: dict[str, Effect] = {}
 
 
 def register(effect: Effect) -> Effect:
-    from .signatures import FEATURES
     unknown = set(effect.signature_features) - set(FEATURES)
     if unknown:
         raise ValueError(f"effect {effect.name}: unknown signature features {sorted(unknown)}; "

@@ -31,8 +31,8 @@ import math
 
 import numpy as np
 
-from ..errors import CaseError
-from .catalogue import Effect, Param, register
+from liggghts_oedo.core.errors import CaseError
+from liggghts_oedo.effects.catalogue import Effect, Param, register
 
 OVERLAP_EXPONENT = 1.5      # Hertz: loading is the baseline's curve
 

@@ -38,14 +38,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .catalogue import Effect, Param, register
+from liggghts_oedo.core.templating import jinja_env
+from liggghts_oedo.effects.catalogue import Effect, Param, register
 
 SCRIPT = Path(__file__).with_name("crushing_step.py")
 LOG_FILE = "crushing_log.txt"
 
 
 def _fragment():
-    from ..decks import jinja_env
     return jinja_env().get_template("fragments/effects/particle_crushing.j2").module
 
 
@@ -72,10 +72,16 @@ def apply(ctx, case, params):
     mat["min_radius_factor"] = min(mat.get("min_radius_factor", 1.0), params["min_size_ratio"])
 
 
+LOG_COLUMNS = ("step", "crushed_total", "fines_fraction", "Cu", "d10_m", "specific_surface_per_m")
+
+
 def read_log(path) -> pd.DataFrame:
-    from ..parse import parse_table
-    return parse_table(path, ("step", "crushed_total", "fines_fraction", "Cu", "d10_m",
-                              "specific_surface_per_m"))
+    """The crushing step's own log (crushing_step.py): a header of names, then numbers."""
+    log = pd.read_csv(path, sep=r"\s+")
+    missing = [c for c in LOG_COLUMNS if c not in log]
+    if missing:
+        raise ValueError(f"{path}: missing columns {missing}; found {list(log.columns)}")
+    return log
 
 
 def postprocess(curve, case, params):

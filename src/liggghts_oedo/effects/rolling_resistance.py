@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, Param, register
 
 
 def apply(ctx, case, params):

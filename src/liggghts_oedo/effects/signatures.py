@@ -194,11 +194,3 @@ def residual_features(lab: pd.DataFrame | dict, model: pd.DataFrame | dict) -> d
     fm = model if isinstance(model, dict) else curve_features(model)
     return {k: (None if fl.get(k) is None or fm.get(k) is None else fl[k] - fm[k])
             for k in FEATURES}
-
-
-def explains(residual: dict, scales: dict | None = None, threshold: float = 0.3) -> list:
-    """Catalogue effects whose signature agrees with a residual, best first:
-    [(name, score)] with score > threshold."""
-    from . import CATALOGUE
-    scored = [(name, eff.signature_score(residual, scales)) for name, eff in CATALOGUE.items()]
-    return sorted([x for x in scored if x[1] > threshold], key=lambda x: -x[1])

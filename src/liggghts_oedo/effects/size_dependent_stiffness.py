@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, Param, register
 
 
 def reference_diameter(psd, reference_size: float = 0.0) -> float:

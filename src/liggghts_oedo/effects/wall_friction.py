@@ -8,7 +8,7 @@ the effect, and the effect describes the test, not the pouring).
 """
 from __future__ import annotations
 
-from .catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, Param, register
 
 
 def apply(ctx, case, params):

@@ -1,0 +1,416 @@
+"""Case -> LIGGGHTS deck sets (packing deck, oedometer deck) and wall meshes.
+
+One mechanism renders both decks: a context of SI numbers built here, Jinja2
+templates in templates/ (StrictUndefined: a missing value is an error), and
+fragments shared between them (materials, contact model, walls, stage loops).
+Effects from the catalogue edit the context; "off" leaves it untouched.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from liggghts_oedo.case.geometry import (  # noqa: F401
+    PLATE_SEGMENTS,
+    POROSITY_GUESS,
+    Geometry,
+    geometry,
+)
+from liggghts_oedo.case.schema import Case, Stage
+from liggghts_oedo.core.files import atomic_write  # noqa: F401
+from liggghts_oedo.core.templating import jinja_env, templates_dir  # noqa: F401
+from liggghts_oedo.effects import CATALOGUE
+
+GRAVITY = 9.81
+
+
+@dataclass
+class DeckSet:
+    """Filename -> text. ``write`` puts them in a directory, each atomically."""
+    files: dict = field(default_factory=dict)
+    main: str = ""
+
+    def write(self, directory) -> Path:
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        for name, text in self.files.items():
+            atomic_write(directory / name, text)
+        return directory / self.main
+
+
+def plate_meshes(geo: Geometry) -> dict:
+    """ASCII STL text of the bottom and top plates, via meshio: polygons whose edges lie
+    outside the ring, so the plates cover its whole cross-section. The ring itself is an
+    analytic cylinder in the deck: a faceted frictionless ring lets a specimen spin up
+    about its axis under load (its facets turn normal forces into a torque)."""
+    import meshio
+    n = PLATE_SEGMENTS
+    ang = 2 * np.pi * (np.arange(n) + 0.5) / n
+    xy = np.c_[geo.vertex_radius * np.cos(ang), geo.vertex_radius * np.sin(ang)]
+    # fans around the centre; both at z = 0 (the top one is moved in the deck)
+    pts_d = np.vstack([[0.0, 0.0, 0.0], np.c_[xy, np.zeros(n)]])
+    fan = np.array([[0, 1 + i, 1 + (i + 1) % n] for i in range(n)])
+    out = {"bottom.stl": (pts_d, fan), "top.stl": (pts_d, fan[:, [0, 2, 1]])}
+    texts = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, (p, t) in out.items():
+            path = Path(tmp) / name
+            meshio.write_points_cells(str(path), p, [("triangle", t)], binary=False)
+            texts[name] = path.read_text()
+    return texts
+
+
+# ----------------------------------------------------------------------------
+# timestep
+
+def rayleigh_time(radius: float, density: float, E: float, nu: float) -> float:
+    G = E / (2 * (1 + nu))
+    return math.pi * radius * math.sqrt(density / G) / (0.1631 * nu + 0.8766)
+
+
+def hertz_contact_stiffness_scale(case: Case):  # pragma: no cover - documentation helper
+    pass
+
+
+def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> float:
+    """Critical time of the stiffest, lightest contact (s).
+
+    Hertz: the Rayleigh time of the smallest particle (the check LIGGGHTS
+    itself applies). Linear: sqrt(m_eff/k_n), minimum over type pairs.
+    Effects that change per-class moduli are honoured through ``ctx_materials``.
+    """
+    psd = case.psd
+    rho, nu = case["particle.density"], case["particle.poisson_ratio"]
+    if phase == "pack":
+        return rayleigh_time(psd.d.min() / 2, rho, case["packing.youngs_modulus"], nu)
+    # effects that shrink particles (crushing) set the smallest radius they allow,
+    # as a fraction of the original; both critical times scale with the radius
+    shrink = (ctx_materials or {}).get("min_radius_factor", 1.0)
+    if ctx_materials is not None and ctx_materials.get("linear"):
+        kn = np.asarray(ctx_materials["linear"]["kn"])
+        meff = np.asarray(ctx_materials["linear"]["meff"])
+        return shrink * float(np.sqrt(meff / kn).min())
+    moduli = (ctx_materials or {}).get("class_moduli") or [case["particle.youngs_modulus"]] * psd.n_classes
+    return min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
+
+
+# ----------------------------------------------------------------------------
+# materials and contact
+
+def _fmt(x: float) -> str:
+    return f"{x:.10g}"
+
+
+def _matrix(m) -> str:
+    m = np.asarray(m, float)
+    return f"{m.shape[0]} " + " ".join(_fmt(v) for v in m.ravel())
+
+
+def materials(case: Case, phase: str) -> dict:
+    """Material context: per-type vectors and per-type-pair matrices, in SI.
+
+    Types 1..n are the size classes, type n+1 the walls (ring and plates).
+    """
+    psd = case.psd
+    n = psd.n_classes
+    nt = n + 1
+    if phase == "pack":
+        E = [case["packing.youngs_modulus"]] * nt
+        mu_pp = case["packing.friction"]
+    else:
+        E = [case["particle.youngs_modulus"]] * n + [case.wall_value("youngs_modulus")]
+        mu_pp = case["particle.friction"]
+    nu = [case["particle.poisson_ratio"]] * n + [case.wall_value("poisson_ratio")]
+    mu = np.full((nt, nt), mu_pp)
+    mu[n, :] = mu[:, n] = case["wall.friction"]
+    e = np.full((nt, nt), case["particle.restitution"])
+    return {
+        "n_classes": n, "n_types": nt, "wall_type": nt,
+        "youngsModulus": list(E), "poissonsRatio": list(nu),
+        "coefficientRestitution": e, "coefficientFriction": mu,
+        "class_moduli": list(E[:n]), "extra": {}, "linear": None,
+    }
+
+
+def linear_stiffness(case: Case, mat: dict):
+    """The study's linear model (eq. 15-16) mapped onto hooke/stiffness.
+
+    k_n = A E*/L with A = pi r_min^2 (3D) and L = r_i + r_j (particle-wall:
+    L = r_i); k_s = k_n / kappa*. Damping from the restitution coefficient:
+    gamma = 2 zeta sqrt(k_n/m_eff) with zeta = -ln e / sqrt(pi^2 + ln^2 e),
+    multiplied by m_eff inside LIGGGHTS (absolute_damping off).
+    """
+    psd = case.psd
+    n = psd.n_classes
+    nt = n + 1
+    Estar = case["contact.effective_modulus"]
+    kappa = case["contact.stiffness_ratio"]
+    r = psd.d / 2
+    m = case["particle.density"] * 4 / 3 * np.pi * r ** 3
+    kn = np.zeros((nt, nt))
+    meff = np.zeros((nt, nt))
+    for i in range(nt):
+        for j in range(nt):
+            if i < n and j < n:
+                kn[i, j] = np.pi * min(r[i], r[j]) ** 2 * Estar / (r[i] + r[j])
+                meff[i, j] = m[i] * m[j] / (m[i] + m[j])
+            elif i < n or j < n:
+                k = i if i < n else j
+                kn[i, j] = np.pi * r[k] * Estar
+                meff[i, j] = m[k]
+            else:
+                kn[i, j], meff[i, j] = 1.0, 1.0   # wall-wall: never used
+    e = case["particle.restitution"]
+    zeta = -math.log(e) / math.sqrt(math.pi ** 2 + math.log(e) ** 2)
+    gamma = 2 * zeta * np.sqrt(kn / meff)
+    return {"kn": kn, "kt": kn / kappa, "gamman": gamma, "gammat": gamma, "meff": meff}
+
+
+def property_lines(mat: dict) -> list[dict]:
+    props = [
+        ("youngsModulus", "peratomtype", " ".join(_fmt(v) for v in mat["youngsModulus"])),
+        ("poissonsRatio", "peratomtype", " ".join(_fmt(v) for v in mat["poissonsRatio"])),
+        ("coefficientRestitution", "peratomtypepair", _matrix(mat["coefficientRestitution"])),
+        ("coefficientFriction", "peratomtypepair", _matrix(mat["coefficientFriction"])),
+    ]
+    if mat["linear"] is not None:
+        for k in ("kn", "kt", "gamman", "gammat"):
+            props.append((k, "peratomtypepair", _matrix(mat["linear"][k])))
+    for name, (style, value) in mat["extra"].items():
+        props.append((name, style, value if isinstance(value, str) else
+                      (_matrix(value) if style == "peratomtypepair" else
+                       " ".join(_fmt(v) for v in np.atleast_1d(value)))))
+    return [{"id": f"m{i}", "name": nm, "style": st, "vals": v}
+            for i, (nm, st, v) in enumerate(props, start=1)]
+
+
+def contact(case: Case, phase: str, mat: dict) -> dict:
+    if phase == "pack" or case["contact.model"] == "hertz":
+        c = {"normal": "hertz", "tangential": "history", "rolling": "", "keywords": "",
+             "description": "Hertz normal, history (Mindlin, Coulomb-limited) tangential"}
+        if phase == "pack":
+            c["description"] += "; soft packing modulus"
+    else:
+        mat["linear"] = linear_stiffness(case, mat)
+        c = {"normal": "hooke/stiffness", "tangential": "history", "rolling": "",
+             "keywords": "limitForce on",
+             "description": "linear (hooke/stiffness): k_n = pi r_min^2 E*/L, k_s = k_n/kappa*"}
+    return c
+
+
+def _apply_effects(case: Case, phase: str, mat: dict, c: dict, lines: list, loop_lines: list,
+                   geo: Geometry):
+    """Let each effect of the case edit the deck context (materials, contact model,
+    extra deck lines, lines run after every chunk of a stage). An effect acts on
+    the packing only if it declares ``affects_packing``."""
+    for name, params in case.effects.items():
+        eff = CATALOGUE[name]
+        if eff.materials is None or (phase == "pack" and not eff.affects_packing):
+            continue
+        eff.materials({"phase": phase, "materials": mat, "contact": c, "lines": lines,
+                       "loop_lines": loop_lines, "geometry": geo}, case, params)
+
+
+def _pair_args(c: dict, keywords: bool = True) -> str:
+    """Model arguments of pair_style gran; ``keywords=False`` for fix wall/gran, which
+    takes the model keywords (limitForce ...) only after its mesh list (LIGGGHTS 3.8:
+    "Unknown argument or wrong keyword order: 'mesh'" otherwise)."""
+    s = f"model {c['normal']} tangential {c['tangential']}"
+    if c["rolling"]:
+        s += f" rolling_friction {c['rolling']}"
+    if c["keywords"] and keywords:
+        s += f" {c['keywords']}"
+    return s
+
+
+# ----------------------------------------------------------------------------
+# the two decks
+
+def _engine(hard: bool, processors: str) -> dict:
+    return {"hard_particles": hard, "skin": None, "processors": processors}
+
+
+def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = None) -> str:
+    """The ``processors`` command's grid for this deck, good for any number of ranks
+    (at one rank it is a no-op, so the deck and its run hash do not depend on ``--np``).
+
+    The pour is always split across the cylinder (``* * 1``): the pack settles into
+    the lower part of the box, so LIGGGHTS' default split of a flat box along z leaves
+    the upper rank nearly empty (20,000 spheres, bench/RESULTS.md: np=2 took 1.10x the
+    np=1 time split along z, 0.77x split across). The test splits along the axis of a
+    tall specimen and across a flat one, whichever cut is the smaller face between the
+    ranks: a z cut has area pi D^2/4, a cut along the axis D h, so z wins when
+    h > (pi/4) D."""
+    if phase == "pack" or specimen_height is None:
+        return "* * 1"
+    return "1 1 *" if specimen_height > math.pi / 4 * 2 * geo.radius else "* * 1"
+
+
+def _walls(geo: Geometry, mat: dict, top_move: str | None) -> dict:
+    return {"wall_type": mat["wall_type"], "ring_radius": _fmt(geo.radius), "meshes": [
+        {"name": "bottom", "file": "bottom.stl", "move": None},
+        {"name": "top", "file": "top.stl", "move": top_move},
+    ]}
+
+
+def pack_context(case: Case) -> dict:
+    psd = case.psd
+    geo = geometry(case)
+    mat = materials(case, "pack")
+    c = contact(case, "pack", mat)
+    effect_lines: list[str] = []
+    _apply_effects(case, "pack", mat, c, effect_lines, [], geometry(case))
+    dt = case["timestep.safety_factor"] * critical_time(case, "pack")
+    dmax, dmin = psd.d.max(), psd.d.min()
+    rho = case["particle.density"]
+    vp = psd.mean_particle_volume()
+    d_mean = float(np.sum(psd.number_fractions() * psd.d))
+    chunk = 2000
+    max_time = case["packing.max_settle_time"]
+    top = max(geo.cell_height, geo.insertion_zhi) + 2 * dmax
+    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9, processors=processor_grid("pack", geo))
+    eng["skin"] = _fmt(0.25 * dmin)
+    seeds = _seeds(case["packing.seed"], psd.n_classes + 2)
+    return {
+        "case_name": case.name, "engine": eng, "n_particles": geo.n_particles,
+        "box": {k: _fmt(v) for k, v in dict(
+            xlo=-1.05 * geo.vertex_radius, xhi=1.05 * geo.vertex_radius,
+            ylo=-1.05 * geo.vertex_radius, yhi=1.05 * geo.vertex_radius,
+            zlo=-dmax, zhi=top).items()},
+        "materials": {**mat, "properties": property_lines(mat)},
+        "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
+        "timestep": _fmt(dt),
+        "walls": _walls(geo, mat, None),
+        "templates": [{"type": i + 1, "seed": seeds[i], "density": _fmt(rho),
+                       "radius": _fmt(d / 2), "count": int(geo.class_counts[i]),
+                       "number_fraction": _fmt(geo.class_counts[i] / geo.n_particles)}
+                      for i, d in enumerate(psd.d)],
+        "seed_distribution": seeds[-2], "seed_insert": seeds[-1],
+        "effect_lines": effect_lines,
+        "insertion": {"radius": _fmt(geo.insertion_radius), "zlo": _fmt(geo.insertion_zlo),
+                      "zhi": _fmt(geo.insertion_zhi)},
+        "settle": {"energy_scale": _fmt(rho * vp * GRAVITY * d_mean),
+                   "kinetic_ratio": _fmt(case["packing.settle_kinetic_ratio"]),
+                   "chunk": chunk, "max_chunks": max(1, int(max_time / (chunk * dt))),
+                   "max_time": _fmt(max_time), "quiet_steps": 4 * 500},
+        "output_every": 500, "thermo_every": 5000,
+        "_geometry": geo, "_dt": dt,
+    }
+
+
+def _seeds(seed: int, k: int) -> list[int]:
+    """k distinct primes above 10000 derived from one seed (LIGGGHTS wants primes)."""
+    def is_prime(x):
+        return x > 1 and all(x % p for p in range(2, int(x ** 0.5) + 1))
+    out, x = [], max(10007, int(seed))
+    while len(out) < k:
+        if is_prime(x):
+            out.append(x)
+        x += 1
+    return out
+
+
+def estimated_strain(case: Case, stress: float) -> float:
+    """Rough axial strain at a stress, used only to space snapshots and for ETAs.
+
+    Hertz packs: strain ~ (sigma/E)^(2/3), scaled to about 0.03 at 20 MPa for
+    E = 25 GPa (the study's reference); linear packs: sigma / (0.25 E*).
+    """
+    if case["contact.model"] == "linear":
+        return stress / (0.25 * case["contact.effective_modulus"])
+    return 0.03 * (stress / 20e6) ** (2 / 3) * (case["particle.youngs_modulus"] / 25e9) ** (-2 / 3)
+
+
+def test_context(case: Case, packing_file: str = "packed.data",
+                 packed_zmax: float | None = None) -> dict:
+    """Context of the oedometer deck. With ``packed_zmax`` (highest particle centre of
+    the packing) the box is shrunk to the pack."""
+    psd = case.psd
+    geo = geometry(case)
+    mat = materials(case, "test")
+    c = contact(case, "test", mat)
+    effect_lines: list[str] = []
+    loop_lines: list[str] = []
+    _apply_effects(case, "test", mat, c, effect_lines, loop_lines, geo)
+    if case["timestep.value"] is not None:
+        dt = case["timestep.value"]
+    else:
+        dt = case["timestep.safety_factor"] * critical_time(case, "test", mat)
+    v = case.plate_speed
+    H = geo.fill_height_estimate
+    dmax, dmin = psd.d.max(), psd.d.min()
+    output_every = max(1, int(round(case["test.output_strain_interval"] * H / (v * dt))))
+    chunk = output_every
+    # plate travel allowance per stage: max_strain of the specimen plus the seating toe
+    max_chunks_total = int((case["test.max_strain"] * H + 3 * dmax) / (v * dt * chunk)) + 1
+    stages = [Stage("load", case["test.seating_stress"], "stress")] + case.stages
+    ctx_stages = []
+    travel = 0.0
+    prev = 0.0
+    for i, s in enumerate(stages):
+        if s.kind == "stress":
+            var, tgt = "sig_top_now", s.target
+            eps = estimated_strain(case, s.target)
+        else:
+            var, tgt = "strain_now", s.target
+            eps = s.target
+        op = ">=" if s.direction == "load" else "<="
+        travel += abs(eps - prev) * H
+        prev = eps
+        ctx_stages.append({
+            "index": i, "tag": str(i), "speed_factor": 1,
+            "max_strain": None if i == 0 else _fmt(case["test.max_strain"]), "label": "seating: " + s.label() if i == 0 else s.label(),
+            "direction": -1 if s.direction == "load" else 1,
+            "condition": f"${{{var}}} {op} {_fmt(tgt)}", "chunk": chunk,
+            "max_chunks": max_chunks_total,
+            "report": "stress ${sig_top_now} Pa, strain ${strain_now}",
+            "loop_lines": loop_lines,
+        })
+    travel += 0.5 * dmax  # seating toe
+    steps_est = travel / (v * dt)
+    snapshot_every = max(output_every,
+                         int(steps_est / max(1, case["test.snapshots"] - 1) / output_every)
+                         * output_every)
+    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9 or c["normal"] != "hertz",
+                  processors=processor_grid(
+                      "test", geo, geo.fill_height_estimate if packed_zmax is None else packed_zmax))
+    eng["skin"] = _fmt(0.25 * dmin)
+    plate_gap = 0.02 * dmin
+    return {
+        "case_name": case.name, "engine": eng, "packing_file": packing_file,
+        "materials": {**mat, "properties": property_lines(mat)},
+        "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
+        "timestep": _fmt(dt),
+        "dt_check": {"rayleigh": 0.5, "hertz": 0.5},
+        "effect_lines": effect_lines,
+        "plate_gap": _fmt(plate_gap), "box_zlo": _fmt(-dmax), "box_headroom": _fmt(dmax),
+        "shrink_box": packed_zmax is not None,
+        "plate_offset": _fmt(dmax / 2 + plate_gap),
+        "walls": _walls(geo, mat, "0 0 ${zplate0}"),
+        "plate_speed": _fmt(v), "area": _fmt(geo.area), "ring_radius": _fmt(geo.radius),
+        "z_strain_ref": "v_zseat", "h_strain_ref": "v_zseat",
+        "output_every": output_every, "thermo_every": max(output_every, 10 * output_every),
+        "snapshot_every": snapshot_every, "stages": ctx_stages,
+        "_geometry": geo, "_dt": dt, "_steps_estimate": steps_est,
+    }
+
+
+def render_pack(case: Case) -> DeckSet:
+    ctx = pack_context(case)
+    deck = jinja_env().get_template("pack.in.j2").render(**ctx)
+    files = {"pack.in": deck}
+    files.update({k: v for k, v in plate_meshes(ctx["_geometry"]).items() if k != "top.stl"})
+    return DeckSet(files, "pack.in")
+
+
+def render_test(case: Case, packing_file: str = "packed.data",
+                packed_zmax: float | None = None) -> DeckSet:
+    ctx = test_context(case, packing_file, packed_zmax)
+    deck = jinja_env().get_template("oedometer.in.j2").render(**ctx)
+    files = {"oedometer.in": deck}
+    files.update(plate_meshes(ctx["_geometry"]))
+    return DeckSet(files, "oedometer.in")

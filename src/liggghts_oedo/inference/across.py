@@ -1,0 +1,432 @@
+"""One material, several specimens: the diagnosis across them.
+
+Some physics leaves no trace in one curve. A per-size modulus
+E_i = E (d_i / d_ref)^-alpha (``size_dependent_stiffness``) makes a one-size
+pack a pack of another modulus, which calibrating that specimen's modulus
+absorbs entirely (Hertz contacts of one exponent scale together). Its
+signature lies across specimens of one material: the moduli calibrated on
+packs of different sizes follow d^-alpha, beyond the scatter a calibrated
+modulus has from packing to packing.
+
+:func:`diagnose_specimens`:
+
+1. each specimen is diagnosed alone (:func:`diagnose.diagnose`): its own
+   baseline modulus, noise floor and candidates (``size_dependent_stiffness``
+   among them where a specimen has several sizes);
+2. the material's baseline is one modulus for every specimen: the E that
+   minimises the RMS over specimens of their errors, each specimen's error at E
+   that of its best baseline run scaled to E at fixed fabric (as
+   :class:`diagnose.Profiles` does);
+3. ``size_dependent_stiffness`` across the specimens: ln E_s = ln E - alpha
+   ln(d_s / d_ref) by weighted least squares, E_s each specimen's calibrated
+   modulus (its verdict's if it has one, else the geometric mean of its baseline's
+   and its other packings' best moduli), d_s its typical size (mass-weighted
+   geometric mean diameter, the size at which the effect leaves the modulus of a
+   several-size pack at E), d_ref the geometric mean of the d_s, each weighted
+   by the scatter of that modulus: one packing's modulus scatter sigma
+   (``noise.views.<view>.modulus_scatter``, pooled over the specimens as
+   1/sqrt(particles), at least MIN_MODULUS_SCATTER) times sqrt(1 + 1/k), the
+   lab's packing against the mean of k model packings. Each view has its own
+   trend and fit. Its
+   error is the RMS of each specimen's error at E (d_s / d_ref)^-alpha. It is
+   judged by the single-specimen rule (:func:`diagnose.judge`) on these RMS
+   errors against the RMS of the floors, with the modulus trend as its
+   signature feature: alpha / se(alpha) must reach FEATURE_Z, and alpha must
+   lie within the effect's bounds (positive: smaller grains stiffer);
+4. an effect each specimen's diagnosis fitted is ranked with the RMS over
+   specimens of its errors before (each specimen's baseline at its own
+   modulus) and after; it counts when it is the verdict of at least one
+   specimen and, judged by the same rule on those RMS errors against the RMS
+   floors, significant over them all (one specimen's lucky packing is not the
+   material's effect);
+5. the verdict is the first significant candidate by AIC (on the RMS errors,
+   n_eff the specimens' summed), else "none".
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.effects.size_dependent_stiffness import reference_diameter
+from liggghts_oedo.inference.calibrate import tidy
+from liggghts_oedo.inference.diagnose import (
+    E_KEY,
+    FEATURE_Z,
+    VIEWS,
+    Candidate,
+    Diagnosis,
+    DiagnosisError,
+    _show,
+    add_effect_command,
+    diagnose,
+    judge,
+    scaled_comparison,
+    view_error,
+)
+from liggghts_oedo.lab.compare import plot_comparison
+from liggghts_oedo.lab.format import case_from_lab
+
+ACROSS = "size_dependent_stiffness"
+MIN_MODULUS_SCATTER = 0.02     # ln E: a calibrated modulus is never known better than 2 %
+
+
+def comparison_at(diag: Diagnosis, lab, E: float, view: str = "measured"):
+    """The comparison, in ``view``, of the specimen's best baseline run scaled to modulus
+    E at fixed fabric."""
+    cmps = [scaled_comparison(ev, lab, E, diag.profiles.exponent, view == "toe")
+            for ev in diag.baseline_runs]
+    return min(cmps, key=lambda c: view_error(c, view))
+
+
+def error_at(diag: Diagnosis, lab, E: float, view: str) -> float:
+    """The specimen's error at modulus E (:func:`comparison_at`)."""
+    return view_error(comparison_at(diag, lab, E, view), view)
+
+
+def shared_modulus(diags, labs, view: str, E_range) -> tuple[float, float]:
+    """(E, RMS error over specimens) of one modulus for every specimen."""
+    from scipy.optimize import minimize_scalar
+
+    def rms_at(logE):
+        return rms([error_at(d, lab, math.exp(logE), view) for d, lab in zip(diags, labs)])
+    lo, hi = E_range
+    res = minimize_scalar(rms_at, bounds=(math.log(lo), math.log(hi)), method="bounded",
+                          options={"xatol": 1e-3})
+    return float(math.exp(res.x)), float(res.fun)
+
+
+def modulus_trend(lnd, lnE, sigma) -> tuple[float, float, float]:
+    """Weighted least squares of ln E = a - alpha ln d: (alpha, its standard error, a)."""
+    lnd, lnE, w = np.asarray(lnd), np.asarray(lnE), 1 / np.square(sigma)
+    X = np.column_stack([np.ones_like(lnd), -lnd])
+    cov = np.linalg.inv(X.T @ (w[:, None] * X))
+    a, alpha = cov @ (X.T @ (w * lnE))
+    return float(alpha), float(math.sqrt(cov[1, 1])), float(a)
+
+
+def specimen_modulus(d: Diagnosis, view: str) -> tuple[float, int]:
+    """(the specimen's calibrated modulus in ``view``, the model packings it is the
+    geometric mean over): its verdict's (one packing), else the baseline's best run's
+    best modulus and each other packing's (the seeds of the noise estimate, at no extra
+    run). One model packing against the lab's is a difference of two packings; the
+    mean over k model packings leaves sigma^2 (1 + 1/k)."""
+    if d.verdict != "none" and d.ranking:
+        fit = d.ranking[0].fits.get(view) or {"parameters": d.ranking[0].parameters}
+        if E_KEY in fit["parameters"]:
+            return float(fit["parameters"][E_KEY]), 1
+    best = min(d.baseline_runs, key=lambda e: d.profiles(e, view)[1])
+    lnE = [math.log(d.profiles(e, view)[0]) for e in [best] + list(d.seed_runs)]
+    return float(math.exp(np.mean(lnE))), len(lnE)
+
+
+def pooled_scatter(scatters, counts) -> np.ndarray:
+    """Each specimen's modulus scatter (of ln E) from all specimens' estimates pooled,
+    scaled as 1/sqrt(particles): a few seeds a specimen make a rough estimate each
+    (1,200 spheres, two seeds: 5-12 %), while the scatter of one model at one particle
+    count is one number. At least MIN_MODULUS_SCATTER."""
+    s2, n = np.square(np.asarray(scatters, float)), np.asarray(counts, float)
+    pool = float(np.mean(s2 * n))
+    return np.maximum(np.sqrt(pool / n), MIN_MODULUS_SCATTER)
+
+
+def rms(xs) -> float:
+    return float(math.sqrt(np.mean(np.square(xs))))
+
+
+def across_candidate(sizes, moduli: dict, scatter: dict, e0s: dict, errors_at) -> Candidate:
+    """The size-dependent modulus fitted across specimens (module doc, step 3), in each
+    view on its own.
+
+    sizes (m) per specimen; moduli (Pa) and scatter (of ln E): view -> one a specimen;
+    e0s: view -> the RMS error of one modulus for all; errors_at(E_of_size, view) -> the
+    RMS error there with each specimen at E_of_size(its size). ``.trend``: view ->
+    alpha, its standard error and z = alpha / se; ``.fits``: view -> its parameters."""
+    sizes = np.asarray(sizes, float)
+    d_ref = float(math.exp(np.mean(np.log(sizes))))
+    c = Candidate(ACROSS, e0s["measured"], float("nan"), {}, 1)
+    c.trend = {}
+    c.reference_size_mm = d_ref * 1e3
+    if float(np.ptp(np.log(sizes))) < 0.05:
+        c.error_after = float("inf")
+        c.skipped = "not fitted: the specimens' typical sizes differ by less than 5 %"
+        return c
+    spec = CATALOGUE[ACROSS].parameters["exponent"]
+    for v in e0s:
+        E_s, sig = np.asarray(moduli[v], float), np.asarray(scatter[v], float)
+        alpha, se, _ = modulus_trend(np.log(sizes / d_ref), np.log(E_s), sig)
+        fit_alpha = min(max(alpha, spec.lo), spec.hi)
+        # the material modulus at the (bounded) exponent: the weighted mean of the
+        # specimens' moduli brought to d_ref
+        w = 1 / np.square(sig)
+        E_mat = float(math.exp(np.sum(w * (np.log(E_s) + fit_alpha * np.log(sizes / d_ref)))
+                               / np.sum(w)))
+        after = errors_at(lambda d, E=E_mat, a=fit_alpha: E * (d / d_ref) ** -a, v)
+        c.views[v] = (e0s[v], after)
+        c.fits[v] = {"parameters": {E_KEY: tidy(E_mat), f"effects.{ACROSS}.exponent":
+                                    tidy(fit_alpha), f"effects.{ACROSS}.reference_size":
+                                    tidy(d_ref)}, "comparison": None}
+        c.trend[v] = {"alpha": alpha, "alpha_se": se, "z": alpha / se,
+                      "moduli_GPa": [E / 1e9 for E in E_s], "modulus_scatter": list(map(float, sig))}
+    c.parameters = dict(c.fits["measured"]["parameters"])
+    c.error_after = c.views["measured"][1]
+    return c
+
+
+def judge_across(cands, e0s, floors, n_eff) -> list:
+    """Each view on its own: :func:`diagnose.judge` on that view's RMS errors, with the
+    modulus trend as the signature feature, which must besides reach FEATURE_Z standard
+    errors with an exponent within the effect's bounds; the candidate keeps its best
+    view (a significant one first, then by AIC)."""
+    import copy
+    spec = CATALOGUE[ACROSS].parameters["exponent"]
+    out = []
+    for c in cands:
+        if c.skipped:
+            out += judge([c], e0s, floors, n_eff)[1]
+            continue
+        per_view = []
+        for v in c.views:
+            t = c.trend[v]
+            cv = copy.copy(c)
+            cv.views = {v: c.views[v]}
+            cv.fits = {v: c.fits[v]}
+            cv.signature_score = 1.0 if t["alpha"] > 0 else -1.0
+            cv.feature_evidence = t["z"]
+            cv.feature_note = (f"modulus trend: alpha = {t['alpha']:.3g} +- {t['alpha_se']:.2g},"
+                               f" {t['z']:.1f} standard errors")
+            cv = judge([cv], {v: e0s[v]}, {v: floors[v]}, n_eff)[1][0]
+            extra = []
+            if t["z"] < FEATURE_Z:
+                extra.append(f"the specimens' moduli follow their sizes by {t['z']:.1f} "
+                             f"standard errors, under {FEATURE_Z:g}")
+            if not spec.lo <= t["alpha"] <= spec.hi:
+                extra.append(f"the exponent {t['alpha']:.3g} lies outside the effect's bounds "
+                             f"{spec.lo:g}..{spec.hi:g}" + (" (the larger grains are the "
+                                                          "stiffer)" if t["alpha"] < spec.lo
+                                                          else ""))
+            if extra:
+                cv.significant = False
+                cv.why = "; ".join(([] if cv.why.startswith("significant") else [cv.why])
+                                   + extra)
+            if f"{v} view" not in cv.why:
+                cv.why = f"{v} view: {cv.why}"
+            per_view.append(cv)
+        best = min(per_view, key=lambda x: (not x.significant, x.aic))
+        best.views, best.fits = dict(c.views), dict(c.fits)
+        if not best.significant:
+            best.why = "; ".join(x.why for x in per_view)
+        out.append(best)
+    return out
+
+
+def joint_candidates(diags, names, floors: dict, n_eff: float) -> list:
+    """The effects the specimens' own diagnoses fitted, over all specimens (module doc,
+    step 4): RMS errors before (each specimen's own baseline, as its judgement had it)
+    and after, judged against the RMS floors, and counted only where at least one
+    specimen named it."""
+    own = {}
+    for d in diags:
+        for c in d.ranking:
+            if c.effect != ACROSS:      # across the specimens it is the candidate above
+                own.setdefault(c.effect, []).append((d, c))
+    joint = []
+    for name, pairs in own.items():
+        if len(pairs) < len(diags) or all(c.skipped for _, c in pairs):
+            continue
+        j = Candidate(name, 0.0, 0.0, {}, sum(c.added_parameters for _, c in pairs))
+        j.baseline_views = {}
+        for v in VIEWS:
+            b = [c.views.get(v, (d.noise["views"][v]["baseline_error"],))[0] for d, c in pairs]
+            a = [c.error_in(v) if c.error_in(v) is not None else float("inf") for _, c in pairs]
+            j.baseline_views[v] = rms(b)
+            j.views[v] = (rms(b), rms(a))
+        named = [c for d, c in pairs if d.verdict == name]
+        j.feature_evidence = max([c.feature_evidence for c in named], default=0.0)
+        j.feature_note = "; ".join(c.feature_note for c in named if c.feature_note)
+        j.signature_score = float(np.mean([c.signature_score for _, c in pairs]))
+        j.parameters = {f"{n}: {k}": v for n, (_, c) in zip(names, pairs)
+                        for k, v in c.parameters.items()}
+        [j] = judge([j], {v: j.baseline_views[v] for v in VIEWS}, floors, n_eff)[1]
+        # judged on the specimens' RMS errors against their RMS floors, and named alone in
+        # at least one of them: one lucky specimen is not the material's effect
+        if not named:
+            j.significant = False
+        j.why = (f"the verdict of {len(named)} of {len(pairs)} specimens; RMS over them: "
+                 + j.why)
+        joint.append(j)
+
+    return joint
+
+
+class SpecimensDiagnosis:
+    """The diagnosis across specimens: verdict, ranking, the material's baseline, and
+    each specimen's own diagnosis."""
+
+    def __init__(self, verdict, baseline, ranking, noise, specimens, names, labs, trend,
+                 wall_s):
+        self.verdict, self.baseline, self.ranking, self.noise = verdict, baseline, ranking, noise
+        self.specimens, self.names, self.labs = specimens, names, labs
+        self.trend, self.wall_s = trend, wall_s
+
+    @property
+    def runs(self) -> int:
+        return sum(d.runs for d in self.specimens)
+
+    @property
+    def packings(self) -> int:
+        return sum(d.packings for d in self.specimens)
+
+    def to_json(self) -> dict:
+        return {"verdict": self.verdict, "baseline": self.baseline,
+                "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
+                "modulus_trend": self.trend, "runs": self.runs, "packings": self.packings,
+                "minutes": self.wall_s / 60,
+                "specimens": {n: d.to_json() for n, d in zip(self.names, self.specimens)}}
+
+    def describe(self) -> str:
+        lines = []
+        for n, d in zip(self.names, self.specimens):
+            lines += [f"== specimen {n} ==", d.describe(), ""]
+        b, t = self.baseline, self.trend
+        lines.append(f"== across {len(self.specimens)} specimens ==")
+        lines.append(f"one modulus for all (E = {b['parameters'][E_KEY] / 1e9:.4g} GPa): RMS "
+                     f"error {b['error']:.2%} (toe view {b['error_toe_view']:.2%}); noise floor "
+                     f"{self.noise['floor']:.2%}")
+        for v in VIEWS:
+            lines.append(f"calibrated moduli, {v} view: " + ", ".join(
+                f"{n} (d = {s['typical_size_mm']:.4g} mm) {s[f'modulus_GPa_{v}']:.4g} GPa "
+                f"+- {s[f'modulus_scatter_{v}']:.1%}" for n, s in zip(self.names, t["specimens"])))
+            tv = t.get("views", {}).get(v)
+            if tv:
+                lines.append(f"  modulus trend E ~ d^-alpha: alpha = {tv['alpha']:.3g} +- "
+                             f"{tv['alpha_se']:.2g} ({tv['z']:.1f} standard errors), d_ref "
+                             f"{t['reference_size_mm']:.4g} mm")
+        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'AIC':>10}  why")
+        for c in self.ranking:
+            def cell(v):
+                e = c.error_in(v)
+                return f"{e:.2%}" if e is not None and math.isfinite(e) else "-"
+            lines.append(f"{'*' if c.significant else ' '}{c.effect:<25}{cell('measured'):>9}"
+                         f"{cell('toe'):>10}{c.aic:>10.1f}  {c.why}")
+        if self.verdict == "none":
+            lines.append("verdict: none - no candidate explains the residual beyond the noise")
+        else:
+            best = self.ranking[0]
+            lines.append(f"verdict: {self.verdict} - the RMS error over the specimens falls from "
+                         f"{best.error_before:.2%} to {best.error_after:.2%} "
+                         f"({best.error_before / best.error_after:.1f}-fold, {best.view} view); "
+                         + ", ".join(f"{k.split('.')[-1]} = {_show(k, v)}"
+                                     for k, v in best.parameters.items()))
+            if best.effect == ACROSS:
+                lines.append(f"  add it: {add_effect_command(ACROSS, best.parameters)} (and "
+                             f"particle.youngs_modulus = {_show(E_KEY, best.parameters[E_KEY])}, "
+                             "the modulus at the reference size)")
+        lines.append(f"{self.runs} compressions, {self.packings} packings, "
+                     f"{self.wall_s / 60:.1f} min")
+        return "\n".join(lines)
+
+
+def diagnose_specimens(labs, case=None, effects=None, *, log=print,
+                       **kwargs) -> SpecimensDiagnosis:
+    """Diagnose specimens of one material together (module doc). ``labs``: LabTests;
+    ``case``: the material (each specimen's case is built from its lab folder with it as
+    template), or a list of cases, one a lab, used as they are; other keywords go to
+    :func:`diagnose.diagnose`."""
+    t0 = time.time()
+    labs = list(labs)
+    if len(labs) < 2:
+        raise DiagnosisError("a diagnosis across specimens needs at least two labs "
+                             f"(got {len(labs)}); diagnose one lab alone instead")
+    names = [lab.name for lab in labs]
+    if len(set(names)) < len(names):
+        names = [f"{n}#{i + 1}" for i, n in enumerate(names)]
+    if isinstance(case, (list, tuple)):
+        if len(case) != len(labs):
+            raise DiagnosisError(f"{len(case)} cases for {len(labs)} labs: give one case a "
+                                 "lab, or one template case for all")
+        cases = list(case)
+    else:
+        cases = [case_from_lab(lab, case) if case is not None else None for lab in labs]
+    diags = []
+    for n, lab, c in zip(names, labs, cases):
+        log(f"=== specimen {n}")
+        diags.append(diagnose(lab, c, effects, log=log, **kwargs))
+    cases = [d.case for d in diags]
+    floors = {v: rms([d.noise["views"][v]["floor"] for d in diags]) for v in VIEWS}
+    n_eff = float(sum(d.noise["n_eff"] for d in diags))
+
+    # 2. the material's baseline: one modulus
+    fitted = {v: [specimen_modulus(d, v) for d in diags] for v in VIEWS}
+    Es = {v: np.array([E for E, _ in fitted[v]]) for v in VIEWS}
+    E_all = np.concatenate(list(Es.values()))
+    E_range = (E_all.min() / 1.5, E_all.max() * 1.5)
+    shared = {v: shared_modulus(diags, labs, v, E_range) for v in VIEWS}
+    e0s = {v: shared[v][1] for v in VIEWS}
+
+    # 3. the modulus trend across sizes
+    sizes = np.array([reference_diameter(c.psd) for c in cases])
+    counts = [c["specimen.particle_count"] for c in cases]
+    # a calibrated modulus: the lab's packing against the mean of k model packings
+    scat = {v: pooled_scatter([d.noise["views"][v].get("modulus_scatter", 0.0) for d in diags],
+                              counts) * np.sqrt([1 + 1 / k for _, k in fitted[v]])
+            for v in VIEWS}
+    trend = {"specimens": [{"typical_size_mm": s * 1e3, "particles": int(n),
+                            **{f"modulus_GPa_{v}": float(Es[v][i] / 1e9) for v in VIEWS},
+                            **{f"modulus_scatter_{v}": float(scat[v][i]) for v in VIEWS}}
+                           for i, (s, n) in enumerate(zip(sizes, counts))]}
+    cands = []
+    if ACROSS in (effects or CATALOGUE):
+        def errors_at(E_of_size, v):
+            return rms([error_at(d, lab, E_of_size(s), v)
+                        for d, lab, s in zip(diags, labs, sizes)])
+        c = across_candidate(sizes, Es, scat, e0s, errors_at)
+        trend["views"] = c.trend
+        trend["reference_size_mm"] = c.reference_size_mm
+        cands.append(c)
+
+    # 4. the specimens' own candidates
+    joint = joint_candidates(diags, names, floors, n_eff)
+
+    judged = judge_across(cands, e0s, floors, n_eff)
+    ranking = sorted(judged + joint, key=lambda c: (not c.significant, c.aic))
+    verdict = ranking[0].effect if ranking and ranking[0].significant else "none"
+    E_shared = shared["measured"][0]
+    baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
+                "parameters": {E_KEY: tidy(E_shared)},
+                "parameters_toe_view": {E_KEY: tidy(shared["toe"][0])},
+                "specimen_errors": {n: error_at(d, lab, E_shared, "measured")
+                                    for n, d, lab in zip(names, diags, labs)}}
+    noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},
+             "n_eff": n_eff}
+    log(f"across {len(diags)} specimens: one modulus {E_shared / 1e9:.4g} GPa, RMS error "
+        f"{e0s['measured']:.2%}; verdict {verdict}")
+    return SpecimensDiagnosis(verdict, baseline, ranking, noise, diags, names, labs, trend,
+                              time.time() - t0)
+
+
+def plot_specimens(diag: SpecimensDiagnosis, folder) -> list:
+    """One picture a specimen: the lab, the material's one modulus and, where the
+    verdict is the size-dependent modulus, the specimen's modulus under it."""
+    from pathlib import Path
+    paths = []
+    best = diag.ranking[0] if diag.ranking else None
+    view = best.view if best is not None else "measured"
+    one = diag.baseline["parameters" if view == "measured" else "parameters_toe_view"][E_KEY]
+    for n, d, lab, spec in zip(diag.names, diag.specimens, diag.labs, diag.trend["specimens"]):
+        c0 = comparison_at(d, lab, one, view)
+        c0.label = f"one modulus {one / 1e9:.3g} GPa ({view} view)"
+        cmps = [c0]
+        if best is not None and best.effect == ACROSS and best.parameters:
+            p = best.parameters
+            E_s = p[E_KEY] * (spec["typical_size_mm"] / 1e3 / p[f"effects.{ACROSS}.reference_size"]
+                              ) ** -p[f"effects.{ACROSS}.exponent"]
+            c1 = comparison_at(d, lab, E_s, view)
+            c1.label = f"{ACROSS}: {E_s / 1e9:.3g} GPa at this size"
+            cmps.append(c1)
+        path = Path(folder) / f"diagnosis_{n}.png"
+        plot_comparison(cmps, path, f"{n}: verdict across specimens {diag.verdict}")
+        paths.append(path)
+    return paths

@@ -1,0 +1,670 @@
+"""Lab oedometer tests in: a folder with curve.csv and meta.json, validated.
+
+A lab folder holds
+
+- ``curve.csv``: rows in test order (loading, unloading and reloading all
+  included); columns ``axial_strain`` (dimensionless, from the seating point)
+  and ``axial_stress_MPa``; optional ``bottom_stress_MPa``, ``porosity`` and
+  ``lateral_stress_MPa`` (the ring's radial stress, for K0).
+  Other columns are ignored.
+- ``meta.json``::
+
+    {"specimen": {"diameter_mm": 6, "height_mm": 5.8, "initial_porosity": 0.454},
+     "particles": {"sizes_mm": [0.7], "fractions": [1.0], "density_kg_m3": 2023,
+                   "poisson_ratio": 0.2, "friction": 0.5},
+     "test": {"type": "oedometer", "loading_rate_mm_s": 0.2, "seating_stress_kPa": 50,
+              "stages": [["load", 5], ["unload", 1], ["load", 10]]},
+     "columns": {"axial_strain": "1", "axial_stress_MPa": "MPa"}}
+
+  Stage targets are in MPa. ``columns`` gives the unit of each column
+  ("1" or "-" dimensionless, "%" percent; "MPa", "kPa", "Pa", "GPa").
+
+A plain CSV without meta.json is read with column names and units given by
+the caller (the command line's ``--strain-column``, ``--stress-unit``...);
+its stages are then found from the stress reversals.
+
+Nothing is converted silently: a strain column that looks like percent or a
+stress column that looks like kPa, while declared otherwise, is an error that
+names the file, the row and the column, and says how to declare the unit.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from liggghts_oedo.case.schema import Case, Stage, _closest, parse_stage
+from liggghts_oedo.core.columns import LATERAL, STRAIN, STRESS, branch_ranges  # noqa: F401
+from liggghts_oedo.core.errors import LabDataError
+from liggghts_oedo.core.psd import PSD
+
+OPTIONAL = ("bottom_stress_MPa", "porosity", LATERAL)
+
+STRAIN_UNITS = {"1": 1.0, "-": 1.0, "": 1.0, "dimensionless": 1.0, "fraction": 1.0,
+                "%": 0.01, "percent": 0.01, "pct": 0.01, "permil": 1e-3, "‰": 1e-3}
+STRESS_UNITS = {"MPa": 1.0, "kPa": 1e-3, "Pa": 1e-6, "GPa": 1e3, "N/mm2": 1.0,
+                "N/mm^2": 1.0, "bar": 0.1, "psi": 6.894757e-3}
+
+# Plausibility limits: an oedometer strain above this (as a fraction) is percent
+# written as a fraction; a stress above this (MPa) is kPa or Pa written as MPa.
+MAX_PLAUSIBLE_STRAIN = 0.5
+MAX_PLAUSIBLE_STRESS_MPA = 2000.0
+STAGE_TOLERANCE = 0.03   # a stage counts as reached within 3 % of its stress span
+DEFAULT_SEATING_KPA = 50.0
+DEFAULT_POROSITY = 0.40      # a representative cell's porosity when the lab states none
+MIN_PLAUSIBLE_STRAIN = 1e-3   # a largest strain below this is a unit mistake (or no test)
+POROSITY_STRAIN_RATIO = (0.7, 1.4)   # strain column / strain from the porosity column
+OUTLIER_SIGMAS = 10.0         # robust sigmas off the running median that make an outlier
+OUTLIER_RANGE = 0.05          # ... and at least this fraction of the strain range
+
+# The keys meta.json may hold, by section ("columns" maps the CSV's own column names).
+META_KEYS = {
+    "specimen": ("diameter_mm", "height_mm", "initial_porosity"),
+    "particles": ("sizes_mm", "fractions", "density_kg_m3", "poisson_ratio", "friction",
+                  "youngs_modulus_GPa"),
+    "test": ("type", "loading_rate_mm_s", "seating_stress_kPa", "stages"),
+    "columns": None,
+}
+
+
+@dataclass
+class LabTest:
+    """A validated lab oedometer test. Curve stresses in MPa, strain dimensionless."""
+    name: str
+    curve: pd.DataFrame            # axial_strain, axial_stress_MPa, [...], stage, branch
+    stages: list                   # list of Stage (stress targets, Pa)
+    path: Path | None = None
+    specimen: dict = field(default_factory=dict)    # diameter_m, height_m, initial_porosity
+    particles: dict = field(default_factory=dict)   # sizes_m, fractions, density, ...
+    test: dict = field(default_factory=dict)        # loading_rate_m_s, seating_stress_Pa
+    notes: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)   # the data may be right: said, not refused
+
+    @property
+    def initial_porosity(self) -> float | None:
+        n = self.specimen.get("initial_porosity")
+        if n is None and "porosity" in self.curve:
+            n = float(self.curve["porosity"].iloc[0])
+        return n
+
+    @property
+    def seating_stress(self) -> float:
+        """Pa."""
+        return self.test.get("seating_stress_Pa", DEFAULT_SEATING_KPA * 1e3)
+
+    def stage_labels(self) -> list[str]:
+        return [s.label() for s in self.stages]
+
+    def branches(self) -> list[tuple[int, int, str]]:
+        """(first row, last row + 1, label) of each branch, in test order."""
+        return branch_ranges(self.curve["stage"].to_numpy(), self.curve["branch"].to_numpy())
+
+
+# ---------------------------------------------------------------------------
+# reading
+
+def _where(file, row=None, column=None) -> str:
+    s = str(file)
+    if row is not None:
+        s += f", row {row + 1} (line {row + 2})"
+    if column is not None:
+        s += f", column {column!r}"
+    return s
+
+
+def _fail(file, msg, row=None, column=None):
+    raise LabDataError(f"{_where(file, row, column)}: {msg}")
+
+
+def read_lab(path, *, strain_column: str | None = None, stress_column: str | None = None,
+             strain_unit: str | None = None, stress_unit: str | None = None,
+             stages=None, seating_stress_kPa: float | None = None,
+             meta: dict | None = None) -> LabTest:
+    """Read and validate a lab test: a folder (curve.csv + meta.json) or a plain CSV.
+
+    Keyword options override meta.json (and stand in for it with a plain CSV):
+    column names, their units, the stage protocol (["load", MPa] pairs or
+    "load to 10 MPa" strings) and the seating stress.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise LabDataError(f"{path}: no such lab folder or file")
+    if path.is_dir():
+        csv_path = path / "curve.csv"
+        if not csv_path.exists():
+            raise LabDataError(f"{path}: no curve.csv in the lab folder (a lab folder holds "
+                               "curve.csv and meta.json)")
+        meta_path = path / "meta.json"
+        if meta is None and meta_path.exists():
+            try:
+                meta = json.loads(meta_path.read_bytes().decode("utf-8-sig"))
+            except UnicodeDecodeError as exc:
+                raise LabDataError(f"{meta_path}: not UTF-8 text (byte {exc.start}); save it "
+                                   "as UTF-8") from None
+            except json.JSONDecodeError as exc:
+                raise LabDataError(f"{meta_path}: not valid JSON ({exc})") from None
+        name = path.resolve().name   # "." names the folder it is
+    else:
+        csv_path, meta_path, name = path, None, path.stem
+    meta = meta or {}
+    if not isinstance(meta, dict):
+        raise LabDataError(f"{meta_path}: must hold a JSON object")
+    mfile = meta_path or "meta"
+    _check_meta_keys(meta, mfile)
+    columns = _section(meta, "columns", mfile)
+    strain_col = strain_column or STRAIN
+    stress_col = stress_column or STRESS
+    s_unit = strain_unit if strain_unit is not None else columns.get(strain_col, columns.get(STRAIN))
+    p_unit = stress_unit if stress_unit is not None else columns.get(stress_col, columns.get(STRESS))
+
+    table = _read_csv(csv_path)
+    for col in (strain_col, stress_col):
+        if col not in table.columns:
+            _fail(csv_path, f"missing column {col!r}; the columns are "
+                  f"{', '.join(map(repr, table.columns))} (name yours with --strain-column/"
+                  "--stress-column, or rename them to axial_strain and axial_stress_MPa)")
+    for col in columns:   # a misspelled column would drop its unit declaration silently
+        if col not in table.columns and col not in (STRAIN, STRESS):
+            raise LabDataError(f"{mfile}: [columns.{col}] names no column of {csv_path}." +
+                               _closest(col, table.columns).replace("Valid keys", "Its columns"))
+    curve = pd.DataFrame({STRAIN: _numeric(table, strain_col, csv_path),
+                          STRESS: _numeric(table, stress_col, csv_path)})
+    for col in OPTIONAL:
+        if col in table.columns:
+            curve[col] = _numeric(table, col, csv_path)
+    if len(curve) < 5:
+        _fail(csv_path, f"only {len(curve)} data rows; a curve needs at least 5")
+
+    specimen = _specimen(meta, mfile)
+    particles = _particles(meta, mfile)
+    test_meta = _section(meta, "test", mfile)
+    if test_meta.get("type", "oedometer") != "oedometer":
+        _fail(mfile, f"[test.type] is {test_meta['type']!r}; only \"oedometer\" tests are read")
+
+    curve[STRAIN] = curve[STRAIN] * _unit_factor(s_unit, STRAIN_UNITS, csv_path, strain_col,
+                                                 "strain")
+    stress_factor = _unit_factor(p_unit, STRESS_UNITS, csv_path, stress_col, "stress")
+    curve[STRESS] = curve[STRESS] * stress_factor
+    for col in ("bottom_stress_MPa", LATERAL):   # in the axial stress's unit unless declared
+        if col in curve:
+            curve[col] *= _unit_factor(columns.get(col, p_unit), STRESS_UNITS, csv_path, col,
+                                       "stress")
+
+    stage_list = _stages(stages if stages is not None else test_meta.get("stages"), mfile)
+    _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
+    warnings = _strain_warnings(curve, csv_path, strain_col, s_unit)
+    _check_stress(curve, csv_path, stress_col, stage_list, p_unit)
+
+    test = {}
+    if "loading_rate_mm_s" in test_meta:
+        test["loading_rate_m_s"] = _positive(test_meta, "loading_rate_mm_s", mfile, "test") * 1e-3
+    seat_kpa = seating_stress_kPa
+    if seat_kpa is None and test_meta.get("seating_stress_kPa") is not None:
+        seat_kpa = test_meta["seating_stress_kPa"]
+        if isinstance(seat_kpa, bool) or not isinstance(seat_kpa, (int, float)) \
+                or not 0 <= seat_kpa < math.inf:
+            raise LabDataError(f"{mfile}: [test.seating_stress_kPa] must be a number >= 0 "
+                               f"(kPa), got {seat_kpa!r}")
+    notes = []
+    if seat_kpa is None:
+        seat_kpa = round(float(curve[STRESS].iloc[0]) * 1e3, 6)
+        if not seat_kpa > 0:
+            seat_kpa = DEFAULT_SEATING_KPA
+        notes.append(f"seating stress not given: taken as the first stress of the curve, "
+                     f"{seat_kpa:g} kPa")
+    test["seating_stress_Pa"] = float(seat_kpa) * 1e3
+
+    if stage_list is None:
+        stage_list = stages_from_reversals(curve[STRESS].to_numpy())
+        notes.append("stages found from the stress reversals: " +
+                     ", ".join(s.label() for s in stage_list))
+    cuts = split_stages(curve[STRESS].to_numpy(), stage_list, csv_path)
+    stage_col = np.zeros(len(curve), int)
+    for k, (a, b) in enumerate(cuts, start=1):
+        stage_col[a:b] = k
+    curve["stage"] = stage_col
+    curve["branch"] = branch_names(stage_list, stage_col)
+    return LabTest(name=name, curve=curve, stages=stage_list, path=path, specimen=specimen,
+                   particles=particles, test=test, notes=notes, warnings=warnings)
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    try:
+        table = pd.read_csv(path, comment="#", skipinitialspace=True)
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise LabDataError(f"{path}: cannot read as CSV ({exc})") from None
+    except pd.errors.EmptyDataError:
+        raise LabDataError(f"{path}: the file is empty") from None
+    table.columns = [str(c).strip().lstrip("\ufeff") for c in table.columns]
+    return table
+
+
+def _check_meta_keys(meta: dict, file):
+    """Unknown meta.json keys fail with the closest valid names: a misspelled key would
+    otherwise drop what it says (a unit declaration, the specimen size) silently."""
+    for key, value in meta.items():
+        if key not in META_KEYS:
+            raise LabDataError(f"{file}: [{key}] unknown key." + _closest(key, META_KEYS))
+        valid = META_KEYS[key]
+        if valid is None or not isinstance(value, dict):
+            continue
+        for k in value:
+            if k not in valid:
+                raise LabDataError(f"{file}: [{key}.{k}] unknown key." + _closest(k, valid))
+
+
+def _numeric(table: pd.DataFrame, col: str, file) -> np.ndarray:
+    raw = table[col]
+    values = pd.to_numeric(raw, errors="coerce").to_numpy(float)
+    bad = np.nonzero(~np.isfinite(values))[0]
+    if bad.size:
+        i = int(bad[0])
+        what = raw.iloc[i]
+        what = "empty (NaN)" if (what is None or (isinstance(what, float) and math.isnan(what))
+                                 or str(what).strip() == "") else f"{what!r} is not a number"
+        more = f" ({bad.size} such rows)" if bad.size > 1 else ""
+        _fail(file, f"value is {what}{more}; every row needs a finite number", row=i, column=col)
+    return values
+
+
+def _unit_factor(unit, table: dict, file, col, what) -> float:
+    if unit is None:
+        return 1.0
+    u = str(unit).strip()
+    if u not in table:
+        _fail(file, f"unknown {what} unit {unit!r}; use one of "
+              f"{', '.join(repr(k) for k in table if k)}", column=col)
+    return table[u]
+
+
+def _check_strain(curve, file, col, n0, declared):
+    e = curve[STRAIN].to_numpy()
+    i = int(np.argmax(np.abs(e)))
+    emax = float(abs(e[i]))
+    hint = (f"if the column is in percent, declare it: \"columns\": {{\"{col}\": \"%\"}} in "
+            "meta.json, or --strain-unit %")
+    if declared in ("%", "percent", "pct"):
+        hint = "the column is declared in percent; check the declaration"
+    if emax > 1:
+        _fail(file, f"strain {e[i]:g} is above 1: a strain written in percent? {hint}",
+              row=i, column=col)
+    if emax > MAX_PLAUSIBLE_STRAIN:
+        _fail(file, f"strain {e[i]:g} is implausible for an oedometer (above "
+              f"{MAX_PLAUSIBLE_STRAIN:g}): a strain written in percent? {hint}", row=i, column=col)
+    if n0 is not None and e[i] > 0:
+        n_end = 1 - (1 - n0) / (1 - e[i])
+        if n_end < 0.05:
+            _fail(file, f"strain {e[i]:g} would leave a porosity of {n_end:.3f} from the initial "
+                  f"{n0:g}: a strain written in percent? {hint}", row=i, column=col)
+    if float(e.max()) <= 0:
+        _fail(file, "the strain never becomes positive: compression must be positive", column=col)
+    if declared in ("%", "percent", "pct") and emax < MIN_PLAUSIBLE_STRAIN:
+        _fail(file, f"the largest strain is {emax * 100:g} % ({emax:g}), implausibly small for "
+              f"an oedometer: the column is declared in percent, are its values fractions? "
+              f"Then declare \"columns\": {{\"{col}\": \"1\"}} in meta.json, or --strain-unit 1",
+              row=i, column=col)
+
+
+def _strain_warnings(curve, file, col, declared) -> list[str]:
+    """What may be right but looks wrong: a strain column the curve's own porosity column
+    contradicts, a strain far off its neighbours."""
+    out = []
+    e = curve[STRAIN].to_numpy()
+    n = curve["porosity"].to_numpy() if "porosity" in curve else None
+    if n is not None and np.all(n < 1):
+        from_n = 1 - (1 - n[0]) / (1 - n)
+        de = e - e[0]
+        if float(np.dot(from_n, from_n)) > 0:
+            k = float(np.dot(de, from_n) / np.dot(from_n, from_n))
+            lo, hi = POROSITY_STRAIN_RATIO
+            if not lo <= k <= hi:
+                unit = f"declared {declared!r}" if declared is not None else "undeclared"
+                out.append(f"{_where(file, column=col)}: the strain ({unit}) is {k:.3g} x the "
+                           f"strain the porosity column gives (largest {float(de.max()):.4g} "
+                           f"against {float(from_n.max()):.4g}); check the strain unit "
+                           "(percent is \"%\" in meta.json columns, or --strain-unit %) and the "
+                           "porosity column")
+    if len(e) >= 5:
+        med = pd.Series(e).rolling(5, center=True, min_periods=3).median().to_numpy()
+        d = e - med
+        sigma = 1.4826 * float(np.median(np.abs(d)))
+        limit = max(OUTLIER_SIGMAS * sigma, OUTLIER_RANGE * float(e.max() - e.min()))
+        for i in np.nonzero(np.abs(d) > limit)[0][:3]:
+            out.append(f"{_where(file, int(i), col)}: strain {e[i]:g} is far from its "
+                       f"neighbours (running median {med[i]:.4g}): an outlier? It is kept")
+    return out
+
+
+def _check_stress(curve, file, col, stages, declared):
+    s = curve[STRESS].to_numpy()
+    i = int(np.argmax(s))
+    smax = float(s[i])
+    if smax <= 0:
+        _fail(file, "the stress never becomes positive: compression must be positive", column=col)
+    hint = (f"declare the unit: \"columns\": {{\"{col}\": \"kPa\"}} in meta.json, or "
+            "--stress-unit kPa")
+    if stages:
+        tmax = max(st.target for st in stages) / 1e6
+        if smax > 100 * tmax:
+            ratio = smax / tmax
+            unit = "kPa" if ratio < 3e4 else "Pa"
+            _fail(file, f"the largest stress is {smax:g} but the stages load to at most "
+                  f"{tmax:g} MPa ({ratio:.0f}x less): the column looks like {unit} read as "
+                  f"MPa; {hint.replace('kPa', unit)}", row=i, column=col)
+    if smax > MAX_PLAUSIBLE_STRESS_MPA:
+        _fail(file, f"stress {smax:g} MPa is implausible for an oedometer: a stress in kPa "
+              f"(or Pa) read as MPa? {hint}", row=i, column=col)
+
+
+def _section(meta, key, file) -> dict:
+    sec = meta.get(key, {})
+    if not isinstance(sec, dict):
+        raise LabDataError(f"{file}: [{key}] must be a JSON object")
+    return sec
+
+
+def _positive(sec, key, file, section, allow_none=False):
+    v = sec.get(key)
+    if v is None and allow_none:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or not math.isfinite(v):
+        raise LabDataError(f"{file}: [{section}.{key}] must be a positive number, got {v!r}")
+    return float(v)
+
+
+def _specimen(meta, file) -> dict:
+    sec = _section(meta, "specimen", file)
+    out = {}
+    if "diameter_mm" in sec:
+        out["diameter_m"] = _positive(sec, "diameter_mm", file, "specimen") * 1e-3
+    if "height_mm" in sec:
+        out["height_m"] = _positive(sec, "height_mm", file, "specimen") * 1e-3
+    if sec.get("initial_porosity") is not None:
+        n = sec["initial_porosity"]
+        if isinstance(n, bool) or not isinstance(n, (int, float)) or not 0 < n < 1:
+            hint = " (a porosity in percent? write it as a fraction)" if isinstance(
+                n, (int, float)) and 1 <= n < 100 else ""
+            raise LabDataError(f"{file}: [specimen.initial_porosity] must be a fraction in "
+                               f"(0, 1), got {n!r}{hint}")
+        out["initial_porosity"] = float(n)
+    return out
+
+
+def _particles(meta, file) -> dict:
+    sec = _section(meta, "particles", file)
+    out = {}
+    if "sizes_mm" in sec:
+        sizes = sec["sizes_mm"]
+        if not isinstance(sizes, list) or not sizes or not all(
+                isinstance(x, (int, float)) and x > 0 for x in sizes):
+            raise LabDataError(f"{file}: [particles.sizes_mm] must be a list of positive "
+                               f"diameters in mm, got {sizes!r}")
+        fr = sec.get("fractions", [1.0] * len(sizes) if len(sizes) == 1 else None)
+        if not isinstance(fr, list) or len(fr) != len(sizes) or not all(
+                isinstance(x, (int, float)) and x >= 0 for x in fr):
+            raise LabDataError(f"{file}: [particles.fractions] must be one mass fraction per "
+                               f"size ({len(sizes)}), got {fr!r}")
+        if abs(sum(fr) - 1) > 1e-3:
+            hint = " (percent? write fractions that sum to 1)" if abs(sum(fr) - 100) < 0.1 else ""
+            raise LabDataError(f"{file}: [particles.fractions] must sum to 1, they sum to "
+                               f"{sum(fr):g}{hint}")
+        order = np.argsort(sizes)
+        out["sizes_m"] = [float(sizes[i]) * 1e-3 for i in order]
+        out["fractions"] = [float(fr[i]) / sum(fr) for i in order]
+    if "density_kg_m3" in sec:
+        out["density"] = _positive(sec, "density_kg_m3", file, "particles")
+    for key, lo, hi in (("poisson_ratio", 0.0, 0.499), ("friction", 0.0, 10.0)):
+        if sec.get(key) is not None:
+            v = sec[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+                raise LabDataError(f"{file}: [particles.{key}] must be in [{lo:g}, {hi:g}], "
+                                   f"got {v!r}")
+            out[key] = float(v)
+    if sec.get("youngs_modulus_GPa") is not None:
+        out["youngs_modulus"] = _positive(sec, "youngs_modulus_GPa", file, "particles") * 1e9
+    return out
+
+
+def _stages(raw, file) -> list | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, list) or not raw:
+        raise LabDataError(f"{file}: [test.stages] must be a list like "
+                           "[[\"load\", 5], [\"unload\", 1], [\"load\", 10]] (MPa)")
+    out = []
+    for i, st in enumerate(raw, start=1):
+        try:
+            if isinstance(st, (list, tuple)) and len(st) == 2 and isinstance(st[1], (int, float)):
+                stage = parse_stage([str(st[0]), float(st[1])])
+            else:
+                stage = parse_stage(st)
+        except ValueError as exc:
+            raise LabDataError(f"{file}: [test.stages] stage {i}: {exc}") from None
+        if stage.kind != "stress":
+            raise LabDataError(f"{file}: [test.stages] stage {i}: lab stages are stress "
+                               "targets in MPa")
+        out.append(stage)
+    if out[0].direction != "load":
+        raise LabDataError(f"{file}: [test.stages] the first stage must be a load stage")
+    return out
+
+
+# ---------------------------------------------------------------------------
+# stages and branches
+
+def stages_from_reversals(stress: np.ndarray, hysteresis: float = 0.05) -> list:
+    """Stages of a curve without a stated protocol: the stress reversals.
+
+    A reversal counts when the stress moves back by more than ``hysteresis``
+    of its range, so measurement noise makes none.
+    """
+    s = np.asarray(stress, float)
+    h = hysteresis * (s.max() - s.min())
+    stages, direction, extreme = [], "load", s[0]
+    for x in s[1:]:
+        if direction == "load":
+            if x > extreme:
+                extreme = x
+            elif x < extreme - h:
+                stages.append(Stage("load", _round_target(extreme), "stress"))
+                direction, extreme = "unload", x
+        else:
+            if x < extreme:
+                extreme = x
+            elif x > extreme + h:
+                stages.append(Stage("unload", _round_target(extreme), "stress"))
+                direction, extreme = "load", x
+    stages.append(Stage(direction, _round_target(extreme), "stress"))
+    return stages
+
+
+def _round_target(mpa: float) -> float:
+    """MPa -> Pa, rounded to 3 significant digits (a reversal is not a precise target)."""
+    if mpa <= 0:
+        return 0.0
+    return float(f"{mpa:.3g}") * 1e6
+
+
+def split_stages(stress: np.ndarray, stages: list, file="curve.csv") -> list[tuple[int, int]]:
+    """Row ranges [a, b) of each stage: a stage ends at the extreme stress reached
+    once the curve is within STAGE_TOLERANCE of the stage span from its target.
+
+    Raises LabDataError naming the stage the curve never reaches.
+    """
+    s = np.asarray(stress, float) * 1e6
+    n = len(s)
+    cuts = []
+    start = 0
+    prev_target = s[0]
+    for k, st in enumerate(stages, start=1):
+        if start >= n:
+            _fail(file, f"the curve ends before stage {k} ({st.label()}); it has {n} rows")
+        tol = STAGE_TOLERANCE * max(abs(st.target - prev_target), 0.05 * st.target, 1.0)
+        seg = s[start:]
+        if st.direction == "load":
+            hit = np.nonzero(seg >= st.target - tol)[0]
+        else:
+            hit = np.nonzero(seg <= st.target + tol)[0]
+        if hit.size == 0:
+            best = seg.max() if st.direction == "load" else seg.min()
+            _fail(file, f"the curve never reaches stage {k} ({st.label()}): after row "
+                  f"{start + 1} the stress goes {'up' if st.direction == 'load' else 'down'} "
+                  f"to {best / 1e6:.4g} MPa only (the stated stages are "
+                  f"{', '.join(x.label() for x in stages)})", column=STRESS)
+        i = start + int(hit[0])
+        # the turning point: the extreme of the run that stays near the target
+        j = i
+        while j + 1 < n and (s[j + 1] >= st.target - tol if st.direction == "load"
+                             else s[j + 1] <= st.target + tol):
+            j += 1
+        run = s[i:j + 1]
+        end = i + int(np.argmax(run) if st.direction == "load" else np.argmin(run)) + 1
+        if k == len(stages):
+            end = n
+        cuts.append((start, end))
+        start, prev_target = end, st.target
+    return cuts
+
+
+def branch_names(stages: list, stage_col: np.ndarray) -> np.ndarray:
+    """'load' (virgin loading), 'unload', 'reload' (loading after an unload), per row."""
+    labels, seen_unload = {0: "load"}, False
+    for k, st in enumerate(stages, start=1):
+        if st.direction == "unload":
+            seen_unload = True
+            labels[k] = "unload"
+        else:
+            labels[k] = "reload" if seen_unload else "load"
+    return np.array([labels[int(k)] for k in stage_col], dtype=object)
+
+
+# ---------------------------------------------------------------------------
+# lab -> case
+
+MAX_PARTICLES = 3000
+MIN_CELL_DIAMETERS = 12      # scaled-down cell keeps at least this many d50 across
+
+
+def _lab_psd(particles: dict, template_case: Case | None):
+    if "sizes_m" in particles:
+        return PSD(tuple(particles["sizes_m"]), tuple(particles["fractions"]))
+    return template_case.psd
+
+
+def representative_specimen(psd, initial_porosity: float | None, max_particles: int,
+                            notes: list) -> dict:
+    """A cell for a lab that does not state its specimen size: ``max_particles`` spheres,
+    as tall as it is wide (at least MIN_CELL_DIAMETERS d50 across), at the lab's initial
+    porosity, else DEFAULT_POROSITY; the choice is added to ``notes``. Without the size
+    the particle count is a choice, not the lab's, so the porosity only sets the cell."""
+    n0 = initial_porosity if initial_porosity is not None else DEFAULT_POROSITY
+    vp = psd.mean_particle_volume()
+    # a hair under the cap, so rounding never takes the count over it
+    D = (4 * max_particles * (1 - 1e-9) * vp / ((1 - n0) * math.pi)) ** (1 / 3)
+    D = max(D, MIN_CELL_DIAMETERS * psd.percentile_diameter(50), 4.2 * float(psd.d.max()))
+    N = (1 - n0) * math.pi * D ** 3 / 4 / vp
+    notes.append(f"the lab does not state its specimen size (specimen.diameter_mm and "
+                 f"height_mm): a representative cell {D * 1e3:.4g} mm wide and tall holds "
+                 f"{N:,.0f} particles (--max-particles {max_particles:,}) at porosity {n0:g}" +
+                 ("" if initial_porosity is not None else
+                  " (no initial porosity stated either: a typical value; calibrate the packing)"))
+    return {"diameter_m": D, "height_m": D, "initial_porosity": n0}
+
+
+def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
+                  max_particles: int = MAX_PARTICLES, name: str | None = None,
+                  notes: list | None = None) -> Case:
+    """A case matching the lab test: geometry, PSD, material and the stage protocol.
+
+    The particle count follows from the lab specimen (diameter, height at
+    seating, initial porosity): N = (1 - n0) A H0 / v_mean. When that exceeds
+    ``max_particles`` the cell is scaled down, keeping its height/diameter
+    ratio and at least MIN_CELL_DIAMETERS d50 across, and the change is
+    recorded in ``notes`` (and in the case description). What the lab does not
+    give (modulus, packing, timestep, plate speed...) comes from
+    ``template_case`` or the case defaults; the lab's loading rate is not used,
+    since a DEM test runs far faster than a lab (the template's plate speed
+    is kept and the quasi-static indicators of each run say whether it is slow enough).
+    """
+    notes = notes if notes is not None else []
+    src = str(lab.path or lab.name)
+    if template_case is not None:
+        import tomllib
+        data = tomllib.loads(template_case.to_toml())
+    else:
+        data = {"particle": {"youngs_modulus": "25 GPa"}}
+        notes.append("no template case: particle Young's modulus starts at 25 GPa (calibrate it)")
+    data["name"] = name or f"lab_{lab.name}"
+    sp, pa = lab.specimen, lab.particles
+    if not ("diameter_m" in sp and "height_m" in sp) and ("sizes_m" in pa or template_case):
+        sp = representative_specimen(_lab_psd(pa, template_case), lab.initial_porosity,
+                                     max_particles, notes)
+    missing = [k for k, have in (("specimen.diameter_mm", "diameter_m" in sp),
+                                 ("specimen.height_mm", "height_m" in sp),
+                                 ("specimen.initial_porosity", "initial_porosity" in sp))
+               if not have]
+    if template_case is None:
+        missing += [k for k, have in (("particles.sizes_mm", "sizes_m" in pa),
+                                      ("particles.density_kg_m3", "density" in pa)) if not have]
+    if missing:
+        raise LabDataError(f"{src}: meta.json lacks {', '.join(missing)}, needed to build the "
+                           "case" + ("" if template_case is not None else
+                                     " (or give a template case)"))
+    particle = data.setdefault("particle", {})
+    psd = data.setdefault("psd", {})
+    if "sizes_m" in pa:
+        psd["sizes"] = [f"{d * 1e3:.10g} mm" for d in pa["sizes_m"]]
+        psd["mass_fractions"] = list(pa["fractions"])
+    if "density" in pa:
+        particle["density"] = f"{pa['density']:.10g} kg/m^3"
+    for key in ("poisson_ratio", "friction"):
+        if key in pa:
+            particle[key] = pa[key]
+    if "youngs_modulus" in pa:
+        particle["youngs_modulus"] = f"{pa['youngs_modulus'] / 1e9:.10g} GPa"
+
+    psd_obj = _lab_psd(pa, template_case)
+    D, H, n0 = sp["diameter_m"], sp["height_m"], sp["initial_porosity"]
+    dmax = float(psd_obj.d.max())
+    if 4 * dmax > D:
+        where = (lab.path / "meta.json") if lab.path is not None and lab.path.is_dir() else src
+        raise LabDataError(f"{where}: [particles.sizes_mm] the largest size, {dmax * 1e3:g} mm, "
+                           f"is more than a quarter of the specimen diameter ({D * 1e3:g} mm): "
+                           "sizes in micrometres? sizes_mm takes millimetres (700 um is 0.7)")
+    vp = psd_obj.mean_particle_volume()
+    N = (1 - n0) * math.pi * D ** 2 / 4 * H / vp
+    d50 = psd_obj.percentile_diameter(50)
+    scale = 1.0
+    if N > max_particles:
+        scale = (max_particles / N) ** (1 / 3)
+        floor = max(MIN_CELL_DIAMETERS * d50, 4.2 * psd_obj.d.max()) / D
+        if scale < floor:
+            scale = min(1.0, floor)
+        N_new = N * scale ** 3
+        msg = (f"the lab specimen ({D * 1e3:.4g} mm x {H * 1e3:.4g} mm) holds about {N:,.0f} "
+               f"particles; scaled the cell by {scale:.3g} to {D * scale * 1e3:.4g} mm x "
+               f"{H * scale * 1e3:.4g} mm (same height/diameter ratio, "
+               f"{D * scale / d50:.1f} d50 across): {N_new:,.0f} particles")
+        if N_new > max_particles * 1.01:
+            msg += (f", still above {max_particles:,} because the cell keeps at least "
+                    f"{MIN_CELL_DIAMETERS} d50 across")
+        notes.append(msg)
+        N = N_new
+    spec = {"cell_diameter": f"{D * scale * 1e3:.10g} mm", "particle_count": int(round(N))}
+    data["specimen"] = spec
+    test = data.setdefault("test", {})
+    test["stages"] = [s.label() for s in lab.stages]
+    test["seating_stress"] = f"{lab.seating_stress / 1e3:.10g} kPa"
+    if "loading_rate_m_s" in lab.test:
+        notes.append(f"lab loading rate {lab.test['loading_rate_m_s'] * 1e3:g} mm/s not used: "
+                     f"the DEM plate moves at the case's plate speed")
+    desc = f"built from lab test {lab.name} by case-from-lab"
+    if scale != 1.0:
+        desc += f"; cell scaled by {scale:.3g} to keep the particle count moderate"
+    data["description"] = desc
+    data.pop("case", None)
+    return Case.from_dict(data, source=f"case-from-lab {src}")
