@@ -10,6 +10,7 @@ from liggghts_oedo.cli import diagnose, options, reproduce
 from liggghts_oedo.cli import effects as effects_cli
 from liggghts_oedo.cli import lab as cli_lab
 from liggghts_oedo.cli import post as cli_post
+from liggghts_oedo.cli.common import EPILOG, add_common, profile_from, store_from
 from liggghts_oedo.core.errors import OedoError, UsageError
 from liggghts_oedo.core.version import __version__
 from liggghts_oedo.decks.context import render_pack, render_test
@@ -21,66 +22,35 @@ from liggghts_oedo.engine.results import (
     write_json,
     write_result,
 )
-from liggghts_oedo.engine.runner import Profile, RunStore
 from liggghts_oedo.engine.simulation import accepting_invalid_runs, run_case
 from liggghts_oedo.inference.rate_check import rate_check
-
-EPILOG = """exit status:
-  0    success
-  1    bad data (case file, lab folder), an output refused or not writable, a failed run
-  2    usage error: unknown command or option, bad option value
-  130  interrupted (finished runs are kept and reused)
-
-outputs: a result folder holds a marker (.liggghts-oedo) listing the files written into
-it; a folder, or file, holding anything else is never replaced or deleted (--force moves
-it aside to <name>.old-<date>)."""
-
-
-def _profile(args):
-    p = Profile()
-    if getattr(args, "liggghts", None):
-        p.binary = args.liggghts
-    if getattr(args, "np", None):
-        p.np = args.np
-    return p
-
-
-def _store(args):
-    return RunStore(getattr(args, "runs", None))
-
-
-def _common(p: argparse.ArgumentParser):
-    p.add_argument("--liggghts", type=options.executable, metavar="PROGRAM",
-                   help="LIGGGHTS binary (default: $LIGGGHTS_OEDO_BINARY or 'liggghts')")
-    p.add_argument("--np", type=options.positive_int,
-                   help="MPI ranks per LIGGGHTS run, >= 1 (default 1)")
-    p.add_argument("--runs", metavar="DIR",
-                   help="run store directory (default: $LIGGGHTS_OEDO_RUNS or ./runs)")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar (nor progress lines when stderr is not a terminal)")
-    p.add_argument("--accept-invalid", action="store_true",
-                   help="judge and fit with runs that fail the energy gate (loudly): by "
-                        "default such a run is refused")
 
 
 def cmd_run(args):
     case = Case.load(args.case)
     out = ResultFolder(args.output or Path("results") / case.name, force=args.force)
-    confirm_cost(case, _profile(args), args.yes, args.budget_hours)
-    res = run_case(case, _store(args), _profile(args), progress=not args.no_progress and None)
+    profile = profile_from(args)
+    confirm_cost(case, profile, args.yes, args.budget_hours)
+    res = run_case(case, store_from(args), profile, progress=not args.no_progress and None)
     write_result(res, out, vtk=args.vtk)
     if args.vtk:
         print(f"ParaView: {out.target / 'vtk'}/ (particles.pvd, walls.pvd)")
-    s = res.summary
-    print(f"{case.name}: {s['particle_count']} particles, initial porosity "
-          f"{s['initial_porosity']:.4f} (window {s.get('window', {}).get('initial_porosity', float('nan')):.4f}), "
-          f"constrained modulus {s['constrained_modulus_MPa'] or float('nan'):.1f} MPa "
-          f"({s['constrained_modulus']['range_MPa'][0]:g}-{s['constrained_modulus']['range_MPa'][1]:g} MPa secant), "
-          f"K {s['initial_permeability_m2']*1e6:.3g} -> {s['final_permeability_m2']*1e6:.3g} mm2 "
-          f"(-{s['permeability_reduction_percent']:.1f} %)")
+    print(describe_run(case.name, res.summary))
     print(compression_of(res).describe())
-    print(describe_validity(s))
+    print(describe_validity(res.summary))
     print(f"results in {out.target}/ (decks and LIGGGHTS logs in decks/, log.*.liggghts)")
+
+
+def describe_run(name: str, s: dict) -> str:
+    """The headline line of a run: particles, porosity, secant modulus, permeability."""
+    window = s.get("window", {}).get("initial_porosity", float("nan"))
+    lo, hi = s["constrained_modulus"]["range_MPa"]
+    return (f"{name}: {s['particle_count']} particles, initial porosity "
+            f"{s['initial_porosity']:.4f} (window {window:.4f}), "
+            f"constrained modulus {s['constrained_modulus_MPa'] or float('nan'):.1f} MPa "
+            f"({lo:g}-{hi:g} MPa secant), "
+            f"K {s['initial_permeability_m2']*1e6:.3g} -> {s['final_permeability_m2']*1e6:.3g} mm2 "
+            f"(-{s['permeability_reduction_percent']:.1f} %)")
 
 
 def describe_validity(s: dict) -> str:
@@ -122,14 +92,14 @@ def cmd_render_decks(args):
 
 def cmd_estimate(args):
     case = Case.load(args.case)
-    print(cost_estimate(case, _profile(args)).describe())
+    print(cost_estimate(case, profile_from(args)).describe())
 
 
 def cmd_rate_check(args):
     case = Case.load(args.case)
     folder = ResultFolder(args.output, force=args.force) if args.output else None
-    rc = rate_check(case, args.speeds, args.tolerance, args.reference, _store(args),
-                    _profile(args))
+    rc = rate_check(case, args.speeds, args.tolerance, args.reference, store_from(args),
+                    profile_from(args))
     print(rc.describe())
     if folder is not None:
         with folder as d:
@@ -140,47 +110,50 @@ def cmd_rate_check(args):
                                                "speeds": rc.table.to_dict("records")})
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="liggghts-oedo", description=__doc__, epilog=EPILOG,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
-                    help="print the version and exit")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                            help="one of the commands below; COMMAND --help for its options")
+def _command(sub, name: str, help: str) -> argparse.ArgumentParser:
+    return sub.add_parser(name, help=help, epilog=EPILOG,
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
 
-    def command(name, **kw):
-        return sub.add_parser(name, epilog=EPILOG,
-                              formatter_class=argparse.RawDescriptionHelpFormatter, **kw)
 
-    p = command("run", help="pack, compress and analyse a case; write results/<case>/")
+def _add_run(sub):
+    p = _command(sub, "run", "pack, compress and analyse a case; write results/<case>/")
     p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("-o", "--output", help="result folder (default results/<case name>)")
     options.add_force(p)
-    p.add_argument("--yes", action="store_true", help="run even if the cost estimate is over budget")
+    p.add_argument("--yes", action="store_true",
+                   help="run even if the cost estimate is over budget")
     p.add_argument("--budget-hours", type=options.positive_float, default=2.0,
                    help="ask for --yes above this many core-hours (default 2)")
     cli_post.add_run_options(p)
-    _common(p)
+    add_common(p)
     p.set_defaults(func=cmd_run)
 
-    p = command("render", help="write the decks (pack/ and test/) without running them")
+
+def _add_render(sub):
+    p = _command(sub, "render", "write the decks (pack/ and test/) without running them")
     p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("-o", "--output", required=True, help="folder to write pack/ and test/ into")
     options.add_force(p)
     p.set_defaults(func=cmd_render)
 
-    p = command("render-decks", help="re-render decks/<case>/ of every reference case")
+
+def _add_render_decks(sub):
+    p = _command(sub, "render-decks", "re-render decks/<case>/ of every reference case")
     p.add_argument("--decks", default="decks",
                    help="folder of the reference cases, <case>/case.toml (default decks)")
     p.add_argument("--check", action="store_true", help="fail if a rendered deck drifted")
     p.set_defaults(func=cmd_render_decks)
 
-    p = command("estimate", help="print the cost estimate of a case")
+
+def _add_estimate(sub):
+    p = _command(sub, "estimate", "print the cost estimate of a case")
     p.add_argument("case", help="case file (or folder holding case.toml)")
-    _common(p)
+    add_common(p)
     p.set_defaults(func=cmd_estimate)
 
-    p = command("rate-check", help="fastest plate speed whose curve matches a slow one")
+
+def _add_rate_check(sub):
+    p = _command(sub, "rate-check", "fastest plate speed whose curve matches a slow one")
     p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("--speeds", type=options.speeds, default="1000,500,200,100,25",
                    help="comma-separated plate speeds (mm/s unless a unit is given)")
@@ -190,11 +163,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="allowed RMS stress misfit / peak stress (default 0.01)")
     p.add_argument("-o", "--output", help="folder for rate_check.csv/json")
     options.add_force(p)
-    _common(p)
+    add_common(p)
     p.set_defaults(func=cmd_rate_check)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command line: this module's commands, then each command module's, in the
+    order ``--help`` lists them; every subcommand ends with the exit-status epilog."""
+    ap = argparse.ArgumentParser(prog="liggghts-oedo", description=__doc__, epilog=EPILOG,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                    help="print the version and exit")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                            help="one of the commands below; COMMAND --help for its options")
+    for add in (_add_run, _add_render, _add_render_decks, _add_estimate, _add_rate_check):
+        add(sub)
     for module in (cli_lab, cli_post, diagnose, effects_cli, reproduce):
-        module.add_commands(sub, _common)
+        module.add_commands(sub, add_common)
     for p in sub.choices.values():
         if p.epilog is None:
             p.epilog, p.formatter_class = EPILOG, argparse.RawDescriptionHelpFormatter
@@ -204,8 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None):
     """Run one command; exit 1 on bad data or a failed run, 2 on a usage error (see EPILOG)."""
     args = build_parser().parse_args(argv)
-    args._profile = _profile
-    args._store = _store
+    # removed once every command uses cli.common
+    args._store, args._profile = store_from, profile_from
     try:
         with accepting_invalid_runs(getattr(args, "accept_invalid", False)):
             args.func(args)
