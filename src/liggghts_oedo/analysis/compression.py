@@ -39,6 +39,7 @@ import pandas as pd
 
 from liggghts_oedo.analysis.curve import constrained_modulus
 from liggghts_oedo.core.columns import LATERAL, STRAIN, STRESS, branch_ranges
+from liggghts_oedo.core.format import MISSING, number
 
 SMOOTH_HALF_WIDTH = 0.1     # decades of stress
 CURVATURE_HALF_WIDTH = 0.25  # decades: a second derivative needs a wider window
@@ -229,7 +230,7 @@ class CompressionCurve:
 
     def describe(self) -> str:
         """A few lines for the printed result."""
-        f = _fmt
+        f = number
         lines = [f"  compression (void ratio from the {self.void_ratio_source}):"]
         if self.Cc is not None:
             lo, hi = self.Cc_range_MPa
@@ -252,10 +253,6 @@ class CompressionCurve:
                          f"MPa; incremental {f(self.K0.virgin_incremental, '.3f')})")
         lines += [f"    note: {n}" for n in self.notes]
         return "\n".join(lines)
-
-
-def _fmt(v, spec):
-    return "n/a" if v is None else format(v, spec)
 
 
 def _jsonable(o):
@@ -464,8 +461,9 @@ class CompressionComparison:
     def describe(self) -> str:
         m, l = self.model.scalars(), self.lab.scalars()
         d = difference(m, l)
+        unloads = max(len(m["Cs"]), len(l["Cs"]))
         rows = [("Cc", "Cc", ".4f")] + [
-            (f"Cs (unload {i + 1})", ("Cs", i), ".4f") for i in range(max(len(m["Cs"]), len(l["Cs"])))] + [
+            (f"Cs (unload {i + 1})", ("Cs", i), ".4f") for i in range(unloads)] + [
             ("yield, Casagrande (MPa)", "yield_casagrande_MPa", ".3g"),
             ("yield, Pacheco Silva (MPa)", "yield_pacheco_silva_MPa", ".3g"),
             ("tangent modulus (MPa)", "tangent_modulus_MPa", ".1f"),
@@ -478,13 +476,13 @@ class CompressionComparison:
             return doc[key]
         lines = [f"  {'compression':<27} {'model':>9} {'lab':>9} {'model-lab':>10}"]
         for name, key, spec in rows:
-            lines.append(f"  {name:<27} {_fmt(get(m, key), spec):>9} {_fmt(get(l, key), spec):>9} "
-                         f"{_fmt(get(d, key), '+' + spec):>10}")
+            lines.append(f"  {name:<27} {number(get(m, key), spec):>9} "
+                         f"{number(get(l, key), spec):>9} {number(get(d, key), '+' + spec):>10}")
         lines.append(f"  (Cc over model {_range(self.model.Cc_range_MPa)}, lab "
                      f"{_range(self.lab.Cc_range_MPa)} MPa; tangent modulus at "
-                     f"{_fmt(self.model.tangent_modulus_at_MPa, '.3g')} MPa)")
+                     f"{number(self.model.tangent_modulus_at_MPa, '.3g')} MPa)")
         return "\n".join(lines)
 
 
 def _range(r):
-    return "n/a" if r is None else f"{r[0]:.3g}-{r[1]:.3g}"
+    return MISSING if r is None else f"{r[0]:.3g}-{r[1]:.3g}"

@@ -1,4 +1,7 @@
-"""Matplotlib figures of oedometer results (PNG, headless)."""
+"""Matplotlib figures of oedometer results, written as PNG files.
+
+The one place the package picks matplotlib's backend: Agg, so figures are drawn without a
+display (on a cluster node, in CI)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,8 +12,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from liggghts_oedo.analysis.compression import void_ratio
+from liggghts_oedo.analysis.compression import void_ratio  # noqa: E402
 from liggghts_oedo.analysis.energy import plate_work, sustained  # noqa: E402
+from liggghts_oedo.core.format import MISSING, number  # noqa: E402
 
 BRANCH_STYLE = {"load": "-", "unload": "--", "reload": "-."}
 LAB_MARKER = {"load": ".", "unload": "x", "reload": "+"}
@@ -94,68 +98,29 @@ def e_log_stress(curves: dict, path, title: str = "", invalid: str | None = None
     """Void ratio against log vertical stress (left), the tangent constrained modulus
     M(sigma) (middle) and K0 (right, when a curve has it), each curve's branches in their
     line styles, its Casagrande (v) and Pacheco Silva (s) yield stresses marked on it.
-    curves: label -> (curve DataFrame, CompressionCurve of it); a curve without void
-    ratio or porosity (see
-    compression.with_void_ratio) shows its modulus only. The label "lab" is drawn in black.
-    ``invalid``: why the run failed its validity check (stamped on the figure)."""
+    curves: label -> (curve DataFrame, CompressionCurve of it); a curve without void ratio
+    or porosity (see compression.with_void_ratio) shows its modulus only. The label "lab"
+    is drawn in black. ``invalid``: why the run failed its validity check (stamped)."""
     with_k0 = any(comp.K0 is not None for _, comp in curves.values())
     fig, axes = plt.subplots(1, 3 if with_k0 else 2, figsize=(16 if with_k0 else 11, 4.4))
-    a1, a2 = axes[0], axes[1]
     mark_invalid(fig, invalid)
     for i, (label, (curve, comp)) in enumerate(curves.items()):
         colour = "k" if label == "lab" else f"C{i}"
-        e, _ = void_ratio(curve)
-        if e is not None:
-            c = curve.assign(_e=e)
-            c = c[c["axial_stress_MPa"] > 0]
-            text = (f"{label}: Cc {_num(comp.Cc, '.3f')}, "
-                    f"Cs {', '.join(_num(s.Cs, '.3f') for s in comp.swelling) or 'n/a'}")
-            if label == "lab":    # measured points, a marker per branch
-                for j, (name, part) in enumerate(c.groupby("branch", sort=False)):
-                    a1.plot(part["axial_stress_MPa"], part["_e"], LAB_MARKER.get(name, "."),
-                            color=colour, ms=3, label=f"{text} ({name})" if j == 0 else f"lab ({name})")
-            else:
-                _branches(a1, c, "axial_stress_MPa", "_e", text, color=colour, lw=1.4)
-            s = c["axial_stress_MPa"].to_numpy()
-            for value, marker, name in ((comp.yield_casagrande_MPa, "v", "Casagrande"),
-                                        (comp.yield_pacheco_silva_MPa, "s", "Pacheco Silva")):
-                if value is not None and s.min() <= value <= s.max():
-                    first = c[c["branch"] == "load"]
-                    ey = np.interp(np.log10(value), np.log10(first["axial_stress_MPa"]), first["_e"])
-                    a1.plot([value], [ey], marker, color=colour, ms=7, mfc="none",
-                            label=f"{label}: {name} {value:.3g} MPa")
+        _void_ratio_lines(axes[0], label, curve, comp, colour)
         for mc in comp.modulus_curves:
-            sub = np.array(mc.stress_MPa, float)
             M = np.array([np.nan if v is None else v for v in mc.values], float)
-            a2.plot(sub, M, BRANCH_STYLE.get(mc.label, "-"), color=colour,
-                    label=f"{label} ({mc.label})")
-        for kc in (comp.K0.branches if comp.K0 is not None else []):
-            k0 = np.array([np.nan if v is None else v for v in kc.values], float)
-            axes[2].plot(kc.stress_MPa, k0, BRANCH_STYLE.get(kc.label, "-"), color=colour,
-                         label=f"{label} ({kc.label})" + (
-                             f": {comp.K0.virgin_mean:.3f} over {comp.modulus_range_MPa[0]:g}-"
-                             f"{comp.modulus_range_MPa[1]:.3g} MPa"
-                             if kc.branch == 1 and comp.K0.virgin_mean is not None else ""))
-    a1.set_xscale("log")
-    a1.set_xlabel("vertical stress (MPa)")
-    a1.set_ylabel("void ratio e")
-    a1.grid(alpha=0.3, which="both")
-    a1.legend(fontsize=7)
-    finite = np.concatenate([l.get_ydata()[np.isfinite(l.get_ydata())] for l in a2.get_lines()]
-                            or [np.zeros(1)])
+            axes[1].plot(np.array(mc.stress_MPa, float), M, BRANCH_STYLE.get(mc.label, "-"),
+                         color=colour, label=f"{label} ({mc.label})")
+        if comp.K0 is not None:
+            _k0_lines(axes[2], label, comp, colour)
+    _log_axes(axes[0], "void ratio e")
+    finite = np.concatenate([l.get_ydata()[np.isfinite(l.get_ydata())]
+                             for l in axes[1].get_lines()] or [np.zeros(1)])
     if finite.size:    # the smoothed slope of a noisy toe can run away: keep the scale readable
-        a2.set_ylim(0, 1.3 * float(np.percentile(finite, 95)) or 1)
-    a2.set_xscale("log")
-    a2.set_xlabel("vertical stress (MPa)")
-    a2.set_ylabel("tangent constrained modulus M (MPa)")
-    a2.grid(alpha=0.3, which="both")
-    a2.legend(fontsize=7, ncol=2)
+        axes[1].set_ylim(0, 1.3 * float(np.percentile(finite, 95)) or 1)
+    _log_axes(axes[1], "tangent constrained modulus M (MPa)", ncol=2)
     if with_k0:
-        axes[2].set_xscale("log")
-        axes[2].set_xlabel("vertical stress (MPa)")
-        axes[2].set_ylabel("K0 = lateral / vertical stress")
-        axes[2].grid(alpha=0.3, which="both")
-        axes[2].legend(fontsize=7)
+        _log_axes(axes[2], "K0 = lateral / vertical stress")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
@@ -163,8 +128,50 @@ def e_log_stress(curves: dict, path, title: str = "", invalid: str | None = None
     return Path(path)
 
 
-def _num(v, spec):
-    return "n/a" if v is None else format(v, spec)
+def _void_ratio_lines(ax, label, curve, comp, colour):
+    """One curve on the e-log(stress) axes: its branches (a lab's as markers), Cc and Cs in
+    the legend, its two yield stresses marked on the first loading."""
+    e, _ = void_ratio(curve)
+    if e is None:
+        return
+    c = curve.assign(_e=e)
+    c = c[c["axial_stress_MPa"] > 0]
+    text = (f"{label}: Cc {number(comp.Cc, '.3f')}, "
+            f"Cs {', '.join(number(s.Cs, '.3f') for s in comp.swelling) or MISSING}")
+    if label == "lab":    # measured points, a marker per branch
+        for j, (name, part) in enumerate(c.groupby("branch", sort=False)):
+            ax.plot(part["axial_stress_MPa"], part["_e"], LAB_MARKER.get(name, "."),
+                    color=colour, ms=3, label=f"{text} ({name})" if j == 0 else f"lab ({name})")
+    else:
+        _branches(ax, c, "axial_stress_MPa", "_e", text, color=colour, lw=1.4)
+    s = c["axial_stress_MPa"].to_numpy()
+    for value, marker, name in ((comp.yield_casagrande_MPa, "v", "Casagrande"),
+                                (comp.yield_pacheco_silva_MPa, "s", "Pacheco Silva")):
+        if value is not None and s.min() <= value <= s.max():
+            first = c[c["branch"] == "load"]
+            ey = np.interp(np.log10(value), np.log10(first["axial_stress_MPa"]), first["_e"])
+            ax.plot([value], [ey], marker, color=colour, ms=7, mfc="none",
+                    label=f"{label}: {name} {value:.3g} MPa")
+
+
+def _k0_lines(ax, label, comp, colour):
+    """K0 along each branch; the first loading's legend entry carries its mean over the
+    modulus range."""
+    lo, hi = comp.modulus_range_MPa
+    for kc in comp.K0.branches:
+        k0 = np.array([np.nan if v is None else v for v in kc.values], float)
+        mean = (f": {comp.K0.virgin_mean:.3f} over {lo:g}-{hi:.3g} MPa"
+                if kc.branch == 1 and comp.K0.virgin_mean is not None else "")
+        ax.plot(kc.stress_MPa, k0, BRANCH_STYLE.get(kc.label, "-"), color=colour,
+                label=f"{label} ({kc.label}){mean}")
+
+
+def _log_axes(ax, ylabel: str, **legend):
+    ax.set_xscale("log")
+    ax.set_xlabel("vertical stress (MPa)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, **legend)
 
 
 def energy(curve, energy_summary: dict, area: float, path, title: str = ""):
