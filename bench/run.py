@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Benchmarks of liggghts-oedo, each a ratio measured side by side in one run.
 
-    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi,ring] [--case CASE]
+    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi,mpi-pour,ring]
+        [--case CASE] [--work DIR]
 
 1. overhead:   `liggghts-oedo run` against the same rendered decks run with bare `liggghts`
 2. throughput: particle-steps/s/core of the package's test deck against the same physics in
@@ -14,9 +15,10 @@
                `--only mpi-pour`: the same pour deck at np=1 and np=2 for 150 s each,
                time per step over the steps both did, a quick stand-in)
 5. ring:       the analytic ring (with its per-particle force store and reductions) against
-               the faceted mesh ring it replaced (tests/fixtures/faceted_ring), on one packing
+               a faceted mesh ring (tests/fixtures/faceted_ring), on one packing
                of tests/data/small_case.toml: particle-steps/s of each test deck
-The machine is shared and noisy: ratios, not absolute times, are the result.
+The machine is shared and noisy: ratios, not absolute times, are the result. The current
+figures, with the date, commit and command of each, are in bench/RESULTS.md.
 """
 from __future__ import annotations
 
@@ -242,7 +244,8 @@ def bench_mpi_pour(tmp: Path, seconds: float = 150.0):
 
 
 def bench_ring(tmp: Path):
-    """Cost of the analytic ring: today's deck against the faceted fixture deck, one packing."""
+    """Cost of the analytic ring: the package's test deck against the faceted fixture deck,
+    from one packing."""
     case = Case.load(ROOT / "tests/data/small_case.toml").with_values(
         {"test.stages": ["load to 5 MPa", "unload to 1 MPa", "load to 20 MPa"]})
     store = RunStore(tmp / "runs")
