@@ -1,4 +1,4 @@
-"""Every bad input tried in issue 17 gets a clear error (or a warning where the data may be
+"""Every bad input gets a clear error (or a warning where the data may be
 right), the exit status says which kind (1 bad data, 2 usage), the help says so; and a
 fuzz test of the command line and the input files: no traceback, a message with every
 non-zero exit, nothing changed outside the command's own output.

@@ -457,9 +457,9 @@ def test_truncated_marker_is_not_read(tmp_path):
 
 
 def test_a_cut_off_blank_last_line_is_accepted_and_reads_as_nothing():
-    """The example hypothesis found (CI, 2026-12-15): blanks appended after the last
-    newline. The parser is right to accept it; the fuzz check had called any accepted file
-    without a final newline a cut-off line read as data."""
+    """Blanks appended after the last newline (an example hypothesis found): the parser
+    accepts them, and the fuzz check must not call such a file a cut-off line read as
+    data."""
     check_table(TEST_TABLE, TEST_COLUMNS, "insert", [(7812499, "   ")])
     got = parse_table(write_scratch("blank_tail.txt", TEST_TABLE.read_bytes() + b"   "),
                       TEST_COLUMNS)

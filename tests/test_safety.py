@@ -1,5 +1,5 @@
-"""Outputs never destroy what the package did not write: issue 17's data-loss cases, and
-the rules of the one output mechanism (results.ResultFolder / OutputFile).
+"""Outputs never destroy what the package did not write: the data-loss cases, and the
+rules of the one output mechanism (engine.results.ResultFolder / OutputFile).
 
 Every command test here passes a LIGGGHTS that fails at once (``fake_liggghts``) and a
 run store of its own, so a check that regressed shows as a failed assertion, never as a

@@ -9,7 +9,9 @@
 
 Every run is kept in the run store (``runs=``, default ./runs or $LIGGGHTS_OEDO_RUNS) and
 found again by its hash, so calling these twice does not run LIGGGHTS twice. The names
-differ from the modules compare, calibrate and diagnose, which stay importable as such.
+(compare_with_lab, calibrate_to_lab, diagnose_lab) are not those of the modules whose
+functions they call (lab.compare, inference.calibrate, inference.diagnose), so a script can
+import both.
 """
 from __future__ import annotations
 

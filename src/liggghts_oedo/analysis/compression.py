@@ -2,7 +2,7 @@
 
 Pure functions of a curve DataFrame (``axial_strain``, ``axial_stress_MPa``, ``stage``,
 ``branch``, and ``void_ratio`` or ``porosity``, or an initial void ratio), a model run's or a
-lab's alike. Branches are the contiguous stages of the protocol (``lab.branch_ranges``); the
+lab's alike. Branches are the contiguous stages of the protocol (``core.columns.branch_ranges``); the
 virgin branch is the first loading. x = log10 of the vertical stress in MPa throughout.
 
 - **Cc**: -de/dx, least squares over the first-loading points in the last half log cycle it

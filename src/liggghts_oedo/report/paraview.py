@@ -54,8 +54,8 @@ class VtkSeries:
 def read_walls(run_dir, ring_height: float) -> list[Wall]:
     """The bottom plate, top plate (at z = 0, as the deck places it before moving it) and
     ring of a run: the plates from its STL files, the ring from its deck's analytic
-    ``zcylinder`` as a surface from z = 0 to ``ring_height`` (a run whose ring was a mesh
-    keeps its ring.stl)."""
+    ``zcylinder`` as a surface from z = 0 to ``ring_height`` (a run directory holding a
+    ring.stl, a mesh ring, gives that mesh instead)."""
     run_dir = Path(run_dir)
     walls = []
     for name in WALLS:
