@@ -107,7 +107,8 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
                                               "bottom_force_N", "ring_force_N",
                                               "kinetic_energy_J", *extra)}
     first = pd.DataFrame([{
-        "step": int(round(seat["step"])), "time_s": seat["time"], "stage": int(t["stage"].iloc[min(i0, len(t) - 1)]) if i0 < len(t) else 0,
+        "step": int(round(seat["step"])), "time_s": seat["time"],
+        "stage": int(t["stage"].iloc[min(i0, len(t) - 1)]) if i0 < len(t) else 0,
         "plate_z_m": H0, "axial_strain": 0.0, "axial_stress_MPa": seating_stress / 1e6,
         "bottom_stress_MPa": seat["bottom_force_N"] / area / 1e6,
         "ring_force_N": seat["ring_force_N"], "kinetic_energy_J": seat["kinetic_energy_J"],
@@ -119,14 +120,11 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
     porosity = 1.0 - solid_volume / (area * out["plate_z_m"].to_numpy())
     out["porosity"] = porosity
     out["void_ratio"] = void_ratio(porosity)
-    out["permeability_m2"] = kozeny_carman(out["void_ratio"].to_numpy(), specific_surface, kc_constant)
+    out["permeability_m2"] = kozeny_carman(out["void_ratio"].to_numpy(), specific_surface,
+                                           kc_constant)
     out["branch"] = branch_labels(stage_directions, out["stage"].to_numpy())
     if "ring_radial_force_N" in out and ring_radius is not None:
-        out["lateral_stress_MPa"] = lateral_stress(out["ring_radial_force_N"].to_numpy(),
-                                                   ring_radius, out["plate_z_m"].to_numpy()) / 1e6
-        vertical = 0.5 * (out["axial_stress_MPa"] + out["bottom_stress_MPa"]).to_numpy()
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out["K0"] = np.where(vertical > 0, out["lateral_stress_MPa"] / vertical, np.nan)
+        _add_lateral(out, ring_radius)
     for c in ("dt_rayleigh_fraction", "dt_hertz_fraction"):
         if c in t:
             out[c] = t[c].iloc[max(0, i0 - 1):].to_numpy()[-len(out):]
@@ -134,6 +132,16 @@ def oedometer_curve(table: pd.DataFrame, *, area: float, solid_volume: float,
                "seating_step": seat["step"], "plate_travel_before_seating_m":
                float(t["plate_z_m"].iloc[0] - H0)}
     return out, seating
+
+
+def _add_lateral(out: pd.DataFrame, ring_radius: float):
+    """lateral_stress_MPa from the ring's radial force, and K0 against the mean of the two
+    plates' stresses (NaN where that is not positive)."""
+    out["lateral_stress_MPa"] = lateral_stress(out["ring_radial_force_N"].to_numpy(),
+                                               ring_radius, out["plate_z_m"].to_numpy()) / 1e6
+    vertical = 0.5 * (out["axial_stress_MPa"] + out["bottom_stress_MPa"]).to_numpy()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["K0"] = np.where(vertical > 0, out["lateral_stress_MPa"] / vertical, np.nan)
 
 
 def lateral_stress(radial_force, ring_radius: float, height):

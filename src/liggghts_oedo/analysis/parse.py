@@ -6,6 +6,7 @@ LiggghtsError quoting it.
 """
 from __future__ import annotations
 
+import io
 import math
 import re
 from dataclasses import dataclass, field
@@ -133,7 +134,6 @@ def parse_table(path, required=()) -> pd.DataFrame:
 def _fast_table(text: str, header: list) -> pd.DataFrame | None:
     """pandas' C reader for a well-formed table; None sends it to the strict reader,
     which finds and names the fault (the two agree on every well-formed file)."""
-    import io
     if not text.endswith("\n") or "\n\n" in text:
         return None
     try:
@@ -193,77 +193,101 @@ def iter_dump(path, required=("id", "type", "radius", "x", "y", "z")) -> Iterato
     if not path.exists():
         raise ParseError(f"{path}: no such dump file")
     with open(path, "rb") as fh:
-        lineno = 0
-
-        def nxt(expect=None):
-            nonlocal lineno
-            raw = fh.readline()
-            lineno += 1
-            if not raw or not raw.endswith(b"\n"):
-                raise ParseError(f"{path}: ends early at line {lineno}"
-                                 + (f" (expected {expect})" if expect else ""))
-            return raw.decode("utf-8", errors="replace").rstrip("\n")
-
+        lines = _Lines(fh, path)
         while True:
-            raw = fh.readline()
-            lineno += 1
+            raw = lines.raw()
             if not raw:
                 return
             line = raw.decode("utf-8", errors="replace").strip()
             if not line and raw.endswith(b"\n"):
                 continue
             if line != "ITEM: TIMESTEP" or not raw.endswith(b"\n"):
-                raise ParseError(f"{path}: line {lineno}: expected 'ITEM: TIMESTEP', got {line[:60]!r}")
-            try:
-                step = int(nxt("a timestep").strip())
-                if nxt("ITEM: NUMBER OF ATOMS").strip() != "ITEM: NUMBER OF ATOMS":
-                    raise ParseError(f"{path}: line {lineno}: expected 'ITEM: NUMBER OF ATOMS'")
-                n = int(nxt("an atom count").strip())
-            except ValueError:
-                raise ParseError(f"{path}: line {lineno}: not an integer") from None
-            if n < 0:
-                raise ParseError(f"{path}: line {lineno}: negative atom count")
-            if not nxt("ITEM: BOX BOUNDS").startswith("ITEM: BOX BOUNDS"):
-                raise ParseError(f"{path}: line {lineno}: expected 'ITEM: BOX BOUNDS'")
-            for _ in range(3):
-                nxt("box bounds")
-            head = nxt("ITEM: ATOMS")
-            if not head.startswith("ITEM: ATOMS"):
-                raise ParseError(f"{path}: line {lineno}: expected 'ITEM: ATOMS ...'")
-            cols = head.split()[2:]
-            missing = [c for c in required if c not in cols]
-            if missing:
-                raise ParseError(f"{path}: line {lineno}: dump lacks columns {missing}")
-            start = lineno + 1
-            block = [fh.readline() for _ in range(n)]
-            lineno += n
+                raise ParseError(f"{path}: line {lines.lineno}: expected 'ITEM: TIMESTEP', "
+                                 f"got {line[:60]!r}")
+            step, n, cols = _snapshot_header(lines, required)
+            start = lines.lineno + 1
+            block = lines.block(n)
+            where = f"{path}: snapshot at step {step}"
             if any(not b.endswith(b"\n") for b in block):   # missing or cut-off lines
-                raise ParseError(f"{path}: snapshot at step {step} is truncated "
+                raise ParseError(f"{where} is truncated "
                                  f"(expected {n} atom lines from line {start})")
-            arr = _fast_block(block, cols) if n else np.zeros((0, len(cols)))
-            try:
-                if arr is None:   # the strict path finds and names the fault
-                    arr = np.array([b.split() for b in block], dtype=float)
-            except ValueError:
-                raise ParseError(f"{path}: snapshot at step {step} (lines {start}-{lineno}) "
-                                 "has malformed atom lines") from None
-            if arr.ndim != 2 or arr.shape[1] != len(cols):
-                raise ParseError(f"{path}: snapshot at step {step} (lines {start}-{lineno}): "
-                                 f"atom lines must have {len(cols)} fields")
+            arr = _atom_array(block, cols, f"{where} (lines {start}-{lines.lineno})")
             if not np.all(np.isfinite(arr)):
-                raise ParseError(f"{path}: snapshot at step {step} holds non-finite values")
+                raise ParseError(f"{where} holds non-finite values")
             c = {name: arr[:, i] for i, name in enumerate(cols)}
             r = c["radius"]
             if np.any(r <= 0):
-                raise ParseError(f"{path}: snapshot at step {step} has a non-positive radius")
+                raise ParseError(f"{where} has a non-positive radius")
             yield Snapshot(step, c["id"].astype(np.int64), c["type"].astype(np.int64), r,
                            np.c_[c["x"], c["y"], c["z"]],
                            {k: v for k, v in c.items() if k not in required})
 
 
+class _Lines:
+    """The lines of a binary file, counted, so that every error names its line."""
+
+    def __init__(self, fh, path: Path):
+        self.fh, self.path, self.lineno = fh, path, 0
+
+    def raw(self) -> bytes:
+        self.lineno += 1
+        return self.fh.readline()
+
+    def next(self, expect: str | None = None) -> str:
+        """The next whole line, decoded; a missing or cut-off one is an error."""
+        raw = self.raw()
+        if not raw or not raw.endswith(b"\n"):
+            raise ParseError(f"{self.path}: ends early at line {self.lineno}"
+                             + (f" (expected {expect})" if expect else ""))
+        return raw.decode("utf-8", errors="replace").rstrip("\n")
+
+    def block(self, n: int) -> list[bytes]:
+        block = [self.fh.readline() for _ in range(n)]
+        self.lineno += n
+        return block
+
+
+def _snapshot_header(lines: _Lines, required) -> tuple[int, int, list[str]]:
+    """(step, atom count, column names) of the snapshot whose ITEM: TIMESTEP was just read."""
+    path = lines.path
+    try:
+        step = int(lines.next("a timestep").strip())
+        if lines.next("ITEM: NUMBER OF ATOMS").strip() != "ITEM: NUMBER OF ATOMS":
+            raise ParseError(f"{path}: line {lines.lineno}: expected 'ITEM: NUMBER OF ATOMS'")
+        n = int(lines.next("an atom count").strip())
+    except ValueError:
+        raise ParseError(f"{path}: line {lines.lineno}: not an integer") from None
+    if n < 0:
+        raise ParseError(f"{path}: line {lines.lineno}: negative atom count")
+    if not lines.next("ITEM: BOX BOUNDS").startswith("ITEM: BOX BOUNDS"):
+        raise ParseError(f"{path}: line {lines.lineno}: expected 'ITEM: BOX BOUNDS'")
+    for _ in range(3):
+        lines.next("box bounds")
+    head = lines.next("ITEM: ATOMS")
+    if not head.startswith("ITEM: ATOMS"):
+        raise ParseError(f"{path}: line {lines.lineno}: expected 'ITEM: ATOMS ...'")
+    cols = head.split()[2:]
+    missing = [c for c in required if c not in cols]
+    if missing:
+        raise ParseError(f"{path}: line {lines.lineno}: dump lacks columns {missing}")
+    return step, n, cols
+
+
+def _atom_array(block: list[bytes], cols: list[str], where: str) -> np.ndarray:
+    """The atom lines as an (n, columns) array: pandas' fast reader, else the strict one."""
+    arr = _fast_block(block, cols) if block else np.zeros((0, len(cols)))
+    try:
+        if arr is None:   # the strict path finds and names the fault
+            arr = np.array([b.split() for b in block], dtype=float)
+    except ValueError:
+        raise ParseError(f"{where} has malformed atom lines") from None
+    if arr.ndim != 2 or arr.shape[1] != len(cols):
+        raise ParseError(f"{where}: atom lines must have {len(cols)} fields")
+    return arr
+
+
 def _fast_block(block: list, cols: list):
     """Atom lines of one snapshot through pandas' C reader; None if anything is off."""
-    import io
     try:
         df = pd.read_csv(io.BytesIO(b"".join(block)), sep=r"\s+", header=None, names=cols,
                          dtype=float)
