@@ -19,9 +19,9 @@ import pytest
 
 from liggghts_oedo.inference.calibrate import (Evaluation, Parameter, make_parameter, nelder_mead,
                                      parse_grid, search_modulus, search_packing_friction,
-                                     toe_reference, tidy)
+                                     tidy)
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.lab.compare import compare
+from liggghts_oedo.lab.compare import compare, toe_reference
 from liggghts_oedo.lab.format import read_lab
 
 from conftest import ROOT, SMALL_CASE
