@@ -47,8 +47,13 @@ from liggghts_oedo.analysis.compression import (
 )
 from liggghts_oedo.analysis.curve import constrained_modulus
 from liggghts_oedo.core.errors import OedoError
+from liggghts_oedo.core.format import number
 from liggghts_oedo.lab.format import LATERAL, STRAIN, STRESS, LabTest, branch_ranges
-from liggghts_oedo.report.plots import _branches, e_log_stress
+from liggghts_oedo.report.plots import (  # plt: pyplot on the headless backend plots chose
+    _branches,
+    e_log_stress,
+    plt,
+)
 
 REGIONS = ("seating", "low", "mid", "high", "unloading", "reloading")
 LEVELS = {"seating": (0.0, 0.05), "low": (0.05, 0.30), "mid": (0.30, 0.65), "high": (0.65, np.inf)}
@@ -138,10 +143,10 @@ class Comparison:
             lines.append(f"  {name:<10} {e:>12.2%} {self.strain_regions[name]:>13.2%}  "
                          f"{word} by {abs(b):.2%} on average")
         n, M = self.initial_porosity, self.constrained_modulus_MPa
-        lines.append(f"  initial porosity: model {_f(n['model'], '.4f')}, lab {_f(n['lab'], '.4f')}")
+        lines.append(f"  initial porosity: model {number(n['model'], '.4f')}, lab {number(n['lab'], '.4f')}")
         lo, hi = self.modulus_range_MPa
         lines.append(f"  constrained modulus ({lo:g}-{hi:.4g} MPa secant, first loading): "
-                     f"model {_f(M['model'], '.1f')} MPa, lab {_f(M['lab'], '.1f')} MPa")
+                     f"model {number(M['model'], '.1f')} MPa, lab {number(M['lab'], '.1f')} MPa")
         if self.lateral_error is not None:
             lines.append(f"  lateral stress misfit at matched strain: {self.lateral_error:.2%} of "
                          "the lab's lateral stress range")
@@ -157,10 +162,6 @@ class Comparison:
 
 def _num(v):
     return None if v is None or (isinstance(v, float) and not np.isfinite(v)) else float(v)
-
-
-def _f(v, spec):
-    return "n/a" if v is None else format(v, spec)
 
 
 # ---------------------------------------------------------------------------
@@ -322,38 +323,76 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
     lab's (``align_toe``), reported beside the headline as ``toe_corrected_error``.
     """
     curve, n_model, case = _model_parts(model)
-    lab_c = lab.curve
     warnings = _path_warnings(case, lab)
     m_br = branch_ranges(curve["stage"].to_numpy(), curve["branch"].to_numpy())
     l_br = lab.branches()
+    warnings += _branch_warnings(m_br, l_br, lab)
+    matched = _match(curve, lab, m_br, l_br)
+    points, used = _points(lab.curve, matched)
+    rs_u, re_u, w_u = (points["stress_residual"].to_numpy(),
+                       points["strain_residual"].to_numpy(), points["weight"].to_numpy())
+    regions, strain_regions, bias = _by_region(points)
+    lo, hi = _modulus_range(modulus_range, case, lab.curve, curve, l_br, m_br)
+    M = {"model": None, "lab": None}
+    if hi > lo:
+        M["model"] = constrained_modulus(curve, lo, hi)["secant_MPa"]
+        M["lab"] = constrained_modulus(lab.curve, lo, hi)["secant_MPa"]
+    err = _wrms(rs_u, w_u)
+    toe_info, toe_err = _toe_error(curve, lab, (lo, hi)) if toe_corrected else (None, None)
+    return Comparison(
+        error=err if err is not None else float("nan"), regions=regions,
+        strain_error=_wrms(re_u, w_u) or float("nan"), strain_regions=strain_regions, bias=bias,
+        initial_porosity={"model": n_model, "lab": lab.initial_porosity},
+        constrained_modulus_MPa=M, modulus_range_MPa=(lo / 1e6, hi / 1e6),
+        normalisation={"stress_range_MPa": matched.stress_range, "strain_range":
+                       matched.strain_range},
+        points=points, branches=matched.branches, warnings=warnings, model_curve=curve, lab=lab,
+        label=label or (case.name if case is not None else "model"),
+        toe_corrected_error=toe_err, toe=toe_info,
+        lateral_error=_lateral_error(matched, lab.curve, used))
+
+
+def _branch_warnings(m_br: list, l_br: list, lab: LabTest) -> list[str]:
+    """Refuse a model with fewer branches than the lab; say so when it has more."""
     if len(m_br) < len(l_br):
         raise ComparisonError(
             f"the model curve has {len(m_br)} branch(es) and the lab curve {len(l_br)} "
             f"(lab stages: {', '.join(lab.stage_labels())}): run the case with the lab's "
             "stages (case-from-lab, or --set test.stages=...)")
     if len(m_br) > len(l_br):
-        warnings.append(f"the model has {len(m_br)} branches, the lab {len(l_br)}: "
-                        f"only the first {len(l_br)} are compared")
+        return [(f"the model has {len(m_br)} branches, the lab {len(l_br)}: "
+                 f"only the first {len(l_br)} are compared")]
+    return []
 
-    e_lab = lab_c[STRAIN].to_numpy(float)
-    s_lab = lab_c[STRESS].to_numpy(float)
-    R_s = float(s_lab.max() - s_lab.min())
-    R_e = float(e_lab.max() - e_lab.min())
-    s_top = float(s_lab.max())
-    e_mod = curve[STRAIN].to_numpy(float)
-    s_mod = curve[STRESS].to_numpy(float)
 
+@dataclass
+class _Matched:
+    """The model at the lab's points, branch k of the model at branch k of the lab;
+    NaN (and no branch) at lab points beyond the model's branches."""
+    stress: np.ndarray           # model stress at the lab strain
+    strain: np.ndarray           # model strain at the lab stress
+    lateral: np.ndarray | None   # model lateral stress at the lab strain
+    weight: np.ndarray           # trapezoid weight in strain
+    region: np.ndarray
+    branch: np.ndarray
+    branches: list               # per-branch summary dicts
+    stress_range: float          # of the lab, MPa
+    strain_range: float          # of the lab
+
+
+def _match(curve: pd.DataFrame, lab: LabTest, m_br: list, l_br: list) -> _Matched:
+    """Each model branch interpolated at its lab branch's points, the points' regions."""
+    lab_c = lab.curve
+    e_lab, s_lab = lab_c[STRAIN].to_numpy(float), lab_c[STRESS].to_numpy(float)
+    e_mod, s_mod = curve[STRAIN].to_numpy(float), curve[STRESS].to_numpy(float)
     lateral = LATERAL in curve and LATERAL in lab_c
     h_mod = curve[LATERAL].to_numpy(float) if lateral else None
-    h_lab = lab_c[LATERAL].to_numpy(float) if lateral else None
     n = len(lab_c)
-    hm = np.full(n, np.nan)
-    sm = np.full(n, np.nan)
-    em = np.full(n, np.nan)
-    w = np.zeros(n)
-    region = np.empty(n, dtype=object)
-    branch = np.empty(n, dtype=object)
-    branches = []
+    out = _Matched(np.full(n, np.nan), np.full(n, np.nan),
+                   np.full(n, np.nan) if lateral else None, np.zeros(n),
+                   np.empty(n, dtype=object), np.empty(n, dtype=object), [],
+                   float(s_lab.max() - s_lab.min()), float(e_lab.max() - e_lab.min()))
+    s_top = float(s_lab.max())
     prior_max = 0.0
     for k, ((la, lb, lname), (ma, mb, mname)) in enumerate(zip(l_br, m_br), start=1):
         if lname != mname:
@@ -361,79 +400,93 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
                                   "model: the protocols differ")
         fn = _Branch(e_mod[ma:mb], s_mod[ma:mb], mname)
         el, sl = e_lab[la:lb], s_lab[la:lb]
-        sm[la:lb] = fn.stress_at(el)
-        em[la:lb] = fn.strain_at(sl)
+        out.stress[la:lb] = fn.stress_at(el)
+        out.strain[la:lb] = fn.strain_at(sl)
         if lateral:
-            hm[la:lb] = _Branch(e_mod[ma:mb], h_mod[ma:mb], mname).stress_at(el)
-        w[la:lb] = _trapezoid_weights(el)
-        branch[la:lb] = lname
-        if lname == "unload":
-            region[la:lb] = "unloading"
-        else:
-            for i in range(la, lb):
-                if lname == "reload" and s_lab[i] < prior_max:
-                    region[i] = "reloading"
-                else:
-                    x = max(s_lab[i] / s_top, 0.0)
-                    region[i] = next(r for r, (a, b) in LEVELS.items() if a <= x < b)
-        rs = (sm[la:lb] - sl) / R_s
-        re = (em[la:lb] - el) / R_e
-        branches.append({"branch": k, "label": lname, "lab_rows": [la, lb],
-                         "strain_span": float(np.ptp(el)),
-                         "stress_error": _wrms(rs, w[la:lb]),
-                         "strain_error": _wrms(re, w[la:lb]),
-                         "model_strain_range": [float(fn.e[0]), float(fn.e[-1])]})
+            out.lateral[la:lb] = _Branch(e_mod[ma:mb], h_mod[ma:mb], mname).stress_at(el)
+        out.weight[la:lb] = _trapezoid_weights(el)
+        out.branch[la:lb] = lname
+        out.region[la:lb] = _regions(lname, sl, prior_max, s_top)
+        rs = (out.stress[la:lb] - sl) / out.stress_range
+        re = (out.strain[la:lb] - el) / out.strain_range
+        out.branches.append({"branch": k, "label": lname, "lab_rows": [la, lb],
+                             "strain_span": float(np.ptp(el)),
+                             "stress_error": _wrms(rs, out.weight[la:lb]),
+                             "strain_error": _wrms(re, out.weight[la:lb]),
+                             "model_strain_range": [float(fn.e[0]), float(fn.e[-1])]})
         prior_max = max(prior_max, float(sl.max()))
+    return out
 
-    r_s = (sm - s_lab) / R_s
-    r_e = (em - e_lab) / R_e
-    points = pd.DataFrame({"row": np.arange(n), STRAIN: e_lab, STRESS: s_lab,
-                           "stress_model_MPa": sm, "strain_model": em,
-                           "stress_residual": r_s, "strain_residual": r_e,
-                           "weight": w, "branch": branch, "region": region})
-    used = np.array([b is not None for b in branch])
-    points = points[used].reset_index(drop=True)
-    rs_u, re_u, w_u, reg_u = (points["stress_residual"].to_numpy(), points["strain_residual"].to_numpy(),
-                              points["weight"].to_numpy(), points["region"].to_numpy())
+
+def _regions(name: str, stress: np.ndarray, prior_max: float, top: float) -> list[str]:
+    """The region of each lab point of one branch (see the module doc)."""
+    if name == "unload":
+        return ["unloading"] * len(stress)
+    out = []
+    for s in stress:
+        if name == "reload" and s < prior_max:
+            out.append("reloading")
+        else:
+            x = max(s / top, 0.0)
+            out.append(next(r for r, (a, b) in LEVELS.items() if a <= x < b))
+    return out
+
+
+def _points(lab_c: pd.DataFrame, m: _Matched) -> tuple[pd.DataFrame, np.ndarray]:
+    """Per lab point on a compared branch: residuals, weight, branch, region; and the
+    mask of those points among all the lab's."""
+    e_lab, s_lab = lab_c[STRAIN].to_numpy(float), lab_c[STRESS].to_numpy(float)
+    points = pd.DataFrame({"row": np.arange(len(lab_c)), STRAIN: e_lab, STRESS: s_lab,
+                           "stress_model_MPa": m.stress, "strain_model": m.strain,
+                           "stress_residual": (m.stress - s_lab) / m.stress_range,
+                           "strain_residual": (m.strain - e_lab) / m.strain_range,
+                           "weight": m.weight, "branch": m.branch, "region": m.region})
+    used = np.array([b is not None for b in m.branch])
+    return points[used].reset_index(drop=True), used
+
+
+def _by_region(points: pd.DataFrame) -> tuple[dict, dict, dict]:
+    """Stress error, strain error and stress bias of each region (None where absent)."""
+    rs, re = points["stress_residual"].to_numpy(), points["strain_residual"].to_numpy()
+    w, reg = points["weight"].to_numpy(), points["region"].to_numpy()
     regions, strain_regions, bias = {}, {}, {}
     for name in REGIONS:
-        m = reg_u == name
-        regions[name] = _wrms(rs_u[m], w_u[m]) if m.any() else None
-        strain_regions[name] = _wrms(re_u[m], w_u[m]) if m.any() else None
-        bias[name] = _wmean(rs_u[m], w_u[m]) if m.any() else None
+        m = reg == name
+        regions[name] = _wrms(rs[m], w[m]) if m.any() else None
+        strain_regions[name] = _wrms(re[m], w[m]) if m.any() else None
+        bias[name] = _wmean(rs[m], w[m]) if m.any() else None
+    return regions, strain_regions, bias
 
-    lo, hi = modulus_range or (case["analysis.modulus_stress_range"] if case is not None
-                               else (2e6, 10e6))
-    lab_first = float(s_lab[l_br[0][0]:l_br[0][1]].max()) * 1e6
-    mod_first = float(s_mod[m_br[0][0]:m_br[0][1]].max()) * 1e6
-    hi = min(hi, lab_first, mod_first)
-    M = {"model": None, "lab": None}
-    if hi > lo:
-        M["model"] = constrained_modulus(curve, lo, hi)["secant_MPa"]
-        M["lab"] = constrained_modulus(lab_c, lo, hi)["secant_MPa"]
-    err = _wrms(rs_u, w_u)
-    lateral_err = None
-    if lateral:
-        R_h = float(h_lab.max() - h_lab.min())
-        if R_h > 0:
-            lateral_err = _wrms(((hm - h_lab) / R_h)[used], w[used])
-    toe_info, toe_err = None, None
-    if toe_corrected:
-        toe = toe_reference(lab)
-        at = model_toe_strain(curve, toe.stress_MPa)
-        toe_info = {"stress_MPa": toe.stress_MPa, "lab_strain": toe.lab_strain,
-                    "model_strain": at[0] if at else None}
-        toe_err = compare(align_toe(curve, toe), lab, modulus_range=(lo, hi),
-                          toe_corrected=False).error
-    return Comparison(
-        error=err if err is not None else float("nan"), regions=regions,
-        strain_error=_wrms(re_u, w_u) or float("nan"), strain_regions=strain_regions, bias=bias,
-        initial_porosity={"model": n_model, "lab": lab.initial_porosity},
-        constrained_modulus_MPa=M, modulus_range_MPa=(lo / 1e6, hi / 1e6),
-        normalisation={"stress_range_MPa": R_s, "strain_range": R_e},
-        points=points, branches=branches, warnings=warnings, model_curve=curve, lab=lab,
-        label=label or (case.name if case is not None else "model"),
-        toe_corrected_error=toe_err, toe=toe_info, lateral_error=lateral_err)
+
+def _modulus_range(given, case, lab_c: pd.DataFrame, curve: pd.DataFrame, l_br: list,
+                   m_br: list) -> tuple[float, float]:
+    """(lo, hi) Pa of the secant modulus, hi capped at both first-loading peaks."""
+    lo, hi = given or (case["analysis.modulus_stress_range"] if case is not None
+                       else (2e6, 10e6))
+    lab_first = float(lab_c[STRESS].to_numpy(float)[l_br[0][0]:l_br[0][1]].max()) * 1e6
+    mod_first = float(curve[STRESS].to_numpy(float)[m_br[0][0]:m_br[0][1]].max()) * 1e6
+    return lo, min(hi, lab_first, mod_first)
+
+
+def _lateral_error(m: _Matched, lab_c: pd.DataFrame, used: np.ndarray) -> float | None:
+    """The headline's measure on the lateral stress, when model and lab both have it."""
+    if m.lateral is None:
+        return None
+    h_lab = lab_c[LATERAL].to_numpy(float)
+    R_h = float(h_lab.max() - h_lab.min())
+    if not R_h > 0:
+        return None
+    return _wrms(((m.lateral - h_lab) / R_h)[used], m.weight[used])
+
+
+def _toe_error(curve: pd.DataFrame, lab: LabTest, modulus_range) -> tuple[dict, float]:
+    """Where the toes end, and the error with the model's toe mapped onto the lab's."""
+    toe = toe_reference(lab)
+    at = model_toe_strain(curve, toe.stress_MPa)
+    info = {"stress_MPa": toe.stress_MPa, "lab_strain": toe.lab_strain,
+            "model_strain": at[0] if at else None}
+    return info, compare(align_toe(curve, toe), lab, modulus_range=modulus_range,
+                         toe_corrected=False).error
 
 
 def _path_warnings(case, lab: LabTest) -> list[str]:
@@ -465,9 +518,6 @@ def plot_comparison(cmps, path, title: str = ""):
     """Lab and model curves overlaid (top); the stress misfit at matched strain
     along the test (bottom), the regions shaded. ``cmps``: one Comparison or a
     list (e.g. before and after calibration), all against the same lab test."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     cmps = cmps if isinstance(cmps, (list, tuple)) else [cmps]
     lab = cmps[0].lab
     fig, (ax, axr) = plt.subplots(2, 1, figsize=(7.2, 7.6), height_ratios=[3, 2])
@@ -482,11 +532,11 @@ def plot_comparison(cmps, path, title: str = ""):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     c0 = cmps[-1]
-    txt = (f"initial porosity: model {_f(c0.initial_porosity['model'], '.4f')}, lab "
-           f"{_f(c0.initial_porosity['lab'], '.4f')}\nconstrained modulus "
+    txt = (f"initial porosity: model {number(c0.initial_porosity['model'], '.4f')}, lab "
+           f"{number(c0.initial_porosity['lab'], '.4f')}\nconstrained modulus "
            f"({c0.modulus_range_MPa[0]:g}-{c0.modulus_range_MPa[1]:.3g} MPa): model "
-           f"{_f(c0.constrained_modulus_MPa['model'], '.0f')}, lab "
-           f"{_f(c0.constrained_modulus_MPa['lab'], '.0f')} MPa")
+           f"{number(c0.constrained_modulus_MPa['model'], '.0f')}, lab "
+           f"{number(c0.constrained_modulus_MPa['lab'], '.0f')} MPa")
     ax.text(0.98, 0.03, txt, transform=ax.transAxes, ha="right", va="bottom", fontsize=7.5,
             bbox=dict(fc="white", ec="0.7", alpha=0.9))
     # bottom: residual against the lab row order, expressed as strain path travelled
@@ -500,7 +550,7 @@ def plot_comparison(cmps, path, title: str = ""):
         x0 = path_x[a]
         x1 = path_x[min(b, len(path_x) - 1)]
         axr.axvspan(x0, x1, color=REGION_COLOURS[r], alpha=0.6, lw=0,
-                    label=None if r in labelled else f"{r} {_f(c0.regions[r], '.1%')}")
+                    label=None if r in labelled else f"{r} {number(c0.regions[r], '.1%')}")
         labelled.add(r)
     for i, c in enumerate(cmps):
         axr.plot(path_x[:len(c.points)], c.points["stress_residual"] * 100, "-", color=f"C{i}",
