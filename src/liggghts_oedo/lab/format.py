@@ -29,6 +29,7 @@ names the file, the row and the column, and says how to declare the unit.
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass, field
@@ -37,10 +38,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from liggghts_oedo.case.schema import Case, Stage, _closest, parse_stage
+from liggghts_oedo.case.schema import (
+    Case,
+    Stage,
+    _closest,
+    check_file_name,
+    flat_defaults,
+    parse_stage,
+)
 from liggghts_oedo.core.columns import LATERAL, STRAIN, STRESS, branch_ranges  # noqa: F401
 from liggghts_oedo.core.errors import LabDataError
 from liggghts_oedo.core.psd import PSD
+from liggghts_oedo.core.units import SI_UNIT, ureg
 
 OPTIONAL = ("bottom_stress_MPa", "porosity", LATERAL)
 
@@ -592,13 +601,36 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
     """
     notes = notes if notes is not None else []
     src = str(lab.path or lab.name)
-    if template_case is not None:
-        import tomllib
-        data = tomllib.loads(template_case.to_toml())
-    else:
-        data = {"particle": {"youngs_modulus": "25 GPa"}}
-        notes.append("no template case: particle Young's modulus starts at 25 GPa (calibrate it)")
-    data["name"] = name or f"lab_{lab.name}"
+    if template_case is None:
+        notes.append("no template case: particle Young's modulus starts at "
+                     f"{NO_TEMPLATE_MODULUS / 1e9:g} GPa (calibrate it)")
+    sp = _lab_specimen(lab, template_case, max_particles, notes, src)
+    psd = _lab_psd(lab.particles, template_case)
+    _check_sizes(lab, psd, sp["diameter_m"], src)
+    cell = _cell(psd, sp, max_particles, notes)
+    if "loading_rate_m_s" in lab.test:
+        notes.append(f"lab loading rate {lab.test['loading_rate_m_s'] * 1e3:g} mm/s not used: "
+                     f"the DEM plate moves at the case's plate speed")
+    values = _lab_values(lab, name or f"lab_{lab.name}", cell)
+    source = f"case-from-lab {src}"
+    check_file_name(values["case.name"], source, "name")
+    if template_case is None:
+        return Case.from_dict(_with_units(
+            {"particle.youngs_modulus": NO_TEMPLATE_MODULUS, **values}), source=source)
+    # the lab's specimen replaces the template's whole [specimen]
+    base = Case(values={**template_case.values, "specimen.cell_height": None,
+                        "specimen.fill_height": None},
+                source=source, effects=copy.deepcopy(template_case.effects))
+    return base.with_values(values)
+
+
+NO_TEMPLATE_MODULUS = 25e9   # Pa: the particle modulus of a case without a template
+
+
+def _lab_specimen(lab: LabTest, template_case: Case | None, max_particles: int,
+                  notes: list, src: str) -> dict:
+    """The lab's specimen, or a representative one when it gives no size; refused
+    when what the case needs is missing."""
     sp, pa = lab.specimen, lab.particles
     if not ("diameter_m" in sp and "height_m" in sp) and ("sizes_m" in pa or template_case):
         sp = representative_specimen(_lab_psd(pa, template_case), lab.initial_porosity,
@@ -614,57 +646,86 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
         raise LabDataError(f"{src}: meta.json lacks {', '.join(missing)}, needed to build the "
                            "case" + ("" if template_case is not None else
                                      " (or give a template case)"))
-    particle = data.setdefault("particle", {})
-    psd = data.setdefault("psd", {})
-    if "sizes_m" in pa:
-        psd["sizes"] = [f"{d * 1e3:.10g} mm" for d in pa["sizes_m"]]
-        psd["mass_fractions"] = list(pa["fractions"])
-    if "density" in pa:
-        particle["density"] = f"{pa['density']:.10g} kg/m^3"
-    for key in ("poisson_ratio", "friction"):
-        if key in pa:
-            particle[key] = pa[key]
-    if "youngs_modulus" in pa:
-        particle["youngs_modulus"] = f"{pa['youngs_modulus'] / 1e9:.10g} GPa"
+    return sp
 
-    psd_obj = _lab_psd(pa, template_case)
-    D, H, n0 = sp["diameter_m"], sp["height_m"], sp["initial_porosity"]
-    dmax = float(psd_obj.d.max())
-    if 4 * dmax > D:
+
+def _check_sizes(lab: LabTest, psd: PSD, diameter: float, src: str):
+    """Refuse particles too big for the ring (sizes in micrometres, most likely)."""
+    dmax = float(psd.d.max())
+    if 4 * dmax > diameter:
         where = (lab.path / "meta.json") if lab.path is not None and lab.path.is_dir() else src
         raise LabDataError(f"{where}: [particles.sizes_mm] the largest size, {dmax * 1e3:g} mm, "
-                           f"is more than a quarter of the specimen diameter ({D * 1e3:g} mm): "
-                           "sizes in micrometres? sizes_mm takes millimetres (700 um is 0.7)")
-    vp = psd_obj.mean_particle_volume()
-    N = (1 - n0) * math.pi * D ** 2 / 4 * H / vp
-    d50 = psd_obj.percentile_diameter(50)
-    scale = 1.0
-    if N > max_particles:
-        scale = (max_particles / N) ** (1 / 3)
-        floor = max(MIN_CELL_DIAMETERS * d50, 4.2 * psd_obj.d.max()) / D
-        if scale < floor:
-            scale = min(1.0, floor)
-        N_new = N * scale ** 3
-        msg = (f"the lab specimen ({D * 1e3:.4g} mm x {H * 1e3:.4g} mm) holds about {N:,.0f} "
-               f"particles; scaled the cell by {scale:.3g} to {D * scale * 1e3:.4g} mm x "
-               f"{H * scale * 1e3:.4g} mm (same height/diameter ratio, "
-               f"{D * scale / d50:.1f} d50 across): {N_new:,.0f} particles")
-        if N_new > max_particles * 1.01:
-            msg += (f", still above {max_particles:,} because the cell keeps at least "
-                    f"{MIN_CELL_DIAMETERS} d50 across")
-        notes.append(msg)
-        N = N_new
-    spec = {"cell_diameter": f"{D * scale * 1e3:.10g} mm", "particle_count": int(round(N))}
-    data["specimen"] = spec
-    test = data.setdefault("test", {})
-    test["stages"] = [s.label() for s in lab.stages]
-    test["seating_stress"] = f"{lab.seating_stress / 1e3:.10g} kPa"
-    if "loading_rate_m_s" in lab.test:
-        notes.append(f"lab loading rate {lab.test['loading_rate_m_s'] * 1e3:g} mm/s not used: "
-                     f"the DEM plate moves at the case's plate speed")
+                           f"is more than a quarter of the specimen diameter "
+                           f"({diameter * 1e3:g} mm): sizes in micrometres? sizes_mm takes "
+                           "millimetres (700 um is 0.7)")
+
+
+@dataclass(frozen=True)
+class _Cell:
+    """The DEM cell of a lab specimen: its diameter, particle count and the scale
+    applied to the lab's specimen."""
+    diameter: float
+    particles: int
+    scale: float
+
+
+def _cell(psd: PSD, sp: dict, max_particles: int, notes: list) -> _Cell:
+    """The lab specimen's particle count, the cell scaled down when it exceeds
+    ``max_particles`` (the change added to ``notes``)."""
+    D, H, n0 = sp["diameter_m"], sp["height_m"], sp["initial_porosity"]
+    N = (1 - n0) * math.pi * D ** 2 / 4 * H / psd.mean_particle_volume()
+    d50 = psd.percentile_diameter(50)
+    if N <= max_particles:
+        return _Cell(D, int(round(N)), 1.0)
+    scale = (max_particles / N) ** (1 / 3)
+    floor = max(MIN_CELL_DIAMETERS * d50, 4.2 * psd.d.max()) / D
+    if scale < floor:
+        scale = min(1.0, floor)
+    N_new = N * scale ** 3
+    msg = (f"the lab specimen ({D * 1e3:.4g} mm x {H * 1e3:.4g} mm) holds about {N:,.0f} "
+           f"particles; scaled the cell by {scale:.3g} to {D * scale * 1e3:.4g} mm x "
+           f"{H * scale * 1e3:.4g} mm (same height/diameter ratio, "
+           f"{D * scale / d50:.1f} d50 across): {N_new:,.0f} particles")
+    if N_new > max_particles * 1.01:
+        msg += (f", still above {max_particles:,} because the cell keeps at least "
+                f"{MIN_CELL_DIAMETERS} d50 across")
+    notes.append(msg)
+    return _Cell(D * scale, int(round(N_new)), scale)
+
+
+def _lab_values(lab: LabTest, name: str, cell: _Cell) -> dict:
+    """What the lab sets in the case: SI values under dotted case keys."""
+    pa = lab.particles
     desc = f"built from lab test {lab.name} by case-from-lab"
-    if scale != 1.0:
-        desc += f"; cell scaled by {scale:.3g} to keep the particle count moderate"
-    data["description"] = desc
-    data.pop("case", None)
-    return Case.from_dict(data, source=f"case-from-lab {src}")
+    if cell.scale != 1.0:
+        desc += f"; cell scaled by {cell.scale:.3g} to keep the particle count moderate"
+    values = {"case.name": name, "case.description": desc}
+    if "sizes_m" in pa:
+        values["psd.sizes"] = [ureg.Quantity(d, "m") for d in pa["sizes_m"]]
+        values["psd.mass_fractions"] = [float(f) for f in pa["fractions"]]
+    if "density" in pa:
+        values["particle.density"] = pa["density"]
+    for key in ("poisson_ratio", "friction"):
+        if key in pa:
+            values[f"particle.{key}"] = pa[key]
+    if "youngs_modulus" in pa:
+        values["particle.youngs_modulus"] = pa["youngs_modulus"]
+    values.update({"specimen.cell_diameter": cell.diameter,
+                   "specimen.particle_count": cell.particles,
+                   "test.stages": [s.label() for s in lab.stages],
+                   "test.seating_stress": lab.seating_stress})
+    return values
+
+
+def _with_units(values: dict) -> dict:
+    """SI values under dotted keys as the sections of a case: numbers of a physical
+    kind as quantities in SI units, the way Case.from_dict takes them."""
+    flat = flat_defaults()
+    data: dict = {}
+    for key, v in values.items():
+        kind = flat[key].kind
+        if kind in SI_UNIT and isinstance(v, (int, float)) and not isinstance(v, bool):
+            v = ureg.Quantity(v, SI_UNIT[kind])
+        section, k = key.split(".", 1)
+        data.setdefault(section, {})[k] = v
+    return data
