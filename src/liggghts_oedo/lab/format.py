@@ -140,28 +140,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     "load to 10 MPa" strings) and the seating stress.
     """
     path = Path(path)
-    if not path.exists():
-        raise LabDataError(f"{path}: no such lab folder or file")
-    if path.is_dir():
-        csv_path = path / "curve.csv"
-        if not csv_path.exists():
-            raise LabDataError(f"{path}: no curve.csv in the lab folder (a lab folder holds "
-                               "curve.csv and meta.json)")
-        meta_path = path / "meta.json"
-        if meta is None and meta_path.exists():
-            try:
-                meta = json.loads(meta_path.read_bytes().decode("utf-8-sig"))
-            except UnicodeDecodeError as exc:
-                raise LabDataError(f"{meta_path}: not UTF-8 text (byte {exc.start}); save it "
-                                   "as UTF-8") from None
-            except json.JSONDecodeError as exc:
-                raise LabDataError(f"{meta_path}: not valid JSON ({exc})") from None
-        name = path.resolve().name   # "." names the folder it is
-    else:
-        csv_path, meta_path, name = path, None, path.stem
-    meta = meta or {}
-    if not isinstance(meta, dict):
-        raise LabDataError(f"{meta_path}: must hold a JSON object")
+    csv_path, meta_path, name, meta = _lab_files(path, meta)
     mfile = meta_path or "meta"
     _check_meta_keys(meta, mfile)
     columns = _section(meta, "columns", mfile)
@@ -169,8 +148,68 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     stress_col = stress_column or STRESS
     s_unit = strain_unit if strain_unit is not None else columns.get(strain_col, columns.get(STRAIN))
     p_unit = stress_unit if stress_unit is not None else columns.get(stress_col, columns.get(STRESS))
+    curve = _curve(_read_csv(csv_path), csv_path, mfile, columns, strain_col, stress_col)
 
-    table = _read_csv(csv_path)
+    specimen = _specimen(meta, mfile)
+    particles = _particles(meta, mfile)
+    test_meta = _section(meta, "test", mfile)
+    if test_meta.get("type", "oedometer") != "oedometer":
+        _fail(mfile, f"[test.type] is {test_meta['type']!r}; only \"oedometer\" tests are read")
+    _to_units(curve, csv_path, columns, (strain_col, s_unit), (stress_col, p_unit))
+
+    stage_list = _stages(stages if stages is not None else test_meta.get("stages"), mfile)
+    _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
+    warnings = _strain_warnings(curve, csv_path, strain_col, s_unit)
+    _check_stress(curve, csv_path, stress_col, stage_list, p_unit)
+    notes = []
+    test = _test_conditions(test_meta, mfile, curve, seating_stress_kPa, notes)
+    if stage_list is None:
+        stage_list = stages_from_reversals(curve[STRESS].to_numpy())
+        notes.append("stages found from the stress reversals: " +
+                     ", ".join(s.label() for s in stage_list))
+    cuts = split_stages(curve[STRESS].to_numpy(), stage_list, csv_path)
+    stage_col = np.zeros(len(curve), int)
+    for k, (a, b) in enumerate(cuts, start=1):
+        stage_col[a:b] = k
+    curve["stage"] = stage_col
+    curve["branch"] = branch_names(stage_list, stage_col)
+    return LabTest(name=name, curve=curve, stages=stage_list, path=path, specimen=specimen,
+                   particles=particles, test=test, notes=notes, warnings=warnings)
+
+
+def _lab_files(path: Path, meta: dict | None) -> tuple[Path, Path | None, str, dict]:
+    """(curve file, meta.json or None, the test's name, the meta data) of a lab folder
+    or a plain CSV; ``meta`` given stands in for meta.json."""
+    if not path.exists():
+        raise LabDataError(f"{path}: no such lab folder or file")
+    if not path.is_dir():
+        return path, None, path.stem, _meta_object(meta or {}, None)
+    csv_path = path / "curve.csv"
+    if not csv_path.exists():
+        raise LabDataError(f"{path}: no curve.csv in the lab folder (a lab folder holds "
+                           "curve.csv and meta.json)")
+    meta_path = path / "meta.json"
+    if meta is None and meta_path.exists():
+        try:
+            meta = json.loads(meta_path.read_bytes().decode("utf-8-sig"))
+        except UnicodeDecodeError as exc:
+            raise LabDataError(f"{meta_path}: not UTF-8 text (byte {exc.start}); save it "
+                               "as UTF-8") from None
+        except json.JSONDecodeError as exc:
+            raise LabDataError(f"{meta_path}: not valid JSON ({exc})") from None
+    name = path.resolve().name   # "." names the folder it is
+    return csv_path, meta_path, name, _meta_object(meta or {}, meta_path)
+
+
+def _meta_object(meta, meta_path) -> dict:
+    if not isinstance(meta, dict):
+        raise LabDataError(f"{meta_path}: must hold a JSON object")
+    return meta
+
+
+def _curve(table: pd.DataFrame, csv_path: Path, mfile, columns: dict, strain_col: str,
+           stress_col: str) -> pd.DataFrame:
+    """The strain, stress and optional columns of the CSV, as numbers in its units."""
     for col in (strain_col, stress_col):
         if col not in table.columns:
             _fail(csv_path, f"missing column {col!r}; the columns are "
@@ -187,13 +226,14 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
             curve[col] = _numeric(table, col, csv_path)
     if len(curve) < 5:
         _fail(csv_path, f"only {len(curve)} data rows; a curve needs at least 5")
+    return curve
 
-    specimen = _specimen(meta, mfile)
-    particles = _particles(meta, mfile)
-    test_meta = _section(meta, "test", mfile)
-    if test_meta.get("type", "oedometer") != "oedometer":
-        _fail(mfile, f"[test.type] is {test_meta['type']!r}; only \"oedometer\" tests are read")
 
+def _to_units(curve: pd.DataFrame, csv_path: Path, columns: dict, strain: tuple,
+              stress: tuple):
+    """Strain to a fraction, stresses to MPa, in place (``strain``, ``stress``: the
+    column's name in the CSV and its declared unit)."""
+    (strain_col, s_unit), (stress_col, p_unit) = strain, stress
     curve[STRAIN] = curve[STRAIN] * _unit_factor(s_unit, STRAIN_UNITS, csv_path, strain_col,
                                                  "strain")
     stress_factor = _unit_factor(p_unit, STRESS_UNITS, csv_path, stress_col, "stress")
@@ -203,11 +243,11 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
             curve[col] *= _unit_factor(columns.get(col, p_unit), STRESS_UNITS, csv_path, col,
                                        "stress")
 
-    stage_list = _stages(stages if stages is not None else test_meta.get("stages"), mfile)
-    _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
-    warnings = _strain_warnings(curve, csv_path, strain_col, s_unit)
-    _check_stress(curve, csv_path, stress_col, stage_list, p_unit)
 
+def _test_conditions(test_meta: dict, mfile, curve: pd.DataFrame,
+                     seating_stress_kPa: float | None, notes: list) -> dict:
+    """The loading rate (when given) and the seating stress (given, else the curve's
+    first stress, the choice added to ``notes``), in SI."""
     test = {}
     if "loading_rate_mm_s" in test_meta:
         test["loading_rate_m_s"] = _positive(test_meta, "loading_rate_mm_s", mfile, "test") * 1e-3
@@ -218,7 +258,6 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
                 or not 0 <= seat_kpa < math.inf:
             raise LabDataError(f"{mfile}: [test.seating_stress_kPa] must be a number >= 0 "
                                f"(kPa), got {seat_kpa!r}")
-    notes = []
     if seat_kpa is None:
         seat_kpa = round(float(curve[STRESS].iloc[0]) * 1e3, 6)
         if not seat_kpa > 0:
@@ -226,19 +265,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
         notes.append(f"seating stress not given: taken as the first stress of the curve, "
                      f"{seat_kpa:g} kPa")
     test["seating_stress_Pa"] = float(seat_kpa) * 1e3
-
-    if stage_list is None:
-        stage_list = stages_from_reversals(curve[STRESS].to_numpy())
-        notes.append("stages found from the stress reversals: " +
-                     ", ".join(s.label() for s in stage_list))
-    cuts = split_stages(curve[STRESS].to_numpy(), stage_list, csv_path)
-    stage_col = np.zeros(len(curve), int)
-    for k, (a, b) in enumerate(cuts, start=1):
-        stage_col[a:b] = k
-    curve["stage"] = stage_col
-    curve["branch"] = branch_names(stage_list, stage_col)
-    return LabTest(name=name, curve=curve, stages=stage_list, path=path, specimen=specimen,
-                   particles=particles, test=test, notes=notes, warnings=warnings)
+    return test
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
