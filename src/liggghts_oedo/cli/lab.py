@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from liggghts_oedo.case.schema import Case
@@ -190,10 +191,7 @@ def cmd_calibrate(args):
 
 
 def _labelled(cmp, label):
-    import copy
-    c = copy.copy(cmp)
-    c.label = label
-    return c
+    return replace(cmp, label=label)
 
 
 def cmd_sweep(args):
@@ -251,6 +249,11 @@ def cmd_synth(args):
 # ---------------------------------------------------------------------------
 
 def add_commands(sub, common):
+    for add in (_add_case_from_lab, _add_compare, _add_calibrate, _add_sweep, _add_synth):
+        add(sub, common)
+
+
+def _add_case_from_lab(sub, common):
     p = sub.add_parser("case-from-lab", help="build the case matching a lab test")
     p.add_argument("lab", help="lab folder (curve.csv + meta.json) or CSV file")
     p.add_argument("-o", "--output", required=True, help="case file to write (a new file)")
@@ -263,6 +266,8 @@ def add_commands(sub, common):
     _lab_options(p)
     p.set_defaults(func=cmd_case_from_lab)
 
+
+def _add_compare(sub, common):
     p = sub.add_parser("compare", help="run a case (if needed) and compare it with a lab curve")
     p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json) or CSV file")
@@ -277,6 +282,8 @@ def add_commands(sub, common):
     common(p)
     p.set_defaults(func=cmd_compare)
 
+
+def _add_calibrate(sub, common):
     p = sub.add_parser("calibrate", help="fit parameters of a case to a lab curve")
     p.add_argument("case", help="case file (or folder holding case.toml)")
     p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json) or CSV file")
@@ -306,6 +313,8 @@ def add_commands(sub, common):
     common(p)
     p.set_defaults(func=cmd_calibrate)
 
+
+def _add_sweep(sub, common):
     p = sub.add_parser("sweep", help="run a grid of parameter values (error against a lab "
                        "curve with --lab)")
     p.add_argument("case", help="case file (or folder holding case.toml)")
@@ -319,6 +328,8 @@ def add_commands(sub, common):
     common(p)
     p.set_defaults(func=cmd_sweep)
 
+
+def _add_synth(sub, common):
     p = sub.add_parser("synth", help="make lab-format data from a truth case (with noise)")
     p.add_argument("case", help="the truth: case file (or folder holding case.toml)")
     p.add_argument("-o", "--output", required=True, help="lab folder to write")
