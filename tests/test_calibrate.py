@@ -12,17 +12,21 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace as NS
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.inference.calibrate import (Evaluation, Parameter, make_parameter, nelder_mead,
-                                     parse_grid, search_modulus, search_packing_friction,
-                                     tidy)
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.cli.main import main
+from liggghts_oedo.engine.runner import RunStore
+from liggghts_oedo.inference.calibrate import (Evaluation, Parameter, calibrate, make_parameter,
+                                               nelder_mead, parse_grid, rise_note,
+                                               search_modulus, search_packing_friction, tidy)
 from liggghts_oedo.lab.compare import compare, toe_reference
 from liggghts_oedo.lab.format import read_lab
+from liggghts_oedo.lab.synth import synth
 
 from conftest import ROOT, SMALL_CASE
 from test_lab import META, write_lab
@@ -126,8 +130,8 @@ def test_toe_reference_is_the_lab_strain_at_a_fifth_of_the_peak(tmp_path):
 
 
 def test_packing_friction_search_on_a_monotone_porosity(tmp_path):
-    """porosity(mu) rising like the measured one (0.441 at 0, 0.465 at 0.5): the secant
-    finds mu for porosity 0.458 within the tolerance in a few packings."""
+    """porosity(mu) rising and flattening like a real packing's: the secant finds mu for
+    porosity 0.458 within the tolerance in a few packings."""
     measured = [(0.0, 0.4413), (0.1, 0.4502), (0.2, 0.4534), (0.35, 0.4561), (0.5, 0.4648)]
 
     def porosity(mu):
@@ -211,15 +215,12 @@ def test_shipped_lab_set_has_no_trace_of_its_truth():
 
 @pytest.mark.liggghts
 def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_path):
-    """The small case at 25 GPa against a lab set made, as lab/small_e32_noise0p4 was, by
-    synth from the same case at 32 GPa with 0.4 % noise (made here, so that it shares the
-    session's packing whatever the templates now are). One packing, at most 5
-    compressions; the --json file has exactly the documented keys.
+    """The small case at 25 GPa against a lab set made by synth from the same case at
+    32 GPa with 0.4 % noise (made here, so that it shares the session's packing). One
+    packing, at most 5 compressions; the --json file has exactly the documented keys.
 
-    Tolerance: on this 500-sphere specimen the curve is chaotic in E (calibrate's module
-    docstring): the per-run estimates scatter by 10-20 %, the answer by about 10 %."""
-    from liggghts_oedo.cli.main import main
-    from liggghts_oedo.lab.synth import synth
+    Tolerance: on this 500-sphere specimen the curve is chaotic in E (different
+    rearrangement events), so the answer scatters; 15 % covers it."""
     case = engine_run.case
     lab_dir = synth(case.with_values({KEY: "32 GPa"}), tmp_path / "lab32", noise=0.004, seed=1,
                     store=engine_run.store, progress=False)
@@ -243,11 +244,7 @@ def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_
 @pytest.mark.liggghts
 def test_calibrate_recovers_the_modulus_of_the_default_specimen(tmp_path):
     """2,000 spheres (decks/uniform_0p7mm_hertz): far less chaotic in E than the small
-    specimen; the modulus of a synthetic 32 GPa specimen comes back within 6 % (measured:
-    per-run estimates 30.3-33.7 GPa on eight moduli from 25 to 36 GPa)."""
-    from liggghts_oedo.inference.calibrate import calibrate
-    from liggghts_oedo.engine.runner import RunStore
-    from liggghts_oedo.lab.synth import synth
+    specimen; the modulus of a synthetic 32 GPa specimen comes back within 6 %."""
     case = Case.load(ROOT / "decks" / "uniform_0p7mm_hertz" / "case.toml")
     store = RunStore(tmp_path / "runs")
     lab = read_lab(synth(case.with_values({KEY: "32 GPa"}), tmp_path / "lab", noise=0.004,
@@ -262,12 +259,9 @@ def test_calibrate_recovers_the_modulus_of_the_default_specimen(tmp_path):
 @pytest.mark.slow
 @pytest.mark.liggghts
 def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
-    """A specimen packed with friction 0.5 (porosity ~0.462 against ~0.453 at 0.2): the
-    packing friction is found from the initial porosity in a few packings, then E (not
-    checked here: on another packing of this small specimen E scatters by 10-20 %)."""
-    from liggghts_oedo.inference.calibrate import calibrate
-    from liggghts_oedo.engine.runner import RunStore
-    from liggghts_oedo.lab.synth import synth
+    """A specimen packed with friction 0.5 (looser than at the case's 0.2): the packing
+    friction is found from the initial porosity in a few packings, then E (not checked
+    here: on another packing of this small specimen E scatters)."""
     case = Case.load(SMALL_CASE)
     store = RunStore(tmp_path / "runs")
     truth = case.with_values({"packing.friction": 0.5, KEY: "30 GPa"})
@@ -284,8 +278,6 @@ def test_packing_friction_then_modulus_against_a_looser_specimen(tmp_path):
 
 
 def test_a_rise_of_the_measured_error_is_said_and_explained():
-    from types import SimpleNamespace as NS
-    from liggghts_oedo.inference.calibrate import rise_note
 
     def ev(err, toe):
         return NS(error=err, comparison=NS(toe_corrected_error=toe))

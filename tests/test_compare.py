@@ -12,9 +12,13 @@ import pytest
 
 from liggghts_oedo.lab.compare import (REGIONS, ComparisonError, compare, plot_comparison,
                                    plot_compression)
+from liggghts_oedo.cli.main import main
 from liggghts_oedo.lab.format import LabTest, read_lab
+from liggghts_oedo.lab.synth import synth
 from liggghts_oedo.testing import assert_matches_lab
 
+from conftest import ROOT, SMALL_CASE
+from test_compression import elog_curve
 from test_lab import META, protocol_curve, write_lab
 
 
@@ -132,7 +136,6 @@ def test_assert_matches_lab_passes_and_fails_with_where_and_how_much(lab):
 @pytest.mark.liggghts
 def test_a_run_against_itself_as_lab(engine_run, tmp_path):
     """A real curve written as a lab folder (no noise) compares to ~0 with itself."""
-    from liggghts_oedo.lab.synth import synth
     res = engine_run.result
     folder = synth(engine_run.case, tmp_path / "self", noise=0.0, store=engine_run.store,
                    progress=False)
@@ -144,9 +147,7 @@ def test_a_run_against_itself_as_lab(engine_run, tmp_path):
 
 @pytest.mark.liggghts
 def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
-    from liggghts_oedo.cli.main import main
 
-    from conftest import ROOT, SMALL_CASE
     out = tmp_path / "cmp.json"
     main(["compare", str(SMALL_CASE), "--lab", str(ROOT / "lab" / "small_e32_noise0p4"),
           "--runs", str(engine_run.store.root), "--json", str(out), "-o", str(tmp_path / "c"),
@@ -166,9 +167,7 @@ def test_cli_compare_writes_exactly_the_json_keys(engine_run, tmp_path, capsys):
 def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
     """A post-processing effect (no new LIGGGHTS run) and a changed value: neither shows in
     the lab folder; the truth file, asked for, holds both."""
-    from liggghts_oedo.cli.main import main
 
-    from conftest import SMALL_CASE
     lab_dir, truth = tmp_path / "blind", tmp_path / "truth.json"
     main(["synth", str(SMALL_CASE), "--effect", "apparatus_compliance",
           "--set", "effects.apparatus_compliance.modulus=2GPa", "--noise", "0.4%",
@@ -189,7 +188,6 @@ def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
 
 
 def synth_plain(engine_run, tmp_path):
-    from liggghts_oedo.lab.synth import synth
     return synth(engine_run.case, tmp_path / "plain", noise=0.004, store=engine_run.store,
                  progress=False)
 
@@ -221,7 +219,6 @@ def test_compression_model_beside_lab_with_the_difference(tmp_path):
     """Lab on e-log lines Cc 0.10, Cs 0.02 from e0 = 0.8 (no porosity column: e from the
     stated initial porosity and the strain); the model on Cc 0.12, same Cs, with its own
     porosity column. The section holds both and model - lab."""
-    from test_compression import elog_curve
     lab_c = elog_curve(0.8, 0.10, 0.02, s3=10.0)
     meta = dict(META, specimen=dict(META["specimen"], initial_porosity=0.8 / 1.8),
                 test=dict(META["test"], stages=[["load", 5], ["unload", 1], ["load", 10]]))

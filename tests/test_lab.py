@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.cli.main import main
 from liggghts_oedo.core.errors import LabDataError
 from liggghts_oedo.lab.format import case_from_lab, read_lab, stages_from_reversals
 
@@ -228,7 +229,6 @@ def test_case_from_lab_needs_the_specimen(tmp_path):
 
 
 def test_cli_case_from_lab(tmp_path, capsys):
-    from liggghts_oedo.cli.main import main
     folder = write_lab(tmp_path / "lab")
     out = tmp_path / "case.toml"
     main(["case-from-lab", str(folder), "-o", str(out), "--template", str(SMALL_CASE)])
