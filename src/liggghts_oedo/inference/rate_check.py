@@ -57,6 +57,8 @@ class RateCheck:
 def rate_check(case: Case, speeds: list[float], tolerance: float = 0.01,
                reference_speed: float | None = None, store: RunStore | None = None,
                profile: Profile | None = None, executor=None) -> RateCheck:
+    """Compress ``case`` at each of ``speeds`` (m/s) on one packing and measure each
+    curve against the reference speed's (see the module doc)."""
     store = store or RunStore()
     pdir = pack(case, store, profile, progress=False)
     reference_speed = reference_speed or min(speeds)
