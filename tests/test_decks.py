@@ -90,7 +90,7 @@ def test_reference_case_is_the_study_table2_hertz_case():
     ("oedometer.in.j2", oedometer_context, ("contact", "pair_args")),
 ])
 def test_missing_template_variable_raises(hertz_case, template, context, drop):
-    ctx = context(hertz_case)
+    ctx = context(hertz_case).template_variables()
     jinja_env().get_template(template).render(**ctx)          # complete: renders
     target = ctx
     for k in drop[:-1]:
@@ -218,22 +218,22 @@ def test_linear_stiffness_on_two_classes(linear_case):
 
 
 def test_timestep_is_a_fraction_of_the_critical_time(hertz_case, linear_case):
-    ctx = oedometer_context(hertz_case)
+    ctx = oedometer_context(hertz_case).template_variables()
     G = 25e9 / (2 * 1.2)
     t_rayleigh = math.pi * 0.35e-3 * math.sqrt(2023 / G) / (0.1631 * 0.2 + 0.8766)
     assert rayleigh_time(0.35e-3, 2023, 25e9, 0.2) == pytest.approx(t_rayleigh, rel=1e-12)
     assert float(ctx["timestep"]) == pytest.approx(0.15 * t_rayleigh, rel=1e-9)
     # packing: the soft packing modulus sets the timestep
     t_pack = math.pi * 0.35e-3 * math.sqrt(2023 / (1e8 / 2.4)) / (0.1631 * 0.2 + 0.8766)
-    assert float(pack_context(hertz_case)["timestep"]) == pytest.approx(0.15 * t_pack, rel=1e-9)
+    assert float(pack_context(hertz_case).template_variables()["timestep"]) == pytest.approx(0.15 * t_pack, rel=1e-9)
     # linear: the stiffest, lightest contact, sqrt(m_eff / k_n)
-    lin = oedometer_context(linear_case)
+    lin = oedometer_context(linear_case).template_variables()
     kn = lin["materials"]["linear"]["kn"]
     meff = lin["materials"]["linear"]["meff"]
     assert float(lin["timestep"]) == pytest.approx(0.15 * np.sqrt(meff / kn).min(), rel=1e-9)
     # a timestep given in the case is used as given
     fixed = hertz_case.with_values({"timestep.value": "3e-8 s"})
-    assert float(oedometer_context(fixed)["timestep"]) == pytest.approx(3e-8)
+    assert float(oedometer_context(fixed).template_variables()["timestep"]) == pytest.approx(3e-8)
 
 
 def test_processor_grid_suits_the_specimen_shape(hertz_case):

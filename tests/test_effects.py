@@ -160,7 +160,7 @@ def test_size_dependent_stiffness_sets_class_moduli_and_the_timestep(two_sizes):
     np.testing.assert_allclose(E, [25e9 * (0.5 * MM / d_ref) ** -1, 25e9 * (0.9 * MM / d_ref) ** -1,
                                    25e9], rtol=1e-9)
     # the stiffest class (the small one) sets the timestep
-    dt_on, dt_off = oedometer_context(on)["_dt"], oedometer_context(two_sizes)["_dt"]
+    dt_on, dt_off = oedometer_context(on).dt, oedometer_context(two_sizes).dt
     np.testing.assert_allclose(dt_on / dt_off, math.sqrt(25e9 / E[0]), rtol=1e-9)
     # a reference size: the largest class keeps E
     E2 = property_values(test_deck(two_sizes.with_effect(
@@ -183,7 +183,7 @@ def test_size_dependent_stiffness_scales_the_linear_stiffness(two_sizes):
     np.testing.assert_allclose(kn1[0, 0] / kn0[0, 0], f[0], rtol=1e-9)
     np.testing.assert_allclose(kn1[0, 1] / kn0[0, 1], 2 / (1 / f[0] + 1 / f[1]), rtol=1e-9)
     np.testing.assert_allclose(kn1[1, 2] / kn0[1, 2], f[1], rtol=1e-9)     # particle-wall
-    assert oedometer_context(on)["_dt"] < oedometer_context(lin)["_dt"]
+    assert oedometer_context(on).dt < oedometer_context(lin).dt
 
 
 def test_particle_crushing_renders_its_setup_and_a_check_in_every_stage(case):
@@ -196,7 +196,7 @@ def test_particle_crushing_renders_its_setup_and_a_check_in_every_stage(case):
     shell = re.search(r'"shell (\S+) -I (\S+) crush\.dump crush_cmds\.txt (.*?)"', deck).groups()
     assert shell[1].endswith("crushing_step.py") and "--strength 40000000 " in shell[2]
     # the timestep is set for the smallest size a particle may shrink to
-    np.testing.assert_allclose(oedometer_context(on)["_dt"], 0.6 * oedometer_context(case)["_dt"])
+    np.testing.assert_allclose(oedometer_context(on).dt, 0.6 * oedometer_context(case).dt)
     # the setup sits after the integrator, never in the packing
     assert deck.index("fix             integrate") < deck.index("crush_strength")
     assert "crush" not in render_pack(on).files["pack.in"]
@@ -611,7 +611,7 @@ def test_size_dependent_stiffness_stiffens_a_two_size_pack(engine_run, two_sizes
     case = two_sizes.with_values({"test.stages": ["load to 5 MPa", "unload to 1 MPa"]})
     on_case = case.with_effect("size_dependent_stiffness", {"exponent": 2.0,
                                                             "reference_size": 0.9 * MM})
-    dt = oedometer_context(on_case)["_dt"]
+    dt = oedometer_context(on_case).dt
     base_case = case.with_values({"timestep.value": dt})
     on_case = on_case.with_values({"timestep.value": dt})
     pack_dir = pack(case, engine_run.store, Profile(), progress=False)

@@ -4,6 +4,10 @@ One mechanism renders both decks: a context of SI numbers built here, Jinja2
 templates in templates/ (StrictUndefined: a missing value is an error), and
 fragments shared between them (materials, contact model, walls, stage loops).
 Effects from the catalogue edit the context; "off" leaves it untouched.
+
+A context is typed (:class:`PackContext`, :class:`OedometerContext`): the facts
+other modules read (cell, timestep, step counts) are fields, and
+``template_variables()`` gives what the template renders from.
 """
 from __future__ import annotations
 
@@ -12,20 +16,24 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import meshio
 import numpy as np
 
-from liggghts_oedo.case.geometry import (  # noqa: F401
-    PLATE_SEGMENTS,
-    POROSITY_GUESS,
-    Geometry,
-    geometry,
-)
+from liggghts_oedo.case.geometry import PLATE_SEGMENTS, Geometry, geometry
 from liggghts_oedo.case.schema import Case, Stage
-from liggghts_oedo.core.files import atomic_write  # noqa: F401
-from liggghts_oedo.core.templating import jinja_env, templates_dir  # noqa: F401
-from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.core.files import atomic_write
+from liggghts_oedo.core.format import number
+from liggghts_oedo.core.templating import jinja_env
+from liggghts_oedo.effects import CATALOGUE, EffectContext
+
+__all__ = [
+    "DeckContext", "DeckSet", "OedometerContext", "PackContext", "critical_time", "contact",
+    "geometry", "linear_stiffness", "materials", "pack_context", "plate_meshes",
+    "processor_grid", "rayleigh_time", "render_pack", "render_test", "test_context",
+]
 
 GRAVITY = 9.81
+DECK_NUMBER = ".10g"    # how a deck writes an SI number
 
 
 @dataclass
@@ -42,12 +50,41 @@ class DeckSet:
         return directory / self.main
 
 
+@dataclass(frozen=True, kw_only=True)
+class DeckContext:
+    """One deck's typed facts and the variables its template renders from."""
+    template: str               # file name in templates/
+    geometry: Geometry
+    dt: float                   # timestep (s)
+    variables: dict = field(repr=False)
+
+    def template_variables(self) -> dict:
+        """The template's variables (a new top-level dict: the nested tables are shared)."""
+        return dict(self.variables)
+
+    def render(self) -> str:
+        return jinja_env().get_template(self.template).render(**self.variables)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PackContext(DeckContext):
+    """The packing deck: pour, then settle in chunks until the pack is quiet."""
+    max_settle_steps: int       # the settling limit (chunks x chunk length)
+    quiet_steps: int            # the steps at the end of settling that count as settled
+
+
+@dataclass(frozen=True, kw_only=True)
+class OedometerContext(DeckContext):
+    """The oedometer deck: a seating stage, then the case's stages."""
+    steps_estimate: float       # rough number of steps of the whole test (progress, ETAs)
+    stage_labels: dict[int, str]   # stage number (0: seating) -> its words
+
+
 def plate_meshes(geo: Geometry) -> dict:
     """ASCII STL text of the bottom and top plates, via meshio: polygons whose edges lie
     outside the ring, so the plates cover its whole cross-section. The ring itself is an
     analytic cylinder in the deck: a faceted frictionless ring lets a specimen spin up
     about its axis under load (its facets turn normal forces into a torque)."""
-    import meshio
     n = PLATE_SEGMENTS
     ang = 2 * np.pi * (np.arange(n) + 0.5) / n
     xy = np.c_[geo.vertex_radius * np.cos(ang), geo.vertex_radius * np.sin(ang)]
@@ -70,10 +107,6 @@ def plate_meshes(geo: Geometry) -> dict:
 def rayleigh_time(radius: float, density: float, E: float, nu: float) -> float:
     G = E / (2 * (1 + nu))
     return math.pi * radius * math.sqrt(density / G) / (0.1631 * nu + 0.8766)
-
-
-def hertz_contact_stiffness_scale(case: Case):  # pragma: no cover - documentation helper
-    pass
 
 
 def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> float:
@@ -102,7 +135,7 @@ def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> 
 # materials and contact
 
 def _fmt(x: float) -> str:
-    return f"{x:.10g}"
+    return number(x, DECK_NUMBER)
 
 
 def _matrix(m) -> str:
@@ -202,17 +235,27 @@ def contact(case: Case, phase: str, mat: dict) -> dict:
     return c
 
 
-def _apply_effects(case: Case, phase: str, mat: dict, c: dict, lines: list, loop_lines: list,
-                   geo: Geometry):
-    """Let each effect of the case edit the deck context (materials, contact model,
-    extra deck lines, lines run after every chunk of a stage). An effect acts on
-    the packing only if it declares ``affects_packing``."""
+def model(case: Case, phase: str, geo: Geometry) -> EffectContext:
+    """The material and contact tables of a deck, with each effect of the case applied
+    (materials, contact model, extra deck lines, lines run after every chunk of a
+    stage). An effect acts on the packing only if it declares ``affects_packing``."""
+    mat = materials(case, phase)
+    ctx = EffectContext(phase=phase, materials=mat, contact=contact(case, phase, mat),
+                        lines=[], loop_lines=[], geometry=geo)
     for name, params in case.effects.items():
         eff = CATALOGUE[name]
         if eff.materials is None or (phase == "pack" and not eff.affects_packing):
             continue
-        eff.materials({"phase": phase, "materials": mat, "contact": c, "lines": lines,
-                       "loop_lines": loop_lines, "geometry": geo}, case, params)
+        eff.materials(ctx, case, params)
+    return ctx
+
+
+def _model_variables(m: EffectContext) -> dict:
+    """The template variables of the materials and the contact model."""
+    c = m.contact
+    return {"materials": {**m.materials, "properties": property_lines(m.materials)},
+            "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
+            "effect_lines": m.lines}
 
 
 def _pair_args(c: dict, keywords: bool = True) -> str:
@@ -230,8 +273,8 @@ def _pair_args(c: dict, keywords: bool = True) -> str:
 # ----------------------------------------------------------------------------
 # the two decks
 
-def _engine(hard: bool, processors: str) -> dict:
-    return {"hard_particles": hard, "skin": None, "processors": processors}
+def _engine(hard: bool, processors: str, dmin: float) -> dict:
+    return {"hard_particles": hard, "skin": _fmt(0.25 * dmin), "processors": processors}
 
 
 def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = None) -> str:
@@ -239,10 +282,9 @@ def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = No
     (at one rank it is a no-op, so the deck and its run hash do not depend on ``--np``).
 
     The pour is always split across the cylinder (``* * 1``): the pack settles into
-    the lower part of the box, so LIGGGHTS' default split of a flat box along z leaves
-    the upper rank nearly empty (20,000 spheres, bench/RESULTS.md: np=2 took 1.10x the
-    np=1 time split along z, 0.77x split across). The test splits along the axis of a
-    tall specimen and across a flat one, whichever cut is the smaller face between the
+    the lower part of the box, so LIGGGHTS' default split of a flat box along z would
+    leave the upper rank nearly empty. The test splits along the axis of a tall
+    specimen and across a flat one, whichever cut is the smaller face between the
     ranks: a z cut has area pi D^2/4, a cut along the axis D h, so z wins when
     h > (pi/4) D."""
     if phase == "pack" or specimen_height is None:
@@ -257,51 +299,6 @@ def _walls(geo: Geometry, mat: dict, top_move: str | None) -> dict:
     ]}
 
 
-def pack_context(case: Case) -> dict:
-    psd = case.psd
-    geo = geometry(case)
-    mat = materials(case, "pack")
-    c = contact(case, "pack", mat)
-    effect_lines: list[str] = []
-    _apply_effects(case, "pack", mat, c, effect_lines, [], geometry(case))
-    dt = case["timestep.safety_factor"] * critical_time(case, "pack")
-    dmax, dmin = psd.d.max(), psd.d.min()
-    rho = case["particle.density"]
-    vp = psd.mean_particle_volume()
-    d_mean = float(np.sum(psd.number_fractions() * psd.d))
-    chunk = 2000
-    max_time = case["packing.max_settle_time"]
-    top = max(geo.cell_height, geo.insertion_zhi) + 2 * dmax
-    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9, processors=processor_grid("pack", geo))
-    eng["skin"] = _fmt(0.25 * dmin)
-    seeds = _seeds(case["packing.seed"], psd.n_classes + 2)
-    return {
-        "case_name": case.name, "engine": eng, "n_particles": geo.n_particles,
-        "box": {k: _fmt(v) for k, v in dict(
-            xlo=-1.05 * geo.vertex_radius, xhi=1.05 * geo.vertex_radius,
-            ylo=-1.05 * geo.vertex_radius, yhi=1.05 * geo.vertex_radius,
-            zlo=-dmax, zhi=top).items()},
-        "materials": {**mat, "properties": property_lines(mat)},
-        "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
-        "timestep": _fmt(dt),
-        "walls": _walls(geo, mat, None),
-        "templates": [{"type": i + 1, "seed": seeds[i], "density": _fmt(rho),
-                       "radius": _fmt(d / 2), "count": int(geo.class_counts[i]),
-                       "number_fraction": _fmt(geo.class_counts[i] / geo.n_particles)}
-                      for i, d in enumerate(psd.d)],
-        "seed_distribution": seeds[-2], "seed_insert": seeds[-1],
-        "effect_lines": effect_lines,
-        "insertion": {"radius": _fmt(geo.insertion_radius), "zlo": _fmt(geo.insertion_zlo),
-                      "zhi": _fmt(geo.insertion_zhi)},
-        "settle": {"energy_scale": _fmt(rho * vp * GRAVITY * d_mean),
-                   "kinetic_ratio": _fmt(case["packing.settle_kinetic_ratio"]),
-                   "chunk": chunk, "max_chunks": max(1, int(max_time / (chunk * dt))),
-                   "max_time": _fmt(max_time), "quiet_steps": 4 * 500},
-        "output_every": 500, "thermo_every": 5000,
-        "_geometry": geo, "_dt": dt,
-    }
-
-
 def _seeds(seed: int, k: int) -> list[int]:
     """k distinct primes above 10000 derived from one seed (LIGGGHTS wants primes)."""
     def is_prime(x):
@@ -314,6 +311,73 @@ def _seeds(seed: int, k: int) -> list[int]:
     return out
 
 
+# ---- packing deck
+
+SETTLE_CHUNK = 2000     # steps between two checks of the settling
+PACK_OUTPUT_EVERY = 500
+
+
+def _pack_box(geo: Geometry, dmax: float) -> dict:
+    """The simulation box: the plates' polygons with a margin, above the insertion."""
+    top = max(geo.cell_height, geo.insertion_zhi) + 2 * dmax
+    return {k: _fmt(v) for k, v in dict(
+        xlo=-1.05 * geo.vertex_radius, xhi=1.05 * geo.vertex_radius,
+        ylo=-1.05 * geo.vertex_radius, yhi=1.05 * geo.vertex_radius,
+        zlo=-dmax, zhi=top).items()}
+
+
+def _particle_templates(case: Case, geo: Geometry, seeds: list[int]) -> list[dict]:
+    """One particle template per size class, with its count and seed."""
+    rho = case["particle.density"]
+    return [{"type": i + 1, "seed": seeds[i], "density": _fmt(rho),
+             "radius": _fmt(d / 2), "count": int(geo.class_counts[i]),
+             "number_fraction": _fmt(geo.class_counts[i] / geo.n_particles)}
+            for i, d in enumerate(case.psd.d)]
+
+
+def _settle(case: Case, dt: float) -> dict:
+    """When the pour counts as settled: kinetic energy below a ratio of the pack's weight
+    times a mean diameter, checked every chunk, up to the packing's settle time."""
+    psd = case.psd
+    rho = case["particle.density"]
+    d_mean = float(np.sum(psd.number_fractions() * psd.d))
+    max_time = case["packing.max_settle_time"]
+    return {"energy_scale": _fmt(rho * psd.mean_particle_volume() * GRAVITY * d_mean),
+            "kinetic_ratio": _fmt(case["packing.settle_kinetic_ratio"]),
+            "chunk": SETTLE_CHUNK, "max_chunks": max(1, int(max_time / (SETTLE_CHUNK * dt))),
+            "max_time": _fmt(max_time), "quiet_steps": 4 * PACK_OUTPUT_EVERY}
+
+
+def pack_context(case: Case) -> PackContext:
+    """Context of the packing deck: insertion by size class, then settling."""
+    psd = case.psd
+    geo = geometry(case)
+    m = model(case, "pack", geo)
+    dt = case["timestep.safety_factor"] * critical_time(case, "pack")
+    dmax, dmin = psd.d.max(), psd.d.min()
+    seeds = _seeds(case["packing.seed"], psd.n_classes + 2)
+    settle = _settle(case, dt)
+    variables = {
+        "case_name": case.name, "n_particles": geo.n_particles,
+        "engine": _engine(max(m.materials["youngsModulus"]) > 1e9, processor_grid("pack", geo), dmin),
+        "box": _pack_box(geo, dmax),
+        **_model_variables(m),
+        "timestep": _fmt(dt),
+        "walls": _walls(geo, m.materials, None),
+        "templates": _particle_templates(case, geo, seeds),
+        "seed_distribution": seeds[-2], "seed_insert": seeds[-1],
+        "insertion": {"radius": _fmt(geo.insertion_radius), "zlo": _fmt(geo.insertion_zlo),
+                      "zhi": _fmt(geo.insertion_zhi)},
+        "settle": settle,
+        "output_every": PACK_OUTPUT_EVERY, "thermo_every": 5000,
+    }
+    return PackContext(template="pack.in.j2", geometry=geo, dt=dt, variables=variables,
+                       max_settle_steps=settle["max_chunks"] * settle["chunk"],
+                       quiet_steps=settle["quiet_steps"])
+
+
+# ---- oedometer deck
+
 def estimated_strain(case: Case, stress: float) -> float:
     """Rough axial strain at a stress, used only to space snapshots and for ETAs.
 
@@ -325,92 +389,92 @@ def estimated_strain(case: Case, stress: float) -> float:
     return 0.03 * (stress / 20e6) ** (2 / 3) * (case["particle.youngs_modulus"] / 25e9) ** (-2 / 3)
 
 
+def _test_timestep(case: Case, mat: dict) -> float:
+    """The case's timestep if given, else its safety factor x the critical time."""
+    if case["timestep.value"] is not None:
+        return case["timestep.value"]
+    return case["timestep.safety_factor"] * critical_time(case, "test", mat)
+
+
+def _stages(case: Case, H: float, chunk: int, max_chunks: int,
+            loop_lines: list) -> tuple[list[dict], float]:
+    """The deck's stages (seating first) and the plate travel they ask for (m, a rough
+    figure from ``estimated_strain``, for the step estimate); ``H`` the fill height."""
+    stages = [Stage("load", case["test.seating_stress"], "stress")] + case.stages
+    out, travel, prev = [], 0.0, 0.0
+    for i, s in enumerate(stages):
+        if s.kind == "stress":
+            var, eps = "sig_top_now", estimated_strain(case, s.target)
+        else:
+            var, eps = "strain_now", s.target
+        op = ">=" if s.direction == "load" else "<="
+        travel += abs(eps - prev) * H
+        prev = eps
+        out.append({
+            "index": i, "tag": str(i), "speed_factor": 1,
+            "max_strain": None if i == 0 else _fmt(case["test.max_strain"]),
+            "label": "seating: " + s.label() if i == 0 else s.label(),
+            "direction": -1 if s.direction == "load" else 1,
+            "condition": f"${{{var}}} {op} {_fmt(s.target)}", "chunk": chunk,
+            "max_chunks": max_chunks,
+            "report": "stress ${sig_top_now} Pa, strain ${strain_now}",
+            "loop_lines": loop_lines,
+        })
+    return out, travel
+
+
 def test_context(case: Case, packing_file: str = "packed.data",
-                 packed_zmax: float | None = None) -> dict:
+                 packed_zmax: float | None = None) -> OedometerContext:
     """Context of the oedometer deck. With ``packed_zmax`` (highest particle centre of
     the packing) the box is shrunk to the pack."""
     psd = case.psd
     geo = geometry(case)
-    mat = materials(case, "test")
-    c = contact(case, "test", mat)
-    effect_lines: list[str] = []
-    loop_lines: list[str] = []
-    _apply_effects(case, "test", mat, c, effect_lines, loop_lines, geo)
-    if case["timestep.value"] is not None:
-        dt = case["timestep.value"]
-    else:
-        dt = case["timestep.safety_factor"] * critical_time(case, "test", mat)
+    m = model(case, "test", geo)
+    dt = _test_timestep(case, m.materials)
     v = case.plate_speed
     H = geo.fill_height_estimate
     dmax, dmin = psd.d.max(), psd.d.min()
     output_every = max(1, int(round(case["test.output_strain_interval"] * H / (v * dt))))
-    chunk = output_every
     # plate travel allowance per stage: max_strain of the specimen plus the seating toe
-    max_chunks_total = int((case["test.max_strain"] * H + 3 * dmax) / (v * dt * chunk)) + 1
-    stages = [Stage("load", case["test.seating_stress"], "stress")] + case.stages
-    ctx_stages = []
-    travel = 0.0
-    prev = 0.0
-    for i, s in enumerate(stages):
-        if s.kind == "stress":
-            var, tgt = "sig_top_now", s.target
-            eps = estimated_strain(case, s.target)
-        else:
-            var, tgt = "strain_now", s.target
-            eps = s.target
-        op = ">=" if s.direction == "load" else "<="
-        travel += abs(eps - prev) * H
-        prev = eps
-        ctx_stages.append({
-            "index": i, "tag": str(i), "speed_factor": 1,
-            "max_strain": None if i == 0 else _fmt(case["test.max_strain"]), "label": "seating: " + s.label() if i == 0 else s.label(),
-            "direction": -1 if s.direction == "load" else 1,
-            "condition": f"${{{var}}} {op} {_fmt(tgt)}", "chunk": chunk,
-            "max_chunks": max_chunks_total,
-            "report": "stress ${sig_top_now} Pa, strain ${strain_now}",
-            "loop_lines": loop_lines,
-        })
+    max_chunks = int((case["test.max_strain"] * H + 3 * dmax) / (v * dt * output_every)) + 1
+    stages, travel = _stages(case, H, output_every, max_chunks, m.loop_lines)
     travel += 0.5 * dmax  # seating toe
     steps_est = travel / (v * dt)
     snapshot_every = max(output_every,
                          int(steps_est / max(1, case["test.snapshots"] - 1) / output_every)
                          * output_every)
-    eng = _engine(hard=max(mat["youngsModulus"]) > 1e9 or c["normal"] != "hertz",
-                  processors=processor_grid(
-                      "test", geo, geo.fill_height_estimate if packed_zmax is None else packed_zmax))
-    eng["skin"] = _fmt(0.25 * dmin)
+    grid = processor_grid("test", geo, H if packed_zmax is None else packed_zmax)
+    hard = max(m.materials["youngsModulus"]) > 1e9 or m.contact["normal"] != "hertz"
     plate_gap = 0.02 * dmin
-    return {
-        "case_name": case.name, "engine": eng, "packing_file": packing_file,
-        "materials": {**mat, "properties": property_lines(mat)},
-        "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
+    variables = {
+        "case_name": case.name, "engine": _engine(hard, grid, dmin), "packing_file": packing_file,
+        **_model_variables(m),
         "timestep": _fmt(dt),
         "dt_check": {"rayleigh": 0.5, "hertz": 0.5},
-        "effect_lines": effect_lines,
         "plate_gap": _fmt(plate_gap), "box_zlo": _fmt(-dmax), "box_headroom": _fmt(dmax),
         "shrink_box": packed_zmax is not None,
         "plate_offset": _fmt(dmax / 2 + plate_gap),
-        "walls": _walls(geo, mat, "0 0 ${zplate0}"),
+        "walls": _walls(geo, m.materials, "0 0 ${zplate0}"),
         "plate_speed": _fmt(v), "area": _fmt(geo.area), "ring_radius": _fmt(geo.radius),
         "z_strain_ref": "v_zseat", "h_strain_ref": "v_zseat",
         "output_every": output_every, "thermo_every": max(output_every, 10 * output_every),
-        "snapshot_every": snapshot_every, "stages": ctx_stages,
-        "_geometry": geo, "_dt": dt, "_steps_estimate": steps_est,
+        "snapshot_every": snapshot_every, "stages": stages,
     }
+    return OedometerContext(template="oedometer.in.j2", geometry=geo, dt=dt, variables=variables,
+                            steps_estimate=steps_est,
+                            stage_labels={s["index"]: s["label"] for s in stages})
 
 
 def render_pack(case: Case) -> DeckSet:
     ctx = pack_context(case)
-    deck = jinja_env().get_template("pack.in.j2").render(**ctx)
-    files = {"pack.in": deck}
-    files.update({k: v for k, v in plate_meshes(ctx["_geometry"]).items() if k != "top.stl"})
+    files = {"pack.in": ctx.render()}
+    files.update({k: v for k, v in plate_meshes(ctx.geometry).items() if k != "top.stl"})
     return DeckSet(files, "pack.in")
 
 
 def render_test(case: Case, packing_file: str = "packed.data",
                 packed_zmax: float | None = None) -> DeckSet:
     ctx = test_context(case, packing_file, packed_zmax)
-    deck = jinja_env().get_template("oedometer.in.j2").render(**ctx)
-    files = {"oedometer.in": deck}
-    files.update(plate_meshes(ctx["_geometry"]))
+    files = {"oedometer.in": ctx.render()}
+    files.update(plate_meshes(ctx.geometry))
     return DeckSet(files, "oedometer.in")

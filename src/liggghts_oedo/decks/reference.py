@@ -10,7 +10,8 @@ from pathlib import Path
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.core.errors import OedoError
-from liggghts_oedo.decks.context import atomic_write, render_pack, render_test
+from liggghts_oedo.core.files import atomic_write
+from liggghts_oedo.decks.context import render_pack, render_test
 
 
 def rendered_files(case: Case) -> dict:

@@ -1,26 +1,40 @@
 """Physical effects that can be switched on in a case (catalogue in catalogue.py).
 
-Importing this package registers every effect in ``CATALOGUE``:
-contact_plasticity, particle_crushing, wall_friction, rolling_resistance,
-apparatus_compliance, size_dependent_stiffness (one module each).
+Importing this package imports every module of it that defines ``EFFECT``
+(catalogue.EffectModule), which registers that effect in ``CATALOGUE``: an effect
+is added by writing its module, nothing else.
 """
-from liggghts_oedo.effects import (  # noqa: F401
-               apparatus_compliance,
-               contact_plasticity,
-               particle_crushing,
-               rolling_resistance,
-               size_dependent_stiffness,
-               wall_friction,
-)
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
 from liggghts_oedo.effects.catalogue import (  # noqa: F401
                CATALOGUE,
+               DeckHook,
                Effect,
+               EffectContext,
+               EffectModule,
                Param,
                packing_relevant,
                register,
 )
 from liggghts_oedo.effects.signatures import FEATURES, curve_features, residual_features  # noqa: F401
 
-# Python scripts a rendered deck runs mid-run (``shell``); their code is part of a run's
-# definition as much as the templates are (simulation.templates_version hashes them)
-ENGINE_SCRIPTS = (particle_crushing.SCRIPT,)
+
+def _effect_modules() -> dict:
+    """Module name -> module, for every module of this package that defines ``EFFECT``."""
+    found = {}
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        if hasattr(module, "EFFECT"):
+            found[info.name] = module
+    return found
+
+
+EFFECT_MODULES = _effect_modules()
+
+# Python scripts a rendered deck runs mid-run (``shell``), as the effects declare them;
+# their code is part of a run's definition as much as the templates are
+# (engine.simulation.templates_version hashes them)
+ENGINE_SCRIPTS = tuple(sorted({s for m in EFFECT_MODULES.values() for s in m.EFFECT.engine_scripts}))

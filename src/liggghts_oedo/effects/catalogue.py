@@ -12,12 +12,17 @@ direction the effect moves them (+1 up, -1 down) against the same model
 without it. A lab-minus-model residual of those features that points the same
 way is what the effect can explain; :meth:`Effect.signature_score` says how
 well a residual agrees (+1 fully, 0 no evidence, -1 contradicts).
+
+An effect is one module of this package that defines ``EFFECT`` (see
+:class:`EffectModule`); the package imports every such module, so adding an
+effect is writing that module and nothing else.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from pathlib import Path
+from typing import Any, Callable, Protocol
 
 from liggghts_oedo.effects.signatures import FEATURE_SCALES, FEATURES
 
@@ -47,8 +52,41 @@ class Param:
         return (lo, hi) if lo < hi else (self.lo, self.hi)
 
 
+@dataclass
+class EffectContext:
+    """What a deck hook may edit while one deck is built.
+
+    ``materials`` and ``contact`` are the deck's material and contact-model tables
+    (decks.context.materials / contact), edited in place; ``lines`` are deck lines
+    rendered once after the model set-up, ``loop_lines`` lines run after every chunk
+    of every stage (test deck only). ``geometry`` is the case's cell
+    (case.geometry.Geometry; not imported here, the case floor lies above effects).
+    """
+    phase: str                  # "pack" or "test"
+    materials: dict
+    contact: dict
+    lines: list[str]
+    loop_lines: list[str]
+    geometry: Any
+
+
+# (ctx, case, params) -> None: edits the deck being built (``params``: the effect's SI values)
+DeckHook = Callable[[EffectContext, Any, dict], None]
+# (curve, case, params) -> curve: acts on the parsed curve of a finished run
+PostprocessHook = Callable[[Any, Any, dict], Any]
+
+
 @dataclass(frozen=True)
 class Effect:
+    """One physical effect. Hooks (either or both):
+
+    - ``materials``: a :data:`DeckHook`, called for the test deck, and for the
+      packing deck too when ``affects_packing``; it decides by ``ctx.phase``;
+    - ``postprocess``: a :data:`PostprocessHook`, called on the parsed curve.
+
+    ``engine_scripts``: files a rendered deck runs mid-run (``shell``); their bytes
+    define a run as the templates do (they enter engine.simulation.templates_version).
+    """
     name: str
     models: str                     # one line: what it models
     signature: str                  # what it leaves in a stress-strain curve
@@ -56,11 +94,11 @@ class Effect:
     needs_dem: bool = True          # False: acts on the parsed curve only
     affects_packing: bool = False   # True: the packing must be redone
     min_sizes: int = 1              # size classes a specimen needs for the effect to act
-    # hooks, filled by the effect modules
-    materials: Callable | None = None   # (ctx, case, params) -> None, edits deck context
-    postprocess: Callable | None = None  # (curve, case, params) -> curve
+    materials: DeckHook | None = None
+    postprocess: PostprocessHook | None = None
     # feature name (signatures.FEATURES) -> +1 / -1: direction against the baseline
     signature_features: dict = field(default_factory=dict)
+    engine_scripts: tuple[Path, ...] = ()
 
     def fit_parameters(self) -> dict:
         """The parameters a calibration should vary (``fit=True``)."""
@@ -84,6 +122,12 @@ class Effect:
                 continue
             terms.append(direction * math.tanh(r / scales[feat]))
         return sum(terms) / len(terms) if terms else 0.0
+
+
+class EffectModule(Protocol):
+    """What a module of this package provides to be an effect: ``EFFECT``, its
+    :class:`Effect`, registered (``EFFECT = register(Effect(...))``)."""
+    EFFECT: Effect
 
 
 CATALOGUE: dict[str, Effect] = {}

@@ -6,20 +6,17 @@ the Hertz exponent: contacts load along the Hertz curve F = k1 delta^1.5
 F = k2 (delta^1.5 - delta_p^1.5), so a contact unloaded from a peak overlap
 delta_max keeps a plastic overlap delta_p = lambda_p^(2/3) delta_max, where
 the plasticity ratio lambda_p = 1 - k1/k2 is the effect's parameter.
-lambda_p = 0 is the elastic Hertz baseline (nested: measured on the small
-case, 0.2337 against 0.2360 strain at 4.9 MPa). No adhesion: pullOffForce,
+lambda_p = 0 is the elastic Hertz baseline (nested). No adhesion: pullOffForce,
 coefficientAdhesionStiffness and surfaceEnergy are zero.
 
 Why not thornton_ning (elastic-perfectly-plastic Hertz): in LIGGGHTS 3.8 it
-has no normal damping and integrates the force incrementally; on the small
-case its plate stress was jagged (rms 0.57 MPa about a running median,
-against 0.02 MPa for Hertz) even with a yield pressure no contact reached,
-still 0.31 MPa at a quarter of the timestep, and a background drag (fix
-viscous) did not help. EEPA is smooth (0.02 MPa).
+has no normal damping and integrates the force incrementally, so its plate
+stress is jagged (even with a yield pressure no contact reaches, and at a
+smaller timestep or with a background drag); EEPA's is as smooth as Hertz's.
 
 Damping: EEPA computes its normal damping from ln(e) and k1 (units N/m^1.5),
 not from the overlap-dependent Hertz stiffness, so the case's restitution
-would damp about 30 times harder than Hertz does. The effect sets the
+would damp far harder than Hertz does. The effect sets the
 restitution seen by EEPA so that its damping equals the Hertz damping of the
 case at a reference contact (the mean contact force sigma_ref d^2 at
 sigma_ref = geometric mean of seating and peak stress); see
@@ -32,7 +29,7 @@ import math
 import numpy as np
 
 from liggghts_oedo.core.errors import CaseError
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 
 OVERLAP_EXPONENT = 1.5      # Hertz: loading is the baseline's curve
 
@@ -66,14 +63,14 @@ def unloading_stiffness_ratio(plasticity_ratio: float) -> float:
     return 1.0 / (1.0 - plasticity_ratio)
 
 
-def apply(ctx, case, params):
-    if ctx["phase"] != "test":
+def apply(ctx: EffectContext, case, params: dict) -> None:
+    if ctx.phase != "test":
         return
     if case["contact.model"] != "hertz":
         raise CaseError(case.source, "effects.contact_plasticity",
                         'needs contact.model = "hertz" (EEPA loads along the Hertz curve); '
                         f'the case uses "{case["contact.model"]}"')
-    mat, c = ctx["materials"], ctx["contact"]
+    mat, c = ctx.materials, ctx.contact
     nt = mat["n_types"]
     lam = params["plasticity_ratio"]
     zero = np.zeros((nt, nt))

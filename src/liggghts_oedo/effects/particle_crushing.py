@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from liggghts_oedo.core.templating import jinja_env
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 
 SCRIPT = Path(__file__).with_name("crushing_step.py")
 LOG_FILE = "crushing_log.txt"
@@ -62,13 +62,13 @@ def deck_parameters(params) -> dict:
     return {"command": " ".join(args)}
 
 
-def apply(ctx, case, params):
-    if ctx["phase"] != "test":
+def apply(ctx: EffectContext, case, params: dict) -> None:
+    if ctx.phase != "test":
         return
     frag, p = _fragment(), deck_parameters(params)
-    ctx["lines"].extend(str(frag.setup(p)).splitlines())
-    ctx["loop_lines"].extend(str(frag.check(p)).splitlines())
-    mat = ctx["materials"]
+    ctx.lines.extend(str(frag.setup(p)).splitlines())
+    ctx.loop_lines.extend(str(frag.check(p)).splitlines())
+    mat = ctx.materials
     mat["min_radius_factor"] = min(mat.get("min_radius_factor", 1.0), params["min_size_ratio"])
 
 
@@ -136,6 +136,7 @@ EFFECT = register(Effect(
     },
     materials=apply,
     postprocess=postprocess,
+    engine_scripts=(SCRIPT,),
     signature_features={"stiffness_growth": -1, "permanent_strain_ratio": +1,
                         "unload_stiffness_ratio": +1, "loop_width": +1},
 ))

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 
 
-def apply(ctx, case, params):
-    mat, c = ctx["materials"], ctx["contact"]
+def apply(ctx: EffectContext, case, params: dict) -> None:
+    mat, c = ctx.materials, ctx.contact
     nt = mat["n_types"]
     c["rolling"] = "epsd2"
     c["description"] += f"; rolling resistance epsd2 (mu_r = {params['coefficient']:g})"

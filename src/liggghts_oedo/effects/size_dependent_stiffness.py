@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 
 
 def reference_diameter(psd, reference_size: float = 0.0) -> float:
@@ -27,10 +27,10 @@ def class_factors(psd, alpha: float, reference_size: float = 0.0) -> np.ndarray:
     return (psd.d / reference_diameter(psd, reference_size)) ** (-alpha)
 
 
-def apply(ctx, case, params):
-    if ctx["phase"] != "test":
+def apply(ctx: EffectContext, case, params: dict) -> None:
+    if ctx.phase != "test":
         return
-    mat = ctx["materials"]
+    mat = ctx.materials
     n = mat["n_classes"]
     d_ref = reference_diameter(case.psd, params.get("reference_size", 0.0))
     f = class_factors(case.psd, params["exponent"], d_ref)
@@ -55,7 +55,7 @@ def apply(ctx, case, params):
             lin[k] = lin[k] * pair
         for k in ("gamman", "gammat"):
             lin[k] = lin[k] * np.sqrt(pair)
-    ctx["contact"]["description"] += (f"; size-dependent modulus E_i = E (d_i/"
+    ctx.contact["description"] += (f"; size-dependent modulus E_i = E (d_i/"
                                       f"{d_ref*1e3:.4g} mm)^-{params['exponent']:g}")
 
 

@@ -8,13 +8,13 @@ the effect, and the effect describes the test, not the pouring).
 """
 from __future__ import annotations
 
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 
 
-def apply(ctx, case, params):
-    if ctx["phase"] != "test":
+def apply(ctx: EffectContext, case, params: dict) -> None:
+    if ctx.phase != "test":
         return
-    mat = ctx["materials"]
+    mat = ctx.materials
     w = mat["wall_type"] - 1
     mu = mat["coefficientFriction"]
     mu[w, :] = params["friction"]

@@ -50,9 +50,9 @@ def cost_estimate(case: Case, profile=None) -> CostEstimate:
     p = pack_context(case)
     t = test_context(case)
     # settling usually ends well before its limit: count a third of it
-    pack_steps = p["settle"]["max_chunks"] * p["settle"]["chunk"] / 3
+    pack_steps = p.max_settle_steps / 3
     peak = max([s.target for s in case.stages if s.kind == "stress"], default=0.0)
-    return CostEstimate(p["n_particles"], pack_steps, t["_steps_estimate"],
+    return CostEstimate(p.geometry.n_particles, pack_steps, t.steps_estimate,
                         getattr(profile, "np", 1) or 1, peak, predicted_p99(case, peak))
 
 

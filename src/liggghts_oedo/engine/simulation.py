@@ -42,12 +42,12 @@ from liggghts_oedo.analysis.porosity import window_porosity
 from liggghts_oedo.case.schema import Case, Stage
 from liggghts_oedo.core.errors import InvalidRunError, LiggghtsError
 from liggghts_oedo.core.version import __version__
+from liggghts_oedo.core.templating import templates_dir
 from liggghts_oedo.decks.context import (
     geometry,
     pack_context,
     render_pack,
     render_test,
-    templates_dir,
     test_context,
 )
 from liggghts_oedo import effects
@@ -121,8 +121,7 @@ def pack(case: Case, store: RunStore | None = None, profile: Profile | None = No
 
     def build(d: Path) -> dict:
         render_pack(case).write(d)
-        bar = Progress(f"pack {case.name}", ctx["settle"]["max_chunks"] * ctx["settle"]["chunk"] / 3,
-                       enabled=progress)
+        bar = Progress(f"pack {case.name}", ctx.max_settle_steps / 3, enabled=progress)
         info = execute(d, "pack.in", profile, bar)
         counts = {}
         for text in info.marker("OEDO_INSERTED"):
@@ -148,7 +147,7 @@ def pack(case: Case, store: RunStore | None = None, profile: Profile | None = No
             raise LiggghtsError("kinetic energy became non-finite while packing: the packing "
                                 "timestep or modulus is wrong", d)
         settled = parse_marker_fields(info.marker("OEDO_SETTLED")[-1])
-        quiet = table[table["step"] > settled["step"] - ctx["settle"]["quiet_steps"]]
+        quiet = table[table["step"] > settled["step"] - ctx.quiet_steps]
         n = int(settled["particles"])
         if n != sum(c[0] for c in counts.values()):
             raise LiggghtsError(f"particles were lost while packing: {n} left of "
@@ -159,7 +158,7 @@ def pack(case: Case, store: RunStore | None = None, profile: Profile | None = No
                 "bottom_force_N": float(quiet["bottom_force_N"].mean()),
                 "ring_force_N": float(quiet["ring_force_N"].mean()),
                 "loop_time_s": info.loop_time_s, "wall_time_s": info.wall_time_s,
-                "timestep_s": ctx["_dt"], "version": __version__}
+                "timestep_s": ctx.dt, "version": __version__}
     return store.run("pack", pack_definition(case), build)
 
 
@@ -174,13 +173,13 @@ def compress(case: Case, store: RunStore | None = None, profile: Profile | None 
     def build(d: Path) -> dict:
         render_test(case, packed_zmax=zmax).write(d)
         shutil.copyfile(pack_dir / "packed.data", d / "packed.data")
-        bar = Progress(f"test {case.name}", ctx["_steps_estimate"], enabled=progress,
-                       stage_names={s["index"]: s["label"] for s in ctx["stages"]})
+        bar = Progress(f"test {case.name}", ctx.steps_estimate, enabled=progress,
+                       stage_names=ctx.stage_labels)
         info = execute(d, "oedometer.in", profile, bar)
         table = parse_table(d / "test_table.txt", TEST_COLUMNS)
         check_test_table(table, case, d)
         return {"loop_time_s": info.loop_time_s, "wall_time_s": info.wall_time_s,
-                "steps": int(table["step"].iloc[-1]), "timestep_s": ctx["_dt"],
+                "steps": int(table["step"].iloc[-1]), "timestep_s": ctx.dt,
                 "warnings": info.warnings[:20], "packing": pack_dir.name,
                 "stages_done": info.marker("OEDO_STAGE_DONE"), "version": __version__}
     return store.run("test", test_definition(case, pack_dir), build)
