@@ -10,14 +10,23 @@ import jinja2
 import meshio
 import numpy as np
 import pytest
-
 from conftest import ROOT, SMALL_CASE
+
+from liggghts_oedo.case.geometry import PLATE_SEGMENTS, geometry
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.decks.context import (PLATE_SEGMENTS, geometry, jinja_env, pack_context,
-                                 plate_meshes, rayleigh_time, render_pack, render_test)
-from liggghts_oedo.decks.context import test_context as oedometer_context   # not a test
 from liggghts_oedo.core.errors import OedoError
+from liggghts_oedo.core.templating import jinja_env
+from liggghts_oedo.decks.context import (
+    pack_context,
+    plate_meshes,
+    processor_grid,
+    rayleigh_time,
+    render_pack,
+    render_test,
+)
+from liggghts_oedo.decks.context import test_context as oedometer_context  # not a test
 from liggghts_oedo.decks.reference import render_reference_decks
+from liggghts_oedo.engine.simulation import _files_hash
 
 MM = 1e-3
 
@@ -239,7 +248,6 @@ def test_timestep_is_a_fraction_of_the_critical_time(hertz_case, linear_case):
 def test_processor_grid_suits_the_specimen_shape(hertz_case):
     """The pour is always cut across the axis; the test along it only when the
     specimen is taller than pi/4 of its diameter (the smaller face between ranks)."""
-    from liggghts_oedo.decks.context import geometry, processor_grid, render_pack, render_test
     geo = geometry(hertz_case)
     D = 2 * geo.radius
     assert processor_grid("pack", geo) == "* * 1"
@@ -254,7 +262,6 @@ def test_processor_grid_suits_the_specimen_shape(hertz_case):
 
 def test_the_processor_grid_is_not_part_of_a_runs_hash():
     """Like the number of ranks, the grid splits the work and leaves the run as it is."""
-    from liggghts_oedo.engine.simulation import _files_hash
     deck = "units si\nprocessors      {}\nread_data packed.data\n"
     assert _files_hash({"d.in": deck.format("* * 1")}) == _files_hash({"d.in": deck.format("1 1 *")})
     assert _files_hash({"d.in": deck.format("* * 1")}) != _files_hash({"d.in": deck.format("* * 1") + "run 1\n"})

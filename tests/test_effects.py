@@ -4,23 +4,47 @@ features, add-effect; and real small runs (marker liggghts) in which each DEM
 effect leaves its declared signature against the baseline on the same packing."""
 from __future__ import annotations
 
+import argparse
+import importlib
 import math
+import pkgutil
 import re
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import SMALL_CASE
-from liggghts_oedo.case.schema import Case
-from liggghts_oedo.decks.context import critical_time, render_pack, render_test
-from liggghts_oedo.decks.context import test_context as oedometer_context   # not a test
-from liggghts_oedo.effects import CATALOGUE, FEATURES, Effect, curve_features, register
-from liggghts_oedo.effects import crushing_step
-from liggghts_oedo.effects.apparatus_compliance import frame_strain
+
+from liggghts_oedo import effects
+from liggghts_oedo.analysis.parse import iter_dump, read_data_file
 from liggghts_oedo.case.effect_table import write_effect
-from liggghts_oedo.effects.signatures import branch_labels, residual_features
+from liggghts_oedo.case.geometry import geometry
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.cli.effects import add_commands
 from liggghts_oedo.core.errors import CaseError
+from liggghts_oedo.decks.context import render_pack, render_test
+from liggghts_oedo.decks.context import test_context as oedometer_context  # not a test
+from liggghts_oedo.effects import (
+    CATALOGUE,
+    FEATURES,
+    Effect,
+    crushing_step,
+    curve_features,
+    register,
+)
+from liggghts_oedo.effects.apparatus_compliance import frame_strain
+from liggghts_oedo.effects.particle_crushing import SCRIPT
+from liggghts_oedo.effects.signatures import branch_labels, residual_features
+from liggghts_oedo.engine import simulation
+from liggghts_oedo.engine.runner import Profile
+from liggghts_oedo.engine.simulation import (
+    analyse,
+    compress,
+    pack,
+    templates_version,
+)
 
 NAMES = {"contact_plasticity", "particle_crushing", "wall_friction", "rolling_resistance",
          "apparatus_compliance", "size_dependent_stiffness"}
@@ -290,8 +314,6 @@ def test_add_effect_refuses_a_bad_value_and_leaves_the_file_alone(tmp_path):
 
 
 def test_add_effect_command_line(tmp_path, capsys):
-    import argparse
-    from liggghts_oedo.cli.effects import add_commands
     ap = argparse.ArgumentParser()
     add_commands(ap.add_subparsers(dest="command"), lambda p: None)
     path = tmp_path / "case.toml"
@@ -344,7 +366,6 @@ def test_a_crushing_strength_is_searched_where_the_lab_load_can_reveal_it():
     """Far below the lab's peak stress the specimen collapses (a run that never reaches
     its stages), far above nothing breaks: the search spans 1-10 x the peak, inside the
     parameter's own bounds, and falls back on those without a lab stress."""
-    from liggghts_oedo.effects import CATALOGUE
     p = CATALOGUE["particle_crushing"].parameters["strength"]
     assert p.bounds_for(10e6) == pytest.approx((10e6, 100e6))
     assert p.bounds_for(None) == (p.lo, p.hi)
@@ -484,8 +505,6 @@ def test_signature_scores_follow_the_declared_directions():
 # ---- real runs: each DEM effect leaves its signature on the same packing ----------------
 
 def run(engine_run, case, pack_dir=None):
-    from liggghts_oedo.engine.runner import Profile
-    from liggghts_oedo.engine.simulation import analyse, compress
     pack_dir = pack_dir or engine_run.pack_dir
     d = compress(case, engine_run.store, Profile(), progress=False, pack_dir=pack_dir)
     return analyse(case, d, pack_dir)
@@ -530,7 +549,6 @@ def test_wall_friction_makes_the_top_stress_exceed_the_bottom_stress(engine_run)
     assert abs(fb["bottom_top_ratio"] - 1) < 0.02
     assert fe["bottom_top_ratio"] < 0.8
     c = on.curve[(on.curve["axial_stress_MPa"] > 2) & (on.curve["branch"] == "load")]
-    from liggghts_oedo.decks.context import geometry
     area = geometry(on.case).area
     top, bottom = c["axial_stress_MPa"] * 1e6 * area, c["bottom_stress_MPa"] * 1e6 * area
     # the particles drag the ring down (ring_force_N < 0 while loading);
@@ -546,7 +564,6 @@ def test_particle_crushing_shrinks_particles_and_softens_at_high_stress(engine_r
     """Same packing and the same timestep (set by the comminution limit): a huge
     strength changes nothing, 30 MPa crushes a few particles above 5 MPa and the
     strain at 10 MPa grows (measured 0.036 -> 0.049, 13 particles)."""
-    from liggghts_oedo.analysis.parse import iter_dump, read_data_file
     case = engine_run.case
     # min_size_ratio 0.7: one crushing per particle, and a timestep of 0.7 (not 0.5) x
     strong = run(engine_run, case.with_effect("particle_crushing", {"strength": "5 GPa",
@@ -586,8 +603,6 @@ def test_particle_crushing_shrinks_particles_and_softens_at_high_stress(engine_r
 @pytest.mark.liggghts
 def test_rolling_resistance_packs_looser(engine_run):
     """Measured: initial porosity 0.453 -> 0.486 with mu_r = 0.3 (its own packing)."""
-    from liggghts_oedo.engine.runner import Profile
-    from liggghts_oedo.engine.simulation import pack
     on_case = engine_run.case.with_effect("rolling_resistance", {"coefficient": 0.3})
     pack_dir = pack(on_case, engine_run.store, Profile(), progress=False)
     assert pack_dir != engine_run.pack_dir
@@ -606,8 +621,6 @@ def test_size_dependent_stiffness_stiffens_a_two_size_pack(engine_run, two_sizes
     two-size pack is dominated by rearrangements and moved either way). Both runs at
     the same timestep: this small pack is sensitive to it (measured: a 14 % smaller
     timestep moved the strain at 2 MPa by 30 %)."""
-    from liggghts_oedo.engine.runner import Profile
-    from liggghts_oedo.engine.simulation import pack
     case = two_sizes.with_values({"test.stages": ["load to 5 MPa", "unload to 1 MPa"]})
     on_case = case.with_effect("size_dependent_stiffness", {"exponent": 2.0,
                                                             "reference_size": 0.9 * MM})
@@ -627,10 +640,10 @@ def test_size_dependent_stiffness_stiffens_a_two_size_pack(engine_run, two_sizes
 
 @pytest.mark.liggghts
 def test_apparatus_compliance_on_a_real_curve_needs_no_rerun(engine_run):
-    from liggghts_oedo.engine.simulation import analyse, test_definition
     M = 1e9
     on = engine_run.case.with_effect("apparatus_compliance", {"modulus": M})
-    assert test_definition(on, engine_run.pack_dir) == test_definition(engine_run.case, engine_run.pack_dir)
+    assert (simulation.test_definition(on, engine_run.pack_dir)
+            == simulation.test_definition(engine_run.case, engine_run.pack_dir))
     res = analyse(on, engine_run.test_dir, engine_run.pack_dir)
     base = engine_run.result.curve
     np.testing.assert_allclose(res.curve["axial_strain"] - base["axial_strain"],
@@ -643,12 +656,61 @@ def test_apparatus_compliance_on_a_real_curve_needs_no_rerun(engine_run):
 def test_an_edit_of_the_crushing_step_re_keys_the_runs(tmp_path, monkeypatch):
     """The crushing step is Python a deck runs mid-run: its code defines a run as much as
     the templates do."""
-    import liggghts_oedo.effects as effects
-    from liggghts_oedo.effects.particle_crushing import SCRIPT
-    from liggghts_oedo.engine.simulation import templates_version
     assert SCRIPT in effects.ENGINE_SCRIPTS
     before = templates_version()
     edited = tmp_path / SCRIPT.name
     edited.write_text(SCRIPT.read_text() + "\n# a changed rule\n")
     monkeypatch.setattr(effects, "ENGINE_SCRIPTS", (edited,))
     assert templates_version() != before
+
+
+# ---- an effect is one module ---------------------------------------------------
+
+def test_every_effect_module_is_registered_and_declares_its_scripts():
+    """The package finds every one of its modules that defines EFFECT, and the scripts
+    decks run mid-run are exactly those the effects declare."""
+    with_effect = {m.name for m in pkgutil.iter_modules(effects.__path__)
+                   if hasattr(importlib.import_module(f"{effects.__name__}.{m.name}"), "EFFECT")}
+    assert with_effect == set(effects.EFFECT_MODULES) == NAMES
+    for module in effects.EFFECT_MODULES.values():
+        assert CATALOGUE[module.EFFECT.name] is module.EFFECT
+    declared = {s for m in effects.EFFECT_MODULES.values() for s in m.EFFECT.engine_scripts}
+    assert set(effects.ENGINE_SCRIPTS) == declared == {Path(crushing_step.__file__)}
+    assert all(p.is_file() for p in effects.ENGINE_SCRIPTS)
+
+
+TINY_EFFECT = '''
+from pathlib import Path
+
+from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
+
+SCRIPT = Path(__file__).with_name("tiny_step.py")
+
+
+def apply(ctx: EffectContext, case, params: dict) -> None:
+    if ctx.phase == "test":
+        ctx.lines.append(f"variable tiny equal {params['level']:g}")
+
+
+EFFECT = register(Effect(name="tiny_effect", models="m", signature="s",
+                         parameters={"level": Param("float", 2.0, 0.0, 5.0, doc="d")},
+                         materials=apply, engine_scripts=(SCRIPT,)))
+'''
+
+
+def test_writing_one_module_adds_an_effect(tmp_path, monkeypatch, case):
+    """A module dropped on the package's path is discovered, registered, renders its
+    deck lines through the EffectContext, and its script joins the engine scripts."""
+    (tmp_path / "tiny_effect.py").write_text(TINY_EFFECT)
+    monkeypatch.setattr(effects, "__path__", [*effects.__path__, str(tmp_path)])
+    monkeypatch.setitem(CATALOGUE, "tiny_effect", None)        # undone: removed again
+    monkeypatch.delitem(sys.modules, f"{effects.__name__}.tiny_effect", raising=False)
+    try:
+        found = effects.effect_modules()
+        assert "tiny_effect" in found and CATALOGUE["tiny_effect"] is found["tiny_effect"].EFFECT
+        assert tmp_path / "tiny_step.py" in effects.engine_scripts(found)
+        deck = render_test(case.with_effect("tiny_effect", {"level": 3.0})).files["oedometer.in"]
+        assert "variable tiny equal 3" in deck
+        assert "variable tiny" not in render_test(case).files["oedometer.in"]
+    finally:
+        sys.modules.pop(f"{effects.__name__}.tiny_effect", None)

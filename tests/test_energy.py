@@ -3,15 +3,25 @@ worked out by hand (no LIGGGHTS)."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from liggghts_oedo.analysis.curve import lateral_stress
-from liggghts_oedo.analysis.energy import (QUASI_STATIC_FRACTION, energy_balance,
-                                           plate_work)
-from liggghts_oedo.analysis.overlap import overlap_summary, relative_overlaps
+from liggghts_oedo.analysis.curve import lateral_stress, oedometer_curve
+from liggghts_oedo.analysis.energy import (
+    QUASI_STATIC_FRACTION,
+    energy_balance,
+    plate_work,
+)
+from liggghts_oedo.analysis.overlap import (
+    K0_TYPICAL,
+    overlap_summary,
+    predicted_overlaps,
+    relative_overlaps,
+)
+from liggghts_oedo.analysis.parse import TEST_COLUMNS, parse_table, read_data_file
 
 AREA = math.pi * 0.003 ** 2
 
@@ -117,7 +127,6 @@ def test_overlaps_of_two_spheres_and_their_walls():
 
 
 def test_predicted_overlaps_balance_the_mean_contact_force_and_scale_like_hertz():
-    from liggghts_oedo.analysis.overlap import K0_TYPICAL, predicted_overlaps
     sigma, d, Es = 20e6, 0.7e-3, 1.3e10
     mean, p99 = predicted_overlaps(sigma, d, Es)
     r = d / 2
@@ -137,10 +146,6 @@ def test_predicted_overlaps_balance_the_mean_contact_force_and_scale_like_hertz(
 def test_the_gate_on_a_stored_liggghts_table():
     """The stored 120-sphere run (tests/fixtures, analytic ring, 8 /s): quasi-static, its
     kinetic energy of the order of the specimen's own motion, K0 a dense pack's."""
-    from pathlib import Path
-
-    from liggghts_oedo.analysis.curve import oedometer_curve
-    from liggghts_oedo.analysis.parse import TEST_COLUMNS, parse_table, read_data_file
     fixtures = Path(__file__).resolve().parent / "fixtures"
     table = parse_table(fixtures / "test_table.txt", TEST_COLUMNS)
     atoms = read_data_file(fixtures / "packed.data")

@@ -11,11 +11,20 @@ import pytest
 
 from liggghts_oedo.analysis.curve import oedometer_curve
 from liggghts_oedo.analysis.energy import QUASI_STATIC_FRACTION, energy_balance
-from liggghts_oedo.case.schema import Case
-from liggghts_oedo.decks.context import geometry
+from liggghts_oedo.analysis.overlap import predicted_overlaps
 from liggghts_oedo.analysis.parse import parse_table, read_data_file
+from liggghts_oedo.case.geometry import geometry
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.errors import InvalidRunError
 from liggghts_oedo.engine.runner import Profile, execute
-from liggghts_oedo.engine.simulation import analyse, compress, pack, stage_directions, stage_labels
+from liggghts_oedo.engine.simulation import (
+    accepting_invalid_runs,
+    analyse,
+    compress,
+    pack,
+    stage_directions,
+    stage_labels,
+)
 
 HERE = Path(__file__).resolve().parent
 FACETED = HERE / "fixtures" / "faceted_ring"
@@ -103,7 +112,6 @@ def test_overlap_is_measured_at_the_peak(runs_20):
     assert not ov["beyond_contact_model"]
     assert today.summary["validity"]["warnings"] == []
     # the mean overlap is where the stress-force relation and Hertz put it
-    from liggghts_oedo.analysis.overlap import predicted_overlaps
     E, nu = today.case["particle.youngs_modulus"], today.case["particle.poisson_ratio"]
     mean, _ = predicted_overlaps(20e6, 0.7e-3, E / (2 * (1 - nu ** 2)))
     assert 0.67 < ov["mean"] / mean < 1.5, (ov, mean)
@@ -113,8 +121,6 @@ def test_overlap_is_measured_at_the_peak(runs_20):
 def test_a_fast_plate_fails_the_gate_and_the_deck_says_where(case_20, runs_20, engine_store):
     """At 170 /s (about 1 m/s) the small specimen is loaded dynamically: the run is
     invalid, says in which stage, and is refused unless invalid runs are accepted."""
-    from liggghts_oedo.core.errors import InvalidRunError
-    from liggghts_oedo.engine.simulation import accepting_invalid_runs
     _, _, pack_dir = runs_20
     fast = case_20.with_values({"test.strain_rate": "170 1/s", "test.stages": ["load to 3 MPa"]})
     res = analyse(fast, compress(fast, engine_store, Profile(), progress=False,

@@ -16,18 +16,30 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import SMALL_CASE
 
 import liggghts_oedo.engine.simulation as simulation
-from conftest import SMALL_CASE
+from liggghts_oedo.analysis.parse import (
+    PACK_COLUMNS,
+    TEST_COLUMNS,
+    parse_log,
+    parse_marker_fields,
+    parse_table,
+    read_data_file,
+)
+from liggghts_oedo.case.geometry import geometry
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.decks.context import geometry, render_test
-from liggghts_oedo.decks.context import test_context as oedometer_context   # not a test
 from liggghts_oedo.core.errors import LiggghtsError
-from liggghts_oedo.analysis.parse import (PACK_COLUMNS, TEST_COLUMNS, parse_log, parse_marker_fields,
-                                 parse_table, read_data_file)
+from liggghts_oedo.decks.context import render_test
+from liggghts_oedo.engine.results import write_result
 from liggghts_oedo.engine.runner import Profile, RunStore, execute
-from liggghts_oedo.engine.simulation import (check_test_table, compress, pack, parallel_insertion_band,
-                                      run_case)
+from liggghts_oedo.engine.simulation import (
+    check_test_table,
+    compress,
+    pack,
+    parallel_insertion_band,
+    run_case,
+)
 
 GRAVITY = 9.81
 liggghts = pytest.mark.liggghts
@@ -417,7 +429,6 @@ def test_summary_and_result_folder_carry_the_compression_quantities(engine_run, 
     """A real curve: a compression index and a swelling index on its e-log curve (the
     unload swells back less than the first loading compressed), both yield stresses, the
     secant modulus beside the summary's own, and the e-log figure in the result folder."""
-    from liggghts_oedo.engine.results import write_result
     res = engine_run.result
     comp = res.summary["compression"]
     assert comp["void_ratio_source"] == "void_ratio column"

@@ -3,14 +3,22 @@ an interrupted or repeated sweep finds its finished runs by hash and runs nothin
 from __future__ import annotations
 
 import pickle
+import time
 
+import pandas as pd
 import pytest
+from conftest import ROOT, SMALL_CASE
 
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.engine.executors import (CompressJob, DaskExecutor, LocalExecutor, SerialExecutor,
-                                     make_executor)
-
-from conftest import SMALL_CASE
+from liggghts_oedo.cli.main import main
+from liggghts_oedo.engine.executors import (
+    CompressJob,
+    DaskExecutor,
+    LocalExecutor,
+    SerialExecutor,
+    make_executor,
+)
+from liggghts_oedo.inference.calibrate import sweep
 
 
 def _square(x):
@@ -36,7 +44,6 @@ def test_errors_come_back_through_result():
 
 
 def _span(seconds):
-    import time
     t = time.time()
     time.sleep(seconds)
     return t, time.time()
@@ -59,7 +66,6 @@ def test_background_jobs_leave_a_worker_for_the_job_somebody_waits_on():
 def test_a_pool_runs_the_waiting_job_of_highest_priority_first():
     """One worker busy; three jobs wait, the last submitted with a higher priority: it
     runs first, the others in the order they came. Errors still come back."""
-    import time
     with LocalExecutor(1) as ex:
         blocker = ex.submit(time.sleep, 0.5)
         a, b = ex.submit(time.time), ex.submit(time.time)
@@ -111,7 +117,6 @@ def test_dask_executor_maps_on_a_local_cluster():
 def test_sweep_in_parallel_then_resumed_runs_nothing(engine_run):
     """A 2-point modulus sweep on 2 processes, then the same sweep again: every run is found
     by its hash (no LIGGGHTS execution, the finished run directories untouched)."""
-    from liggghts_oedo.inference.calibrate import sweep
     case, store = engine_run.case, engine_run.store
     grid = {"particle.youngs_modulus": [22e9, 29e9]}
     with LocalExecutor(2) as ex:
@@ -151,11 +156,6 @@ def test_dask_runs_a_compression(engine_run):
 def test_cli_sweep_table_and_plot_against_the_lab(engine_run, tmp_path, capsys):
     """Two moduli through the command line, with the lab (the runs of the test above are
     found by hash when it ran first)."""
-    import pandas as pd
-
-    from liggghts_oedo.cli.main import main
-
-    from conftest import ROOT
     out = tmp_path / "sw"
     main(["sweep", str(SMALL_CASE), "--set", "youngs_modulus=22GPa,29GPa", "--lab",
           str(ROOT / "lab" / "small_e32_noise0p4"), "--jobs", "2", "--runs",

@@ -22,8 +22,9 @@ from liggghts_oedo.effects.catalogue import (  # noqa: F401
 from liggghts_oedo.effects.signatures import FEATURES, curve_features, residual_features  # noqa: F401
 
 
-def _effect_modules() -> dict:
-    """Module name -> module, for every module of this package that defines ``EFFECT``."""
+def effect_modules() -> dict:
+    """Module name -> module, for every module on this package's path that defines
+    ``EFFECT`` (importing a module registers its effect)."""
     found = {}
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
         module = importlib.import_module(f"{__name__}.{info.name}")
@@ -32,9 +33,13 @@ def _effect_modules() -> dict:
     return found
 
 
-EFFECT_MODULES = _effect_modules()
+def engine_scripts(modules: dict) -> tuple:
+    """The scripts the effects of ``modules`` declare (Effect.engine_scripts), sorted."""
+    return tuple(sorted({s for m in modules.values() for s in m.EFFECT.engine_scripts}))
 
-# Python scripts a rendered deck runs mid-run (``shell``), as the effects declare them;
-# their code is part of a run's definition as much as the templates are
-# (engine.simulation.templates_version hashes them)
-ENGINE_SCRIPTS = tuple(sorted({s for m in EFFECT_MODULES.values() for s in m.EFFECT.engine_scripts}))
+
+EFFECT_MODULES = effect_modules()
+
+# Python scripts a rendered deck runs mid-run (``shell``); their code is part of a run's
+# definition as much as the templates are (engine.simulation.templates_version hashes them)
+ENGINE_SCRIPTS = engine_scripts(EFFECT_MODULES)
