@@ -14,12 +14,11 @@ forces. Laws (SI):
   modulus (decks.materials), so that is the law "after packing".
 * linear (``hooke/stiffness``): F = k_n delta with k_n of decks.linear_stiffness.
 
-How rendering works on a machine without a display (measured here: pyvista
-0.49, VTK 9.7, Mesa): VTK first tries X11 ("bad X server connection"), then
-falls back to an EGL surfaceless context on Mesa's software renderer. Setting
-``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` before VTK loads (done below
-when no DISPLAY is set) goes to EGL directly, without the warning; no X server,
-xvfb or OSMesa is needed. OSMesa is not installed here (libOSMesa missing).
+Rendering without a display: VTK first tries X11 ("bad X server connection"),
+then falls back to an EGL surfaceless context on Mesa's software renderer.
+Setting ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` before VTK loads (done
+below when no DISPLAY is set) goes to EGL directly, without the warning; no X
+server, xvfb or OSMesa is needed.
 """
 from __future__ import annotations
 
@@ -27,7 +26,9 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+from scipy.spatial import cKDTree
 
 from liggghts_oedo.decks.context import linear_stiffness, materials
 
@@ -37,7 +38,7 @@ GRAVITY = 9.81
 def _pyvista():
     if not os.environ.get("DISPLAY"):
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import pyvista as pv
+    import pyvista as pv  # lazy: optional ([render]) and heavy, and VTK reads the variable above on load
     pv.OFF_SCREEN = True
     return pv
 
@@ -67,7 +68,6 @@ def effective_modulus(E_i, nu_i, E_j, nu_j):
 
 def particle_pairs(xyz, radius):
     """Index pairs (i < j) of overlapping spheres and their overlaps (m)."""
-    from scipy.spatial import cKDTree
     xyz = np.asarray(xyz, float)
     radius = np.asarray(radius, float)
     tree = cKDTree(xyz)
@@ -151,7 +151,6 @@ def _from_minus_y(p, xyz_mm):
 def _size_colours(diameters_mm):
     """A colour per size class: the viridis ends for two classes, a ramp otherwise."""
     sizes = np.unique(np.round(diameters_mm, 6))
-    import matplotlib
     cmap = matplotlib.colormaps["viridis"]
     pos = np.linspace(0.15, 0.85, len(sizes)) if len(sizes) > 1 else np.array([0.55])
     return {float(s): cmap(float(x))[:3] for s, x in zip(sizes, pos)}

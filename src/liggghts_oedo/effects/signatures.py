@@ -57,7 +57,7 @@ def branch_labels(stress) -> np.ndarray:
     s = np.asarray(stress, float)
     tol = REVERSAL_FRACTION * (np.nanmax(s) - np.nanmin(s))
     out = np.empty(len(s), dtype=object)
-    state, seen_unload = "load", False
+    state = "load"
     peak = trough = s[0] if len(s) else 0.0
     start = 0       # where the current branch began (relabelled once confirmed)
     for i, v in enumerate(s):
@@ -65,7 +65,7 @@ def branch_labels(stress) -> np.ndarray:
             if v >= peak:
                 peak, start = v, i
             elif peak - v > tol:
-                state, seen_unload, trough = "unload", True, v
+                state, trough = "unload", v
                 out[start + 1:i + 1] = "unload"
                 start = i
                 out[i] = state
@@ -120,6 +120,44 @@ def _strain_at_stress(strain, stress, level):
     return float(strain[i - 1] + f * (strain[i] - strain[i - 1]))
 
 
+def _stiffness_growth(eps, sig, labels) -> float | None:
+    """d ln(secant modulus) / d ln(stress) between a low and a high window of the
+    loading envelope (None when either secant cannot be taken)."""
+    env = envelope(eps, sig, labels)
+    e_env, s_env = eps[env], sig[env]
+    speak = float(np.max(s_env))
+
+    def secant(lo, hi):
+        e1, e2 = _strain_at_stress(e_env, s_env, lo), _strain_at_stress(e_env, s_env, hi)
+        return None if e1 is None or e2 is None or e2 <= e1 else (hi - lo) / (e2 - e1)
+    lo_w = (max(0.1 * speak, float(s_env[0])), 0.3 * speak)
+    hi_w = (0.5 * speak, 1.0 * speak)
+    m1, m2 = (secant(*lo_w) if lo_w[1] > lo_w[0] else None), secant(*hi_w)
+    if not (m1 and m2):
+        return None
+    mid1, mid2 = math.sqrt(lo_w[0] * lo_w[1]), math.sqrt(hi_w[0] * hi_w[1])
+    return math.log(m2 / m1) / math.log(mid2 / mid1)
+
+
+def _loop_width(eps, sig, unload, reload, top_point, end_point) -> float | None:
+    """Mean strain gap between the unload and the reload branch over the middle of their
+    common stress span, as a fraction of the strain recovered on unloading."""
+    (u0, u1), (r0, r1) = unload, reload
+    (e_top, s_top), (e_end, s_end) = top_point, end_point
+    e_rel, s_rel = eps[r0:r1], sig[r0:r1]
+    e_un, s_un = eps[u0:u1], sig[u0:u1]
+    span = min(s_top, float(np.max(s_rel))) - s_end
+    if not (span > 0 and len(e_un) > 2 and len(e_rel) > 2):
+        return None
+    levels = s_end + span * np.linspace(0.1, 0.9, 17)
+    # unload: stress falls; interpolate on the running minimum reversed
+    env_un = np.minimum.accumulate(s_un)
+    e_u = np.interp(levels, env_un[::-1], e_un[::-1])
+    e_r = np.array([_strain_at_stress(e_rel, s_rel, v) or np.nan for v in levels])
+    gap = e_u - e_r
+    return float(np.nanmean(gap) / (e_top - e_end)) if np.isfinite(gap).any() else None
+
+
 def curve_features(curve: pd.DataFrame) -> dict:
     """The signature features of one curve (see the module docstring)."""
     eps = curve["axial_strain"].to_numpy(float)
@@ -134,22 +172,7 @@ def curve_features(curve: pd.DataFrame) -> dict:
     smax = float(np.max(s_load))
     if "porosity" in curve and len(curve):
         out["initial_porosity"] = float(curve["porosity"].iloc[0])
-
-    # stiffness growth along the loading envelope
-    env = envelope(eps, sig, labels)
-    e_env, s_env = eps[env], sig[env]
-    speak = float(np.max(s_env))
-
-    def secant(lo, hi):
-        e1, e2 = _strain_at_stress(e_env, s_env, lo), _strain_at_stress(e_env, s_env, hi)
-        return None if e1 is None or e2 is None or e2 <= e1 else (hi - lo) / (e2 - e1)
-    lo_w = (max(0.1 * speak, float(s_env[0])), 0.3 * speak)
-    hi_w = (0.5 * speak, 1.0 * speak)
-    m1, m2 = (secant(*lo_w) if lo_w[1] > lo_w[0] else None), secant(*hi_w)
-    if m1 and m2:
-        mid1, mid2 = math.sqrt(lo_w[0] * lo_w[1]), math.sqrt(hi_w[0] * hi_w[1])
-        out["stiffness_growth"] = math.log(m2 / m1) / math.log(mid2 / mid1)
-
+    out["stiffness_growth"] = _stiffness_growth(eps, sig, labels)
     if "bottom_stress_MPa" in curve:
         bot = curve["bottom_stress_MPa"].to_numpy(float)[a:b]
         keep = (s_load > 0.2 * smax) & np.isfinite(bot)
@@ -168,23 +191,10 @@ def curve_features(curve: pd.DataFrame) -> dict:
     e_vl = _strain_at_stress(e_load, s_load, s_end)
     if e_vl is not None and e_top > e_end and s_top > s_end:
         out["unload_stiffness_ratio"] = (e_top - e_vl) / (e_top - e_end)
-
     reloads = [r for r in _blocks(labels, "reload") if r[0] >= u1]
     if reloads and e_top > e_end:
-        r0, r1 = reloads[0]
-        e_rel, s_rel = eps[r0:r1], sig[r0:r1]
-        e_un, s_un = eps[u0:u1], sig[u0:u1]
-        top = min(s_top, float(np.max(s_rel)))
-        span = top - s_end
-        if span > 0 and len(e_un) > 2 and len(e_rel) > 2:
-            levels = s_end + span * np.linspace(0.1, 0.9, 17)
-            # unload: stress falls; interpolate on the running minimum reversed
-            env_un = np.minimum.accumulate(s_un)
-            e_u = np.interp(levels, env_un[::-1], e_un[::-1])
-            e_r = np.array([_strain_at_stress(e_rel, s_rel, v) or np.nan for v in levels])
-            gap = e_u - e_r
-            if np.isfinite(gap).any():
-                out["loop_width"] = float(np.nanmean(gap) / (e_top - e_end))
+        out["loop_width"] = _loop_width(eps, sig, (u0, u1), reloads[0],
+                                        (e_top, s_top), (e_end, s_end))
     return out
 
 

@@ -9,7 +9,7 @@ from liggghts_oedo.case.schema import Case
 from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.decks.context import pack_context, test_context
 
-# Measured on this kind of machine (bench/): particle-steps per second per core.
+# Particle-steps per second per core (the figures behind them: bench/RESULTS.md).
 THROUGHPUT_TEST = 4.0e6
 THROUGHPUT_PACK = 5.0e6
 

@@ -129,9 +129,8 @@ class Executor:
     instead of queueing behind every other candidate's first batch. A job below 0
     (BACKGROUND) is background work, a packing for later: at most jobs - 1 of them run
     at once, so a worker is always left for the job somebody waits on (a one-at-a-time
-    search submits its next run a moment after the last one returned: at 2,000 spheres,
-    with packings ahead allowed on both workers, each baseline modulus run waited for
-    one and took 80-110 s, not 40)."""
+    search submits its next run a moment after the last one returned, and would
+    otherwise wait behind a packing)."""
     jobs = 1
 
     def submit(self, fn: Callable, *args, priority: int = 0) -> Future:
@@ -260,7 +259,7 @@ class DaskExecutor(Executor):
 
     def __init__(self, address: str | None = None, client=None):
         try:
-            from distributed import Client
+            from distributed import Client  # lazy: optional ([dask]) and heavy
         except ImportError:   # pragma: no cover - depends on the installation
             raise ImportError("--scheduler needs Dask distributed: pip install "
                               "'liggghts-oedo[dask]'") from None

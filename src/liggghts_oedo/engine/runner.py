@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from tqdm import tqdm
+
 from liggghts_oedo.analysis.parse import LogInfo, parse_log
 from liggghts_oedo.case.schema import stable_hash
 from liggghts_oedo.core.errors import LiggghtsError, OedoError, OutputError
@@ -91,7 +93,6 @@ class Progress:
         self.stage_names = stage_names or {}
         self.t0 = self.t_line = time.time()
         if self.enabled:
-            from tqdm import tqdm
             self.bar = tqdm(total=self.total, desc=label, unit="step",
                             unit_scale=True, dynamic_ncols=True, leave=False)
         self.last = 0
@@ -135,6 +136,52 @@ class Progress:
             self.bar.close()
 
 
+def _follow_thermo(line: str, header: list[str] | None,
+                   progress: Progress | None) -> list[str] | None:
+    """Feed a thermo row of the screen output to ``progress``; returns the thermo header
+    in force after ``line`` (None outside a thermo table)."""
+    if line.startswith("Step "):
+        return line.split()
+    if not header or progress is None:
+        return header
+    parts = line.split()
+    if len(parts) == len(header) and parts[0].isdigit():
+        try:
+            vals = dict(zip(header, map(float, parts)))
+        except ValueError:
+            return header
+        # LIGGGHTS names a v_x thermo column x in its header
+        sig = vals.get("v_sig_top", vals.get("sig_top"))
+        stage = vals.get("v_stage", vals.get("stage"))
+        progress.update(int(vals["Step"]), {k: v for k, v in (
+            ("sig_top", sig), ("stage", None if stage is None else int(stage)))
+            if v is not None})
+    elif not parts or not parts[0].lstrip("-").replace(".", "").isdigit():
+        return None if line.startswith("Loop time") else header
+    return header
+
+
+def _finished_log(workdir: Path, first_error: str | None, rc: int) -> LogInfo:
+    """The parsed log of a run that ended, or LiggghtsError naming why it failed."""
+    log = workdir / "log.liggghts"
+    if first_error:
+        raise LiggghtsError(f"LIGGGHTS stopped with: {first_error}", workdir)
+    if not log.exists():
+        raise LiggghtsError(f"LIGGGHTS wrote no log (exit code {rc}); see screen.txt", workdir)
+    info = parse_log(log, raise_errors=False)
+    if info.errors:
+        raise LiggghtsError(f"LIGGGHTS stopped with: {info.errors[0]}", workdir)
+    fails = info.marker("OEDO_FAIL")
+    if fails:
+        raise LiggghtsError(f"LIGGGHTS run failed: {fails[0]}", workdir, outcome=True)
+    if rc != 0:
+        raise LiggghtsError(f"LIGGGHTS exited with code {rc}; see {workdir/'screen.txt'}", workdir)
+    if not info.done:
+        raise LiggghtsError("LIGGGHTS ended before the deck finished (no OEDO_DONE marker)",
+                            workdir)
+    return info
+
+
 def execute(workdir: Path, deck: str, profile: Profile | None = None,
             progress: Progress | None = None, timeout: float | None = None) -> LogInfo:
     """Run one deck in ``workdir``; stream its screen output; raise on any failure."""
@@ -153,24 +200,7 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
                 line = raw.decode("utf-8", errors="replace").strip()
                 if line.startswith("ERROR") and first_error is None:
                     first_error = line
-                if line.startswith("Step "):
-                    header = line.split()
-                    continue
-                if header and progress is not None:
-                    parts = line.split()
-                    if len(parts) == len(header) and parts[0].isdigit():
-                        try:
-                            vals = dict(zip(header, map(float, parts)))
-                        except ValueError:
-                            continue
-                        # LIGGGHTS names a v_x thermo column x in its header
-                        sig = vals.get("v_sig_top", vals.get("sig_top"))
-                        stage = vals.get("v_stage", vals.get("stage"))
-                        progress.update(int(vals["Step"]), {k: v for k, v in (
-                            ("sig_top", sig), ("stage", None if stage is None else int(stage)))
-                            if v is not None})
-                    elif not parts or not parts[0].lstrip("-").replace(".", "").isdigit():
-                        header = None if line.startswith("Loop time") else header
+                header = _follow_thermo(line, header, progress)
                 if timeout and time.time() - t0 > timeout:
                     proc.kill()
                     raise LiggghtsError(f"LIGGGHTS ran longer than {timeout:.0f} s and was stopped",
@@ -184,22 +214,7 @@ def execute(workdir: Path, deck: str, profile: Profile | None = None,
         finally:
             if progress is not None:
                 progress.close()
-    log = workdir / "log.liggghts"
-    if first_error:
-        raise LiggghtsError(f"LIGGGHTS stopped with: {first_error}", workdir)
-    if not log.exists():
-        raise LiggghtsError(f"LIGGGHTS wrote no log (exit code {rc}); see screen.txt", workdir)
-    info = parse_log(log, raise_errors=False)
-    if info.errors:
-        raise LiggghtsError(f"LIGGGHTS stopped with: {info.errors[0]}", workdir)
-    fails = info.marker("OEDO_FAIL")
-    if fails:
-        raise LiggghtsError(f"LIGGGHTS run failed: {fails[0]}", workdir, outcome=True)
-    if rc != 0:
-        raise LiggghtsError(f"LIGGGHTS exited with code {rc}; see {workdir/'screen.txt'}", workdir)
-    if not info.done:
-        raise LiggghtsError("LIGGGHTS ended before the deck finished (no OEDO_DONE marker)",
-                            workdir)
+    info = _finished_log(workdir, first_error, rc)
     info.wall_time_s = time.time() - t0
     return info
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from liggghts_oedo import effects
 from liggghts_oedo.analysis.compression import analyse_compression
 from liggghts_oedo.analysis.curve import constrained_modulus, oedometer_curve
 from liggghts_oedo.analysis.energy import energy_balance
@@ -41,8 +42,8 @@ from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
 from liggghts_oedo.analysis.porosity import window_porosity
 from liggghts_oedo.case.schema import Case, Stage
 from liggghts_oedo.core.errors import InvalidRunError, LiggghtsError
-from liggghts_oedo.core.version import __version__
 from liggghts_oedo.core.templating import templates_dir
+from liggghts_oedo.core.version import __version__
 from liggghts_oedo.decks.context import (
     geometry,
     pack_context,
@@ -50,7 +51,6 @@ from liggghts_oedo.decks.context import (
     render_test,
     test_context,
 )
-from liggghts_oedo import effects
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.engine.runner import Profile, Progress, RunStore, execute
 
@@ -106,8 +106,7 @@ def parallel_insertion_band(case: Case, ranks: int) -> float:
     ranks: it rejects a position closer than the particle's radius to a sub-domain
     border (fix_insert_pack.cpp, ``dist_subbox_borders(pos) < rbound``), a band of
     2 r_max on each cut of the ``* * 1`` grid, whose px x py = ranks has the fewest cuts
-    (LIGGGHTS picks it for a square box). 15 % for 0.7 mm spheres in a 6 mm ring at
-    two ranks, 1 % in the study's 75 mm cell."""
+    (LIGGGHTS picks it for a square box): large in a narrow ring, small in a wide one."""
     px = max(p for p in range(1, int(math.isqrt(ranks)) + 1) if ranks % p == 0)
     cuts = px - 1 + ranks // px - 1
     D = case["specimen.cell_diameter"]
@@ -327,7 +326,8 @@ def quasi_static(case: Case, curve: pd.DataFrame) -> dict:
     return {
         "inertial_number_max": float(inertial.max()),
         "inertial_number_at_max_stress": float(inertial[np.argmax(s)]),
-        "top_bottom_imbalance_median": float(np.median(np.abs(top[above] - bot[above]) / top[above])) if above.any() else None,
+        "top_bottom_imbalance_median": (float(np.median(np.abs(top[above] - bot[above]) / top[above]))
+                                        if above.any() else None),
     }
 
 
@@ -379,13 +379,40 @@ def validity(energy, overlap: dict) -> dict:
             "warnings": warnings}
 
 
+def _porosity_facts(curve: pd.DataFrame) -> dict:
+    """Porosity, void ratio and permeability at the start and the end of the test."""
+    n0, n1 = float(curve["porosity"].iloc[0]), float(curve["porosity"].iloc[-1])
+    k0, k1 = float(curve["permeability_m2"].iloc[0]), float(curve["permeability_m2"].iloc[-1])
+    return {"initial_porosity": n0, "final_porosity": n1,
+            "initial_void_ratio": n0 / (1 - n0), "final_void_ratio": n1 / (1 - n1),
+            "initial_permeability_m2": k0, "final_permeability_m2": k1,
+            "permeability_reduction_percent": 100 * (1 - k1 / k0)}
+
+
+def _curve_max(curve: pd.DataFrame, column: str) -> float | None:
+    return float(np.nanmax(curve[column])) if column in curve else None
+
+
+def _timestep_facts(curve: pd.DataFrame, done: dict) -> dict:
+    """The timestep and its largest fractions of the critical times during the test
+    (the Hertz time shortens as overlaps grow: its largest fraction is at the peak)."""
+    return {"timestep_s": done.get("timestep_s"),
+            "timestep_rayleigh_fraction": _curve_max(curve, "dt_rayleigh_fraction"),
+            "timestep_hertz_fraction_max": _curve_max(curve, "dt_hertz_fraction")}
+
+
+def _window_facts(case: Case, win: pd.DataFrame) -> dict:
+    """Porosity inside the measurement window at the first and the last snapshot."""
+    w0, w1 = float(win["porosity_window"].iloc[0]), float(win["porosity_window"].iloc[-1])
+    return {"initial_porosity": w0, "final_porosity": w1, "snapshots": int(len(win)),
+            "margin_diameters": case["analysis.window_margin"]}
+
+
 def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
-    psd = case.psd
+    """The run's summary (summary.json): specimen, porosity, stiffness, timestep, costs."""
     lo, hi = case["analysis.modulus_stress_range"]
     M = constrained_modulus(curve, lo, hi)
     compression = analyse_compression(curve, modulus_range=(lo, hi))
-    n0, n1 = float(curve["porosity"].iloc[0]), float(curve["porosity"].iloc[-1])
-    k0, k1 = float(curve["permeability_m2"].iloc[0]), float(curve["permeability_m2"].iloc[-1])
     pack_facts = {}
     if pack_dir is not None and (Path(pack_dir) / "done.json").exists():
         pack_facts = json.loads((Path(pack_dir) / "done.json").read_text())
@@ -394,24 +421,16 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
         "case": case.name,
         "particle_count": int(len(atoms.id)),
         "class_counts": {str(t): int(np.sum(atoms.type == t)) for t in np.unique(atoms.type)},
-        "psd": psd.metrics(),
+        "psd": case.psd.metrics(),
         "seating": seating,
-        "initial_porosity": n0, "final_porosity": n1,
-        "initial_void_ratio": n0 / (1 - n0), "final_void_ratio": n1 / (1 - n1),
-        "initial_permeability_m2": k0, "final_permeability_m2": k1,
-        "permeability_reduction_percent": 100 * (1 - k1 / k0),
+        **_porosity_facts(curve),
         "max_axial_stress_MPa": float(curve["axial_stress_MPa"].max()),
         "max_axial_strain": float(curve["axial_strain"].max()),
         "constrained_modulus": M,
         "constrained_modulus_MPa": M["secant_MPa"],
         "quasi_static": quasi_static(case, curve),
         "lateral": lateral_summary(curve, compression.K0),
-        "timestep_s": done.get("timestep_s"),
-        "timestep_rayleigh_fraction": (float(np.nanmax(curve["dt_rayleigh_fraction"]))
-                                       if "dt_rayleigh_fraction" in curve else None),
-        # the Hertz time shortens as overlaps grow: its largest fraction is at the peak
-        "timestep_hertz_fraction_max": (float(np.nanmax(curve["dt_hertz_fraction"]))
-                                        if "dt_hertz_fraction" in curve else None),
+        **_timestep_facts(curve, done),
         "packing": {k: pack_facts.get(k) for k in ("settle_time_s", "settle_steps",
                                                    "bottom_force_N", "loop_time_s")},
         "pack_weight_N": weight,
@@ -422,10 +441,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
         "compression": compression.to_json(),
     }
     if len(win):
-        w0, w1 = float(win["porosity_window"].iloc[0]), float(win["porosity_window"].iloc[-1])
-        out["window"] = {"initial_porosity": w0, "final_porosity": w1,
-                         "snapshots": int(len(win)),
-                         "margin_diameters": case["analysis.window_margin"]}
+        out["window"] = _window_facts(case, win)
     return out
 
 
