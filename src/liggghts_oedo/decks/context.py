@@ -19,21 +19,15 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from liggghts_oedo.case.geometry import PLATE_SEGMENTS, Geometry, geometry
+from liggghts_oedo.case.geometry import PLATE_SEGMENTS, Geometry, geometry  # geometry: also for callers
 from liggghts_oedo.case.schema import Case, Stage
 from liggghts_oedo.core.files import atomic_write
 from liggghts_oedo.core.format import number
 from liggghts_oedo.core.templating import jinja_env
 from liggghts_oedo.effects import CATALOGUE, EffectContext
 
-__all__ = [
-    "DeckContext", "DeckSet", "OedometerContext", "PackContext", "critical_time", "contact",
-    "geometry", "linear_stiffness", "materials", "pack_context", "plate_meshes",
-    "processor_grid", "rayleigh_time", "render_pack", "render_test", "test_context",
-]
-
 GRAVITY = 9.81
-DECK_NUMBER = ".10g"    # how a deck writes an SI number
+SI = ".10g"     # how a deck writes an SI number (core.format.number spec)
 
 
 @dataclass
@@ -127,20 +121,17 @@ def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> 
         kn = np.asarray(ctx_materials["linear"]["kn"])
         meff = np.asarray(ctx_materials["linear"]["meff"])
         return shrink * float(np.sqrt(meff / kn).min())
-    moduli = (ctx_materials or {}).get("class_moduli") or [case["particle.youngs_modulus"]] * psd.n_classes
+    moduli = ((ctx_materials or {}).get("class_moduli")
+              or [case["particle.youngs_modulus"]] * psd.n_classes)
     return min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
 
 
 # ----------------------------------------------------------------------------
 # materials and contact
 
-def _fmt(x: float) -> str:
-    return number(x, DECK_NUMBER)
-
-
 def _matrix(m) -> str:
     m = np.asarray(m, float)
-    return f"{m.shape[0]} " + " ".join(_fmt(v) for v in m.ravel())
+    return f"{m.shape[0]} " + " ".join(number(v, SI) for v in m.ravel())
 
 
 def materials(case: Case, phase: str) -> dict:
@@ -205,8 +196,8 @@ def linear_stiffness(case: Case, mat: dict):
 
 def property_lines(mat: dict) -> list[dict]:
     props = [
-        ("youngsModulus", "peratomtype", " ".join(_fmt(v) for v in mat["youngsModulus"])),
-        ("poissonsRatio", "peratomtype", " ".join(_fmt(v) for v in mat["poissonsRatio"])),
+        ("youngsModulus", "peratomtype", " ".join(number(v, SI) for v in mat["youngsModulus"])),
+        ("poissonsRatio", "peratomtype", " ".join(number(v, SI) for v in mat["poissonsRatio"])),
         ("coefficientRestitution", "peratomtypepair", _matrix(mat["coefficientRestitution"])),
         ("coefficientFriction", "peratomtypepair", _matrix(mat["coefficientFriction"])),
     ]
@@ -216,7 +207,7 @@ def property_lines(mat: dict) -> list[dict]:
     for name, (style, value) in mat["extra"].items():
         props.append((name, style, value if isinstance(value, str) else
                       (_matrix(value) if style == "peratomtypepair" else
-                       " ".join(_fmt(v) for v in np.atleast_1d(value)))))
+                       " ".join(number(v, SI) for v in np.atleast_1d(value)))))
     return [{"id": f"m{i}", "name": nm, "style": st, "vals": v}
             for i, (nm, st, v) in enumerate(props, start=1)]
 
@@ -274,7 +265,7 @@ def _pair_args(c: dict, keywords: bool = True) -> str:
 # the two decks
 
 def _engine(hard: bool, processors: str, dmin: float) -> dict:
-    return {"hard_particles": hard, "skin": _fmt(0.25 * dmin), "processors": processors}
+    return {"hard_particles": hard, "skin": number(0.25 * dmin, SI), "processors": processors}
 
 
 def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = None) -> str:
@@ -293,7 +284,7 @@ def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = No
 
 
 def _walls(geo: Geometry, mat: dict, top_move: str | None) -> dict:
-    return {"wall_type": mat["wall_type"], "ring_radius": _fmt(geo.radius), "meshes": [
+    return {"wall_type": mat["wall_type"], "ring_radius": number(geo.radius, SI), "meshes": [
         {"name": "bottom", "file": "bottom.stl", "move": None},
         {"name": "top", "file": "top.stl", "move": top_move},
     ]}
@@ -320,7 +311,7 @@ PACK_OUTPUT_EVERY = 500
 def _pack_box(geo: Geometry, dmax: float) -> dict:
     """The simulation box: the plates' polygons with a margin, above the insertion."""
     top = max(geo.cell_height, geo.insertion_zhi) + 2 * dmax
-    return {k: _fmt(v) for k, v in dict(
+    return {k: number(v, SI) for k, v in dict(
         xlo=-1.05 * geo.vertex_radius, xhi=1.05 * geo.vertex_radius,
         ylo=-1.05 * geo.vertex_radius, yhi=1.05 * geo.vertex_radius,
         zlo=-dmax, zhi=top).items()}
@@ -329,9 +320,9 @@ def _pack_box(geo: Geometry, dmax: float) -> dict:
 def _particle_templates(case: Case, geo: Geometry, seeds: list[int]) -> list[dict]:
     """One particle template per size class, with its count and seed."""
     rho = case["particle.density"]
-    return [{"type": i + 1, "seed": seeds[i], "density": _fmt(rho),
-             "radius": _fmt(d / 2), "count": int(geo.class_counts[i]),
-             "number_fraction": _fmt(geo.class_counts[i] / geo.n_particles)}
+    return [{"type": i + 1, "seed": seeds[i], "density": number(rho, SI),
+             "radius": number(d / 2, SI), "count": int(geo.class_counts[i]),
+             "number_fraction": number(geo.class_counts[i] / geo.n_particles, SI)}
             for i, d in enumerate(case.psd.d)]
 
 
@@ -342,10 +333,10 @@ def _settle(case: Case, dt: float) -> dict:
     rho = case["particle.density"]
     d_mean = float(np.sum(psd.number_fractions() * psd.d))
     max_time = case["packing.max_settle_time"]
-    return {"energy_scale": _fmt(rho * psd.mean_particle_volume() * GRAVITY * d_mean),
-            "kinetic_ratio": _fmt(case["packing.settle_kinetic_ratio"]),
+    return {"energy_scale": number(rho * psd.mean_particle_volume() * GRAVITY * d_mean, SI),
+            "kinetic_ratio": number(case["packing.settle_kinetic_ratio"], SI),
             "chunk": SETTLE_CHUNK, "max_chunks": max(1, int(max_time / (SETTLE_CHUNK * dt))),
-            "max_time": _fmt(max_time), "quiet_steps": 4 * PACK_OUTPUT_EVERY}
+            "max_time": number(max_time, SI), "quiet_steps": 4 * PACK_OUTPUT_EVERY}
 
 
 def pack_context(case: Case) -> PackContext:
@@ -362,12 +353,12 @@ def pack_context(case: Case) -> PackContext:
         "engine": _engine(max(m.materials["youngsModulus"]) > 1e9, processor_grid("pack", geo), dmin),
         "box": _pack_box(geo, dmax),
         **_model_variables(m),
-        "timestep": _fmt(dt),
+        "timestep": number(dt, SI),
         "walls": _walls(geo, m.materials, None),
         "templates": _particle_templates(case, geo, seeds),
         "seed_distribution": seeds[-2], "seed_insert": seeds[-1],
-        "insertion": {"radius": _fmt(geo.insertion_radius), "zlo": _fmt(geo.insertion_zlo),
-                      "zhi": _fmt(geo.insertion_zhi)},
+        "insertion": {"radius": number(geo.insertion_radius, SI), "zlo": number(geo.insertion_zlo, SI),
+                      "zhi": number(geo.insertion_zhi, SI)},
         "settle": settle,
         "output_every": PACK_OUTPUT_EVERY, "thermo_every": 5000,
     }
@@ -412,10 +403,10 @@ def _stages(case: Case, H: float, chunk: int, max_chunks: int,
         prev = eps
         out.append({
             "index": i, "tag": str(i), "speed_factor": 1,
-            "max_strain": None if i == 0 else _fmt(case["test.max_strain"]),
+            "max_strain": None if i == 0 else number(case["test.max_strain"], SI),
             "label": "seating: " + s.label() if i == 0 else s.label(),
             "direction": -1 if s.direction == "load" else 1,
-            "condition": f"${{{var}}} {op} {_fmt(s.target)}", "chunk": chunk,
+            "condition": f"${{{var}}} {op} {number(s.target, SI)}", "chunk": chunk,
             "max_chunks": max_chunks,
             "report": "stress ${sig_top_now} Pa, strain ${strain_now}",
             "loop_lines": loop_lines,
@@ -449,13 +440,15 @@ def test_context(case: Case, packing_file: str = "packed.data",
     variables = {
         "case_name": case.name, "engine": _engine(hard, grid, dmin), "packing_file": packing_file,
         **_model_variables(m),
-        "timestep": _fmt(dt),
+        "timestep": number(dt, SI),
         "dt_check": {"rayleigh": 0.5, "hertz": 0.5},
-        "plate_gap": _fmt(plate_gap), "box_zlo": _fmt(-dmax), "box_headroom": _fmt(dmax),
+        "plate_gap": number(plate_gap, SI), "box_zlo": number(-dmax, SI),
+        "box_headroom": number(dmax, SI),
         "shrink_box": packed_zmax is not None,
-        "plate_offset": _fmt(dmax / 2 + plate_gap),
+        "plate_offset": number(dmax / 2 + plate_gap, SI),
         "walls": _walls(geo, m.materials, "0 0 ${zplate0}"),
-        "plate_speed": _fmt(v), "area": _fmt(geo.area), "ring_radius": _fmt(geo.radius),
+        "plate_speed": number(v, SI), "area": number(geo.area, SI),
+        "ring_radius": number(geo.radius, SI),
         "z_strain_ref": "v_zseat", "h_strain_ref": "v_zseat",
         "output_every": output_every, "thermo_every": max(output_every, 10 * output_every),
         "snapshot_every": snapshot_every, "stages": stages,
