@@ -10,14 +10,23 @@ import jinja2
 import meshio
 import numpy as np
 import pytest
-
 from conftest import ROOT, SMALL_CASE
+
+from liggghts_oedo.case.geometry import PLATE_SEGMENTS, geometry
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.decks.context import (PLATE_SEGMENTS, geometry, jinja_env, pack_context,
-                                 plate_meshes, rayleigh_time, render_pack, render_test)
-from liggghts_oedo.decks.context import test_context as oedometer_context   # not a test
 from liggghts_oedo.core.errors import OedoError
+from liggghts_oedo.core.templating import jinja_env
+from liggghts_oedo.decks.context import (
+    pack_context,
+    plate_meshes,
+    processor_grid,
+    rayleigh_time,
+    render_pack,
+    render_test,
+)
+from liggghts_oedo.decks.context import test_context as oedometer_context  # not a test
 from liggghts_oedo.decks.reference import render_reference_decks
+from liggghts_oedo.engine.simulation import _files_hash
 
 MM = 1e-3
 
@@ -90,7 +99,7 @@ def test_reference_case_is_the_study_table2_hertz_case():
     ("oedometer.in.j2", oedometer_context, ("contact", "pair_args")),
 ])
 def test_missing_template_variable_raises(hertz_case, template, context, drop):
-    ctx = context(hertz_case)
+    ctx = context(hertz_case).template_variables()
     jinja_env().get_template(template).render(**ctx)          # complete: renders
     target = ctx
     for k in drop[:-1]:
@@ -218,28 +227,27 @@ def test_linear_stiffness_on_two_classes(linear_case):
 
 
 def test_timestep_is_a_fraction_of_the_critical_time(hertz_case, linear_case):
-    ctx = oedometer_context(hertz_case)
+    ctx = oedometer_context(hertz_case).template_variables()
     G = 25e9 / (2 * 1.2)
     t_rayleigh = math.pi * 0.35e-3 * math.sqrt(2023 / G) / (0.1631 * 0.2 + 0.8766)
     assert rayleigh_time(0.35e-3, 2023, 25e9, 0.2) == pytest.approx(t_rayleigh, rel=1e-12)
     assert float(ctx["timestep"]) == pytest.approx(0.15 * t_rayleigh, rel=1e-9)
     # packing: the soft packing modulus sets the timestep
     t_pack = math.pi * 0.35e-3 * math.sqrt(2023 / (1e8 / 2.4)) / (0.1631 * 0.2 + 0.8766)
-    assert float(pack_context(hertz_case)["timestep"]) == pytest.approx(0.15 * t_pack, rel=1e-9)
+    assert float(pack_context(hertz_case).template_variables()["timestep"]) == pytest.approx(0.15 * t_pack, rel=1e-9)
     # linear: the stiffest, lightest contact, sqrt(m_eff / k_n)
-    lin = oedometer_context(linear_case)
+    lin = oedometer_context(linear_case).template_variables()
     kn = lin["materials"]["linear"]["kn"]
     meff = lin["materials"]["linear"]["meff"]
     assert float(lin["timestep"]) == pytest.approx(0.15 * np.sqrt(meff / kn).min(), rel=1e-9)
     # a timestep given in the case is used as given
     fixed = hertz_case.with_values({"timestep.value": "3e-8 s"})
-    assert float(oedometer_context(fixed)["timestep"]) == pytest.approx(3e-8)
+    assert float(oedometer_context(fixed).template_variables()["timestep"]) == pytest.approx(3e-8)
 
 
 def test_processor_grid_suits_the_specimen_shape(hertz_case):
     """The pour is always cut across the axis; the test along it only when the
     specimen is taller than pi/4 of its diameter (the smaller face between ranks)."""
-    from liggghts_oedo.decks.context import geometry, processor_grid, render_pack, render_test
     geo = geometry(hertz_case)
     D = 2 * geo.radius
     assert processor_grid("pack", geo) == "* * 1"
@@ -254,7 +262,6 @@ def test_processor_grid_suits_the_specimen_shape(hertz_case):
 
 def test_the_processor_grid_is_not_part_of_a_runs_hash():
     """Like the number of ranks, the grid splits the work and leaves the run as it is."""
-    from liggghts_oedo.engine.simulation import _files_hash
     deck = "units si\nprocessors      {}\nread_data packed.data\n"
     assert _files_hash({"d.in": deck.format("* * 1")}) == _files_hash({"d.in": deck.format("1 1 *")})
     assert _files_hash({"d.in": deck.format("* * 1")}) != _files_hash({"d.in": deck.format("* * 1") + "run 1\n"})
