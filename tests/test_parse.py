@@ -11,7 +11,6 @@ its complete lines; a line without its end-of-line is never read as data.
 from __future__ import annotations
 
 import difflib
-import math
 import re
 import tempfile
 from pathlib import Path
