@@ -19,7 +19,7 @@ from conftest import ROOT, SMALL_CASE
 from liggghts_oedo.inference.across import (ACROSS, across_candidate, diagnose_specimens, judge_across,
                                   modulus_trend)
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.inference.diagnose import E_KEY, DiagnosisError
+from liggghts_oedo.inference.diagnose import E_KEY, Candidate, Diagnosis, DiagnosisError, Fit
 from liggghts_oedo.effects import CATALOGUE
 
 MM = 1e-3
@@ -47,8 +47,8 @@ def candidate(moduli, scatter, before, after, sizes=(0.7 * MM, 2 * MM)):
 
 
 def test_a_modulus_falling_with_size_beyond_its_scatter_is_the_verdict():
-    # the 1,200-sphere pair: 0.7 mm and 2 mm at alpha 0.4 (30 and 19.8 GPa), each
-    # calibrated modulus known to 3 %; one modulus for both misses by 7 %, the trend by 1.5 %
+    # 0.7 mm and 2 mm at alpha 0.4 (30 and 19.8 GPa), each calibrated modulus known to
+    # 3 %; one modulus for both misses by 7 %, the trend by 1.5 %
     c = candidate([30e9, 30e9 * (2 / 0.7) ** -0.4], [0.03, 0.03], 0.07, 0.015)
     assert c.trend["measured"]["alpha"] == pytest.approx(0.4)
     assert c.trend["toe"]["z"] == pytest.approx(0.4 * math.log(2 / 0.7) / math.hypot(0.03, 0.03))
@@ -83,7 +83,7 @@ def test_larger_grains_stiffer_is_outside_the_effect():
 
 def test_the_modulus_scatter_is_pooled_over_the_specimens_as_one_over_root_particles():
     from liggghts_oedo.inference.across import MIN_MODULUS_SCATTER, pooled_scatter
-    # two specimens of 1,200 spheres, two seeds each: 11.6 % and 6.8 % -> 9.5 % both
+    # two specimens of one particle count: their estimates pooled, the same for both
     s = pooled_scatter([0.116, 0.068], [1200, 1200])
     assert s == pytest.approx([math.sqrt((0.116 ** 2 + 0.068 ** 2) / 2)] * 2)
     # four times the particles: half the scatter
@@ -109,14 +109,12 @@ def test_each_view_is_judged_on_its_own_and_the_significant_one_is_kept():
 
 def test_specimens_of_one_size_give_no_trend():
     c = candidate([30e9, 25e9], [0.03, 0.03], 0.07, 0.015, sizes=(0.7 * MM, 0.7 * MM))
-    assert c.skipped and "differ by less than 5 %" in c.skipped
+    assert c.fit.skipped and "differ by less than 5 %" in c.fit.skipped
 
 
 def specimen(verdict, before, after, floor=0.015):
-    from liggghts_oedo.inference.diagnose import Candidate, Diagnosis
-    c = Candidate("contact_plasticity", before, after, {}, 1,
-                  views={v: (before, after) for v in ("measured", "toe")},
-                  significant=verdict != "none")
+    c = Candidate("contact_plasticity", Fit(before, after, {}, 1,
+                                            {v: (before, after) for v in ("measured", "toe")}))
     noise = {"views": {v: {"baseline_error": before, "floor": floor} for v in ("measured", "toe")}}
     return Diagnosis(verdict, {}, [c], noise, [], 10, 3, 60.0)
 
@@ -176,9 +174,7 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
     0.4 % noise. Each specimen alone fits at its own modulus (size_dependent_stiffness
     is skipped there: one size); across them the moduli's trend is the verdict, with
     alpha near 2 and the error falling 3-fold. Strong, because on 500 spheres a
-    calibrated modulus scatters by 14-16 % between packings (measured with alpha 1:
-    24.8 and 11.9 GPa where the truth is 30 and 10.5, alpha 0.70 +- 0.20, 3.5
-    standard errors: no verdict)."""
+    calibrated modulus scatters between packings too much for a moderate exponent."""
     from liggghts_oedo.engine.runner import Profile
     fine = Case.load(SMALL_CASE)
     # geometric similarity at one inertial number I = rate d sqrt(rho/p): the coarse
@@ -219,18 +215,7 @@ def test_diagnose_across_specimens_names_the_hidden_size_dependent_modulus(
     control's 0.7 mm lab (d_ref = 0.7 mm: the same curve, byte for byte), so its
     diagnosis is found again in a kept run store. The size-dependent modulus is named
     and the RMS error over the specimens falls 3-fold, or to twice the floor; the
-    control gets "none".
-
-    Measured 2026-12-16 (2 cores, commit ac594f4): alpha 0.8: size_dependent_stiffness,
-    alpha 0.754 +- 0.14 (5.4 standard errors; toe view 0.93, 7.7), the RMS error over the
-    specimens 10.30 -> 2.48 % (4.2-fold); the specimens alone: none and none; 50
-    compressions, 17 packings, 7.3 min with the 0.7 mm specimen's diagnosis found in the
-    store (9.3 min fresh). Control: none (alpha 0.02 +- 0.16; alone: none and none).
-    With alpha 0.4 (19.8 GPa at 2 mm): the toe view's calibrated
-    moduli were 28.9 and 20.0 GPa, alpha 0.35 +- 0.13: 2.8 standard errors, no verdict.
-    At 1,200 spheres one packing's calibrated modulus scatters by 8-10 % (two seeds
-    each: 31.8 and 24.0 GPa against the baseline packing's 28.6), so two specimens
-    0.7 and 2 mm resolve alpha to 0.13 and name it from about 0.5 up."""
+    control gets "none". Results and minutes are in bench/RESULTS.md."""
     import os
     from liggghts_oedo.inference.diagnose import timed_log
     from liggghts_oedo.engine.executors import make_executor

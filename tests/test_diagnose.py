@@ -3,7 +3,7 @@
 Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
 rule, feature evidence); one real diagnosis of a strong hidden apparatus
 compliance on the small specimen's own packing runs by default (on another
-packing it is in the slow set, not yet met); the full set of hidden-effect
+packing it is in the slow set); the full set of hidden-effect
 data sets (1,200 spheres, one per catalogue effect that acts within one curve, plus a
 control) is slow: ``pytest -m slow tests/test_diagnose.py``; the size-dependent modulus,
 which shows only across specimens, has its sets in tests/test_across.py.
@@ -22,8 +22,19 @@ import pytest
 from conftest import ROOT, SMALL_CASE
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.lab.compare import compare
-from liggghts_oedo.inference.diagnose import (Candidate, DiagnosisError, curve_as_lab, diagnose,
-                                    feature_evidence, judge, lab_noise, timed_log)
+from liggghts_oedo.inference.diagnose import (
+    Candidate,
+    DiagnosisError,
+    Evidence,
+    Fit,
+    ViewFit,
+    curve_as_lab,
+    diagnose,
+    feature_evidence,
+    judge,
+    lab_noise,
+    timed_log,
+)
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.lab.format import read_lab
 from test_calibrate import stand_in_curve, stand_in_lab
@@ -52,8 +63,11 @@ def test_a_model_curve_posing_as_lab_compares_to_zero_with_itself(tmp_path):
     assert compare(stand_in_curve(25e9), as_lab).error > 0.02
 
 
-def cand(name, after, sig=0.5, evidence=0.0):
-    return Candidate(name, 0.0, after, {}, 1, signature_score=sig, feature_evidence=evidence)
+def cand(name, after, sig=0.5, evidence=0.0, note="", parameters=None, added=1, views=None,
+         fits=None, baseline_views=None):
+    return Candidate(name, Fit(0.0, after, parameters or {}, added, views or {}, fits or {}),
+                     Evidence(signature_score=sig, feature_evidence=evidence, feature_note=note,
+                              baseline_views=baseline_views or {}))
 
 
 def test_verdict_none_when_the_baseline_fits_to_noise():
@@ -65,8 +79,7 @@ def test_verdict_none_when_the_baseline_fits_to_noise():
 
 def test_verdict_names_a_clear_improvement_and_prefers_fewer_parameters_on_a_tie():
     a = cand("wall_friction", 0.02)
-    b = cand("particle_crushing", 0.02)
-    b.added_parameters = 3
+    b = cand("particle_crushing", 0.02, added=3)
     verdict, ranked = judge([b, a, cand("apparatus_compliance", 0.25)], e0=0.30, floor=0.02,
                             n_eff=200)
     assert verdict == "wall_friction"
@@ -80,23 +93,32 @@ def test_a_contradicting_signature_is_not_a_verdict():
     assert verdict == "none" and "contradicts" in ranked[0].why
 
 
-def viewed(name, measured, toe):
-    c = cand(name, measured)
-    c.views = {"measured": (float("nan"), measured), "toe": (float("nan"), toe)}
-    return c
+def viewed(name, measured, toe, **kw):
+    return cand(name, measured, views={"measured": (float("nan"), measured),
+                                       "toe": (float("nan"), toe)}, **kw)
+
+
+def test_judge_returns_new_candidates_and_leaves_the_given_ones_as_they_were():
+    given = viewed("wall_friction", 0.02, 0.03)
+    verdict, [judged] = judge([given], {"measured": 0.30, "toe": 0.30},
+                              {"measured": 0.02, "toe": 0.02}, n_eff=200)
+    assert verdict == "wall_friction" and judged is not given
+    assert given.judgement is None and not given.significant and given.why == ""
+    assert math.isnan(given.views["measured"][0]) and given.error_before == 0.0
+    assert judged.views["measured"] == (0.30, 0.02) and judged.error_before == 0.30
 
 
 def test_a_candidate_that_repacks_is_judged_against_the_best_of_the_baselines_packings():
-    """The 1,200-sphere 2 mm control (no effect): the baseline packing's best was 6.24 %
-    as measured, a seed packing's 1.43 %; a rolling resistance of 0.02, another packing
-    at each run, reached 1.64 % and was named. Against the best of the baseline's
-    packings (Candidate.baseline_views) it gains nothing."""
+    """A control with no effect whose seed packing fits far better than the baseline's
+    own: a rolling resistance near zero, another packing at each run, beats the
+    baseline's packing, but against the best of the baseline's packings
+    (Evidence.baseline_views) it gains nothing."""
     e0, floor = {"measured": 0.0624, "toe": 0.0154}, {"measured": 0.0176, "toe": 0.0166}
-    rolling = viewed("rolling_resistance", 0.0164, 0.0090)
-    rolling.parameters = {"effects.rolling_resistance.coefficient": 0.0206}
+    params = {"effects.rolling_resistance.coefficient": 0.0206}
+    rolling = viewed("rolling_resistance", 0.0164, 0.0090, parameters=params)
     assert judge([rolling], e0, floor, n_eff=200)[0] == "rolling_resistance"
-    rolling = viewed("rolling_resistance", 0.0164, 0.0090)
-    rolling.baseline_views = {"measured": 0.0143, "toe": 0.0154}
+    rolling = viewed("rolling_resistance", 0.0164, 0.0090,
+                     baseline_views={"measured": 0.0143, "toe": 0.0154})
     verdict, [judged] = judge([rolling], e0, floor, n_eff=200)
     assert verdict == "none"
     assert judged.views["measured"] == (0.0143, 0.0164)
@@ -107,10 +129,9 @@ def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
     # scatter is 1 % and the same fit takes 5.3 -> 3.0 %
     e0 = {"measured": 0.050, "toe": 0.053}
     floor = {"measured": 0.026, "toe": 0.0105}
-    plastic = viewed("contact_plasticity", 0.044, 0.030)
     key = "effects.contact_plasticity.plasticity_ratio"
-    plastic.fits = {"measured": {"parameters": {key: 0.2}, "comparison": None},
-                    "toe": {"parameters": {key: 0.5}, "comparison": None}}
+    plastic = viewed("contact_plasticity", 0.044, 0.030,
+                     fits={"measured": ViewFit({key: 0.2}), "toe": ViewFit({key: 0.5})})
     verdict, ranked = judge([plastic, viewed("wall_friction", 0.057, 0.044)], e0, floor,
                             n_eff=200)
     assert verdict == "contact_plasticity"
@@ -134,19 +155,19 @@ def test_no_view_clear_means_none_and_each_view_says_why():
 
 
 def test_a_feature_match_counts_on_a_curve_at_its_noise_if_the_curve_stays_there():
-    """The 1,200-sphere rolling set: the baseline's curve is within twice its floors
-    (1.43 / 1.81 %), its pack 0.021 denser than the lab's (5 packing scatters); rolling
-    resistance at 0.16 matches the porosity and leaves the toe view at 1.87 %."""
+    """A baseline curve within twice its floors, its pack denser than the lab's by about
+    5 packing scatters: a rolling resistance that matches the porosity and leaves the
+    curve within a floor of where it was counts."""
     e0 = {"measured": 0.0143, "toe": 0.0181}
     floor = {"measured": 0.0173, "toe": 0.0103}
-    rolling = viewed("rolling_resistance", 0.0171, 0.0187)
-    rolling.feature_evidence, rolling.feature_note = 4.95, "initial_porosity: 5.0 x"
+    rolling = viewed("rolling_resistance", 0.0171, 0.0187, evidence=4.95,
+                     note="initial_porosity: 5.0 x")
     verdict, ranked = judge([rolling, viewed("particle_crushing", 0.0132, 0.0154)], e0, floor,
                             n_eff=200)
     assert verdict == "rolling_resistance"
     # the same feature, but the curve spoiled by more than the floor: no verdict, and why
-    worse = viewed("rolling_resistance", 0.0400, 0.0320)
-    worse.feature_evidence, worse.feature_note = 4.95, "initial_porosity: 5.0 x"
+    worse = viewed("rolling_resistance", 0.0400, 0.0320, evidence=4.95,
+                   note="initial_porosity: 5.0 x")
     verdict, ranked = judge([worse], e0, floor, n_eff=200)
     assert verdict == "none" and "but the curve error went" in ranked[0].why
 
@@ -247,15 +268,10 @@ def test_diagnose_on_the_models_own_packing_names_the_compliance(engine_store, t
 @pytest.mark.liggghts
 def test_diagnose_finds_a_strong_hidden_apparatus_compliance(engine_store, tmp_path):
     """Small specimen, another packing than the model's, 0.4 % noise, frame modulus 150 MPa
-    (about half the pack's): the compliance is named and the error falls 3-fold.
-
-    Measured twice (2026-12-14, first session): the compliance ranked first both times
-    (171, 176 MPa) but the error fell only 2.0- and 1.3-fold: the fit's modulus was held
-    within 3x of the baseline's, which had dropped to its 5 GPa bound to mimic the frame.
-    With the modulus searched around the starting one too (same call, run as a script
-    into a kept run store): verdict apparatus_compliance, 10.93 % -> 1.25 % (8.7-fold),
-    frame 145 MPa, E 41.8 GPa (truth 30: frame and modulus trade off on 500 spheres),
-    14 compressions, 2 packings, 5.1 min."""
+    (about half the pack's): the compliance is named and the error falls 3-fold. The
+    baseline bends its modulus down to mimic the frame, so the fit must search the
+    modulus around the case's starting one too (frame and modulus trade off on 500
+    spheres: the frame is asked within 50 %)."""
     from liggghts_oedo.engine.runner import Profile
     lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
                     {"modulus": 150e6})
@@ -297,23 +313,7 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     The fall asked: 3-fold, or to the noise floor where the baseline was within three
     floors, or to the truth model's own error on the diagnosis's packing (within the floor):
     no calibration on that packing can beat the truth (`truth.json` beside each set).
-
-    Measured 2026-12-16 (commits 1bb3e97..d96baff: 3 grid strengths, then up to two
-    rounds at the objective's predicted minimum, at the modulus a run was made at; a
-    failed run bounds the prediction; 2 cores; errors in the view judged;
-    bench/RESULTS.md has runs and minutes):
-    - particle_crushing 30 MPa: particle_crushing (26.68 MPa, E 27.7 GPa), 22.52 -> 8.26 %
-      against 9.91 % asked (the truth itself on this packing misses by 9.65 %): passes
-      (a4b3989: 32.17 MPa, 10.00 %, the rounds placed at profiled moduli down to 10 GPa);
-    - rolling_resistance 0.3: rolling_resistance (0.1125 with the baseline's packing
-      friction 1.1), 1.81 -> 1.14 % toe, named by the porosity it matches on a curve
-      already at its noise; truth 1.99 %: passes;
-    - control: none (1.14 / 1.12 % within twice the floors 1.91 / 0.98 %): passes;
-    - wall_friction 0.3: wall_friction (0.25), 3.64 -> 1.48 % (floor 2.73 %): passes;
-    - contact_plasticity 0.6: contact_plasticity (0.622), 5.58 -> 1.38 % toe (truth 1.10 %,
-      asked 1.86 %): passes (the features, interpolated in strength, place it);
-    - apparatus_compliance 300 MPa: apparatus_compliance (281 MPa), 5.72 -> 0.67 % (8.5-fold):
-      passes (800 MPa is absorbed by a halved modulus: verdict none)."""
+    Results and minutes of each set are in bench/RESULTS.md."""
     import os
     from liggghts_oedo.engine.executors import make_executor
     from liggghts_oedo.engine.runner import Profile, RunStore
@@ -338,8 +338,7 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     assert diag.verdict == effect, diag.describe()
     best = diag.ranking[0]
     # the error falls 3-fold, or to the noise floor itself where the baseline was within
-    # three floors of the lab: no model falls below the floor (on 1,200 spheres 1-2 %, while
-    # a moderate effect leaves the baseline 2-6 % off)
+    # three floors of the lab: no model falls below the floor
     floor = diag.noise["views"][best.view]["floor"]
     truth = truth_on_the_diagnosis_packing(lab, effect, params, root, best.view)
     (out / "truth.json").write_text(json.dumps(truth, indent=1))
@@ -354,9 +353,8 @@ def truth_on_the_diagnosis_packing(lab, effect, params, root, view) -> dict:
     """The error, at its best modulus near the truth's (diagnose.Profiles), of the truth
     model (the hidden effect at its strength, E 30 GPa, the truth's packing friction) run
     on the packing the diagnosis uses (another seed than the lab's): no calibration on
-    that packing can be expected to beat it. Measured 2026-12-15: crushing 30 MPa 9.65 %
-    (the baseline 22.5 %), while the baseline packings scatter by 0.8 %: a crushing
-    cascade differs from packing to packing far more than an elastic pack does."""
+    that packing can be expected to beat it: a crushing cascade differs from packing to
+    packing far more than an elastic pack does."""
     from liggghts_oedo.inference.calibrate import LabObjective
     from liggghts_oedo.inference.diagnose import E_KEY, PROFILE_LOCAL, Profiles, modulus_exponent
     from liggghts_oedo.lab.format import case_from_lab
@@ -373,15 +371,16 @@ def truth_on_the_diagnosis_packing(lab, effect, params, root, view) -> dict:
 
 
 def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
-    """1,200-sphere compliance set: wall friction fitted to 0 (the baseline at another
-    modulus) fell 7.74 -> 2.82 % on a luckier realisation and was named."""
+    """A wall friction fitted to 0 is the baseline at another modulus: what it gains is
+    a luckier realisation, no verdict."""
     e0 = {"measured": 0.0774, "toe": 0.0155}
     floor = {"measured": 0.0113, "toe": 0.0098}
-    wall = viewed("wall_friction", 0.0282, 0.0209)
-    wall.parameters = {"effects.wall_friction.friction": 0.0}
+    wall = viewed("wall_friction", 0.0282, 0.0209,
+                  parameters={"effects.wall_friction.friction": 0.0})
     verdict, ranked = judge([wall], e0, floor, n_eff=200)
     assert verdict == "none" and "off value" in ranked[0].why
-    wall.parameters = {"effects.wall_friction.friction": 0.2755}
+    wall = viewed("wall_friction", 0.0282, 0.0209,
+                  parameters={"effects.wall_friction.friction": 0.2755})
     assert judge([wall], e0, floor, n_eff=200)[0] == "wall_friction"
 
 
@@ -412,7 +411,7 @@ def test_the_next_strength_is_the_predicted_minimum_at_its_nearest_runs_modulus(
     # a failed run (inf) is left out; a worse rerun at one strength does not count
     rows2 = rows + [(0.9, float("inf"), 5e9, {}), (GRID[1], 1.0, 1e9, {})]
     assert flat(next_strength(rows2, 0.0, 1 / 3)) == pytest.approx([u, E_next])
-    # the crushing set: at the middle strength the run at the case's 25 GPa beat the
+    # a softening effect: at the middle strength the run at the case's 25 GPa beat the
     # one at the baseline's 9.2 GPa, at the top strength the other way round; the next
     # run, just above the middle, goes at 25 GPa, not a modulus interpolated between
     rows3 = [(GRID[1], 0.100, 25e9, {}), (GRID[1], 0.202, 9.17e9, {}),
@@ -423,7 +422,7 @@ def test_the_next_strength_is_the_predicted_minimum_at_its_nearest_runs_modulus(
 
 
 def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_cannot():
-    """The 1,200-sphere plasticity set: the curve error is flat at the grid's middle
+    """Contact plasticity: the curve error is flat at the grid's middle
     and both ends nearly equal, while the permanent strain ratio, moving steadily with
     the strength, crosses the lab's value at 0.63: the prediction goes there."""
     from liggghts_oedo.inference.diagnose import GRID, next_strength
@@ -452,10 +451,9 @@ def test_the_next_strength_looks_beyond_the_grid_and_stops_on_a_run():
 
 
 def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
-    """The 1,200-sphere crushing set: the lowest grid strength collapsed, the features of
-    the two that finished point below them. The collapse owns the strengths nearer to it
-    than to a finished run: the next run goes to the edge of that, where before it was
-    asked for again."""
+    """Crushing whose lowest grid strength collapsed, the features of the two that
+    finished pointing below them. The collapse owns the strengths nearer to it than to
+    a finished run: the next run goes to the edge of that, not into it."""
     from liggghts_oedo.inference.diagnose import GRID, next_strength
     done = [(u, err, 10e9, {"stiffness_growth": z}) for u, err, z in
             [(GRID[1], 0.20, 4.0), (GRID[2], 0.22, 8.0)]]
@@ -463,9 +461,9 @@ def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
     assert u < GRID[1] - 0.1                  # without the failure: toward the collapse
     [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3, failed=[GRID[0]])
     assert u == pytest.approx((GRID[0] + GRID[1]) / 2, abs=0.005)
-    # the curve alone, its best at the middle and a shallow rise above: with the
-    # failure made up as twice the worst error the parabola's minimum moved above the
-    # best run; left out, it stays there (a prediction on the run: nothing to run)
+    # the curve alone, its best at the middle and a shallow rise above: a failure made
+    # up as twice the worst error would move the parabola's minimum above the best run;
+    # left out, it stays there (a prediction on the run: nothing to run)
     curve = [(GRID[1], 0.10, 25e9, {}), (GRID[2], 0.23, 25e9, {})]
     assert next_strength(curve, 0.0, 1 / 3, failed=[GRID[0]]) == []
     [(u, _)] = next_strength(curve + [(GRID[0], 0.46, 25e9, {})], 0.0, 1 / 3)

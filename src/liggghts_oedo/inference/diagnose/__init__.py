@@ -1,0 +1,113 @@
+"""Diagnose the missing physics: which effect of the catalogue the model lacks.
+
+The baseline (no effect) is calibrated to the lab, its noise floor measured (lab noise
+and packing scatter, :mod:`.floor`), each effect of the catalogue fitted together with
+the modulus (:mod:`.fit`), and the candidates ranked and judged against the floor
+(:mod:`.verdict`); every error is a run's error at its best modulus at fixed fabric, in
+two views of the curve (:mod:`.views`). :func:`diagnose` runs it all (:mod:`.run`).
+"""
+from liggghts_oedo.inference.diagnose.candidate import (
+    Candidate,
+    Evidence,
+    Fit,
+    Judgement,
+    ViewFit,
+)
+from liggghts_oedo.inference.diagnose.features import (
+    failures_in_words,
+    feature_chi2,
+    feature_evidence,
+    feature_misfit,
+    feature_misses,
+    feature_z,
+    modulus_at_bound,
+    porosity_unmatched,
+)
+from liggghts_oedo.inference.diagnose.fit import (
+    FIT_ROUNDS,
+    FeatureTarget,
+    Runner,
+    fit_effect,
+)
+from liggghts_oedo.inference.diagnose.floor import NoiseFloor, lab_as_model, lab_noise
+from liggghts_oedo.inference.diagnose.report import (
+    Diagnosis,
+    add_effect_command,
+    plot_diagnosis,
+)
+from liggghts_oedo.inference.diagnose.run import (
+    BaselineRuns,
+    DiagnosisError,
+    diagnose,
+    diagnose_with_runs,
+    timed_log,
+)
+from liggghts_oedo.inference.diagnose.strength import (
+    GRID,
+    grid_values,
+    merged,
+    next_strength,
+    strength_parameter,
+    with_strain_limit,
+)
+from liggghts_oedo.inference.diagnose.verdict import FEATURE_Z, SIGNATURE_VETO, judge
+from liggghts_oedo.inference.diagnose.views import (
+    E_KEY,
+    E_SPAN,
+    PROFILE_LOCAL,
+    VIEWS,
+    Profiles,
+    curve_as_lab,
+    profile_run,
+    scaled_comparison,
+    view_error,
+)
+
+__all__ = [
+    "E_KEY",
+    "E_SPAN",
+    "FEATURE_Z",
+    "FIT_ROUNDS",
+    "GRID",
+    "PROFILE_LOCAL",
+    "SIGNATURE_VETO",
+    "VIEWS",
+    "BaselineRuns",
+    "Candidate",
+    "Diagnosis",
+    "DiagnosisError",
+    "Evidence",
+    "FeatureTarget",
+    "Fit",
+    "Judgement",
+    "NoiseFloor",
+    "Profiles",
+    "Runner",
+    "ViewFit",
+    "add_effect_command",
+    "curve_as_lab",
+    "diagnose",
+    "diagnose_with_runs",
+    "failures_in_words",
+    "feature_chi2",
+    "feature_evidence",
+    "feature_misfit",
+    "feature_misses",
+    "feature_z",
+    "fit_effect",
+    "grid_values",
+    "judge",
+    "lab_as_model",
+    "lab_noise",
+    "merged",
+    "modulus_at_bound",
+    "next_strength",
+    "plot_diagnosis",
+    "porosity_unmatched",
+    "profile_run",
+    "scaled_comparison",
+    "strength_parameter",
+    "timed_log",
+    "view_error",
+    "with_strain_limit",
+]

@@ -1,0 +1,142 @@
+"""Curve features against the lab in packing scatters, and the baseline's failures in
+plain words.
+
+A feature miss is (lab - model) / the feature's packing scatter: a lab whose bottom
+plate carries much less of the top's load than the model's is a miss no fit of the
+curve alone makes up, and an effect declared to move that feature is pinned by it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from liggghts_oedo.core.format import quantity
+from liggghts_oedo.effects.signatures import FEATURE_SCALES, curve_features
+from liggghts_oedo.lab.compare import LEVELS, Comparison
+from liggghts_oedo.lab.format import STRESS, LabTest
+
+
+def _feature_z(lab_feats: dict, scales: dict, model_curve, names) -> dict:
+    """{feature: (lab - model) / packing scatter} for each feature in ``names`` that the
+    lab and the model both show."""
+    if model_curve is None:
+        return {}
+    mf = curve_features(model_curve)
+    return {f: (lab_feats[f] - mf[f]) / scales[f] for f in names
+            if lab_feats.get(f) is not None and mf.get(f) is not None and f in scales
+            and math.isfinite(lab_feats[f]) and math.isfinite(mf[f])}
+
+
+def feature_misses(lab_feats: dict, scales: dict, model_curve, names=None) -> list:
+    """(lab - model) / packing scatter for each feature in ``names`` (default: every
+    feature with a scatter) that the lab and the model both show."""
+    return list(_feature_z(lab_feats, scales, model_curve,
+                           scales if names is None else names).values())
+
+
+def feature_z(eff, lab_feats: dict, scales: dict, model_curve) -> dict:
+    """{feature: (lab - model) / packing scatter} over the features the effect is
+    declared to move that the lab and the model both show."""
+    return _feature_z(lab_feats, scales, model_curve, eff.signature_features)
+
+
+def mean_square(z: dict) -> float:
+    """Mean square of feature misses ({feature: z}; 0 when none can be measured)."""
+    return float(np.mean(np.square(list(z.values())))) if z else 0.0
+
+
+def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:
+    """Mean square of the misses over the features the effect is declared to move and
+    the lab shows (0 when none can be measured)."""
+    return mean_square(feature_z(eff, lab_feats, scales, model_curve))
+
+
+def feature_chi2(lab_feats: dict, scales: dict, model_curve) -> float:
+    """Sum of the squared misses over every feature the lab and the model both show."""
+    return float(np.sum(np.square(feature_misses(lab_feats, scales, model_curve))))
+
+
+def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict):
+    """Largest z = direction x (lab - baseline) / packing scatter over the effect's
+    declared features, counted only where the fitted candidate moved the feature at
+    least half-way to the lab. (z, a note saying which feature)."""
+    best, note = 0.0, ""
+    for f, direction in eff.signature_features.items():
+        r = residual.get(f)
+        if r is None or not math.isfinite(r) or f not in scales:
+            continue
+        z = direction * r / scales[f]
+        moved = (fitted.get(f) is not None and base.get(f) is not None
+                 and (fitted[f] - base[f]) * r >= 0.5 * r * r)
+        if z > best and moved:
+            best, note = z, f"{f}: lab - baseline = {r:+.3g}, {z:.1f} x the packing scatter"
+    return float(best), note
+
+
+def modulus_at_bound(E: float, par, E_start: float, rel: float = 0.03) -> str | None:
+    """A plain-words note when the calibrated modulus sits on its search bound: no
+    particle stiffness then gives the lab's curve, which is itself a finding (a frame
+    or bedding that gives, or contacts that yield, make the particles look soft)."""
+    if E <= par.lo * (1 + rel):
+        side, as_, why = ("lower", "soft", ", so the missing compliance lies elsewhere (frame and "
+                          "bedding, yielding or breaking contacts)")
+    elif E >= par.hi / (1 + rel):
+        side, as_, why = ("upper", "stiff", " (interlocking, rolling resistance or wall friction "
+                          "would add stiffness)")
+    else:
+        return None
+    return (f"the calibrated modulus sits on its {side} search bound ({quantity(par.key, E)}, "
+            f"{E / E_start:.2g} x the starting {quantity(par.key, E_start)}): no stiffness of the "
+            f"particles alone makes the model as {as_} as the lab{why}")
+
+
+def porosity_unmatched(ps, tol: float = FEATURE_SCALES["initial_porosity"]) -> str | None:
+    """Plain words when no packing friction tried gave the lab's initial porosity."""
+    if ps is None or abs(ps.porosity - ps.target) <= tol:
+        return None
+    looser = ps.porosity < ps.target
+    return (f"initial porosity {ps.porosity:.4f} at packing friction {ps.value:.3g}, the closest "
+            f"of {len(ps.trials)} packings, lab {ps.target:.4f}: no packing friction tried "
+            + ("makes the pack as loose as the lab (angular grains, rolling resistance or "
+               "cohesion keep a real pack looser)" if looser else
+               "makes the pack as dense as the lab (it was placed denser: vibration, "
+               "pluviation)"))
+
+
+def region_failures(cmp: Comparison, lab: LabTest, floor: float) -> list[str]:
+    """Plain words for each region of the curve the model misses by a clear bias."""
+    out = []
+    top = float(lab.curve[STRESS].max())
+    for region in ("seating", "low", "mid", "high", "unloading", "reloading"):
+        e, b = cmp.regions.get(region), cmp.bias.get(region)
+        if e is None or b is None or abs(b) < max(2 * floor, 0.01):
+            continue
+        word = "too stiff" if b > 0 else "too soft"
+        if region in LEVELS:
+            lo, hi = LEVELS[region]
+            span = f"{lo * top:.3g}-{min(hi, 1.0) * top:.3g} MPa"
+            out.append(f"{word} on loading at {span} by {abs(b):.1%} of the stress range "
+                       f"(RMS {e:.1%})")
+        else:
+            out.append(f"{word} on {region} by {abs(b):.1%} of the stress range (RMS {e:.1%})")
+    return out
+
+
+def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
+                      floor: float) -> list[str]:
+    """Where the baseline fails, in plain words: the regions it misses, then the features
+    (permanent strain, bottom/top stress ratio, constrained modulus) against the lab's."""
+    out = region_failures(cmp, lab, floor)
+    fl, fm = curve_features(lab.curve), curve_features(model_curve)
+    ps_l, ps_m = fl.get("permanent_strain_ratio"), fm.get("permanent_strain_ratio")
+    if ps_l is not None and ps_m is not None:
+        out.append(f"unloading keeps {ps_m:.0%} of the strain reached, lab {ps_l:.0%}")
+    bt_l, bt_m = fl.get("bottom_top_ratio"), fm.get("bottom_top_ratio")
+    if bt_l is not None and bt_m is not None and abs(bt_l - bt_m) > 0.02:
+        out.append(f"bottom/top stress ratio {bt_m:.3f}, lab {bt_l:.3f}")
+    M = cmp.constrained_modulus_MPa
+    if M.get("model") and M.get("lab"):
+        out.append(f"constrained modulus {M['model']:.0f} MPa, lab {M['lab']:.0f} MPa")
+    return out

@@ -1,0 +1,156 @@
+"""The noise floor: what no model can be asked to beat.
+
+Two sources, both in the units of the headline error (RMS stress misfit at matched
+strain over the lab stress range), each measured in both views:
+
+- lab measurement noise ``sigma_lab``: the lab curve against its own smoothed self
+  (Savitzky-Golay per branch), the error a perfect model would leave;
+- packing scatter ``sigma_pack``: the calibrated baseline on other packings (other
+  seeds), each given its own best modulus at fixed fabric (the calibration absorbs a
+  stiffer or softer packing), pooled with the baseline's own reruns at nearby moduli (a
+  rerun at another modulus rearranges otherwise: another realisation, at no extra
+  cost); the misfit left between two realisations' curves is sqrt(2) sigma_pack.
+
+The floor is ``sqrt(sigma_lab^2 + sigma_pack^2)``. The same packings give the scatter
+of each curve feature, the scale a signature residual is measured in.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy.signal import savgol_filter
+
+from liggghts_oedo.effects.signatures import FEATURE_SCALES, curve_features
+from liggghts_oedo.inference.diagnose.views import (
+    E_KEY,
+    PROFILE_LOCAL,
+    VIEWS,
+    curve_as_lab,
+    profile_run,
+)
+from liggghts_oedo.lab.compare import compare
+from liggghts_oedo.lab.format import STRAIN, STRESS, LabTest
+
+
+def lab_as_model(lab: LabTest, smooth: bool = True) -> pd.DataFrame:
+    """The lab curve in the model's columns, smoothed per branch (Savitzky-Golay)."""
+    c = lab.curve.copy()
+    if smooth:
+        for a, b, _ in lab.branches():
+            n = b - a
+            w = min(n - (1 - n % 2), max(7, (n // 8) | 1))
+            if w >= 5:
+                for col in (STRAIN, STRESS):
+                    c.loc[c.index[a:b], col] = savgol_filter(c[col].to_numpy()[a:b], w, 2)
+    return c
+
+
+def lab_noise(lab: LabTest) -> tuple[float, float]:
+    """(error of the smoothed lab against the lab, lag-1 autocorrelation of its residual)."""
+    smooth = lab_as_model(lab)
+    cmp = compare(smooth, lab)
+    r = (lab.curve[STRESS] - smooth[STRESS]).to_numpy()
+    rho = float(np.corrcoef(r[:-1], r[1:])[0, 1]) if len(r) > 3 and np.std(r) > 0 else 0.0
+    return float(cmp.error), (0.0 if not math.isfinite(rho) else rho)
+
+
+def realisation_scatter(evs, lab, exponent, pairs_within: float = 1.25) -> dict:
+    """Profiled misfits between reruns of one packing at nearby moduli (within a
+    factor ``pairs_within``), each run posing as the lab for the other: view ->
+    list of misfits. A rerun at another modulus rearranges otherwise, and this is
+    scatter a calibration meets even on the lab's own packing."""
+    out = {v: [] for v in VIEWS}
+    if exponent is None:
+        return out
+    for i, a in enumerate(evs):
+        for b in evs[i + 1:]:
+            Ea, Eb = a.values.get(E_KEY), b.values.get(E_KEY)
+            if not Ea or not Eb or Ea == Eb or max(Ea, Eb) / min(Ea, Eb) > pairs_within \
+                    or str(a.pack_dir) != str(b.pack_dir):
+                continue
+            for x, y in ((a, b), (b, a)):
+                ref = curve_as_lab(x.result.curve, lab, "rerun")
+                Ey = y.values[E_KEY]
+                for v in VIEWS:
+                    out[v].append(profile_run(y, ref, exponent, Ey, toe=(v == "toe"),
+                                              span=(Ey / PROFILE_LOCAL, Ey * PROFILE_LOCAL))[1])
+    return out
+
+
+def pair_rms(misfits) -> float:
+    """The scatter of one realisation from misfits between pairs of them (0 for none)."""
+    return float(np.sqrt(np.mean(np.square(misfits))) / math.sqrt(2)) if misfits else 0.0
+
+
+def feature_scales(curves) -> dict:
+    """{feature: its scatter between the packings' curves}, at least half its default
+    scale (the default alone with fewer than two curves showing it)."""
+    feats = [curve_features(c) for c in curves]
+    scales = {}
+    for f, default in FEATURE_SCALES.items():
+        vals = [x.get(f) for x in feats if x.get(f) is not None]
+        spread = float(np.std(vals, ddof=1)) if len(vals) >= 2 else default
+        scales[f] = max(spread, 0.5 * default)
+    return scales
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """The noise floor in each view, with its parts (view -> number each)."""
+    lab: float                  # sigma_lab
+    autocorrelation: float      # lag-1 autocorrelation of the lab's residual
+    packing: dict               # sigma_pack: other packings and reruns pooled
+    floors: dict                # sqrt(sigma_lab^2 + sigma_pack^2)
+    other_packings: dict        # the other packings' part
+    reruns: dict                # the baseline's reruns' part
+    modulus_scatter: dict       # scatter of ln E another packing calibrates to
+    rerun_pairs: int
+    seeds: int
+    n_eff: float                # lab points, reduced for the noise's autocorrelation
+    scales: dict                # feature -> its packing scatter
+
+    def to_json(self, baseline_errors: dict, baseline_run_error: float,
+                seed_errors: list) -> dict:
+        """The ``noise`` record of a diagnosis (its JSON keys)."""
+        return {"lab": self.lab, "packing": self.packing["measured"],
+                "floor": self.floors["measured"], "seeds": self.seeds,
+                "views": {v: {"baseline_error": baseline_errors[v], "packing": self.packing[v],
+                              "floor": self.floors[v], "other_packings": self.other_packings[v],
+                              "reruns": self.reruns[v],
+                              "modulus_scatter": self.modulus_scatter[v]}
+                          for v in VIEWS},
+                "rerun_pairs": self.rerun_pairs, "baseline_run_error": baseline_run_error,
+                "seed_errors": seed_errors, "n_eff": self.n_eff,
+                "lab_noise_autocorrelation": self.autocorrelation}
+
+
+def noise_floor(lab: LabTest, best_run, baseline_runs: list, seed_runs: list, exponent,
+                E0: float) -> NoiseFloor:
+    """The noise floor of a baseline calibrated to modulus E0 (module doc).
+
+    Each other packing gets its own modulus (at fixed fabric, no extra run), as the
+    calibration would give it: the scatter calibration cannot absorb is the noise; the
+    baseline's own reruns at nearby moduli are pooled with them."""
+    sigma_lab, rho = lab_noise(lab)
+    ref_lab = curve_as_lab(best_run.result.curve, lab, "baseline packing")
+    reruns = realisation_scatter([e for e in baseline_runs if e.result is not None], lab,
+                                 exponent)
+    packs, floors, seeds, rerun, lnE = {}, {}, {}, {}, {}
+    for v in VIEWS:
+        fits = [profile_run(e, ref_lab, exponent, E0, toe=(v == "toe"),
+                            span=(E0 / PROFILE_LOCAL, E0 * PROFILE_LOCAL)) for e in seed_runs]
+        d = [err for _, err in fits]
+        seeds[v], rerun[v] = pair_rms(d), pair_rms(reruns[v])
+        # the modulus another packing calibrates to, against the baseline packing's: the
+        # scatter of a calibrated modulus (what specimens of one material are compared by)
+        lnE[v] = pair_rms([math.log(E / E0) for E, _ in fits]) if exponent else 0.0
+        packs[v] = pair_rms(d + reruns[v])
+        floors[v] = math.hypot(sigma_lab, packs[v])
+    n = len(lab.curve)
+    n_eff = max(10.0, n * (1 - max(rho, 0.0)) / (1 + max(rho, 0.0)))
+    scales = feature_scales([e.result.curve for e in [best_run] + list(seed_runs)])
+    return NoiseFloor(sigma_lab, rho, packs, floors, seeds, rerun, lnE,
+                      len(reruns["measured"]) // 2, len(seed_runs), n_eff, scales)

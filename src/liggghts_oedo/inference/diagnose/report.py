@@ -1,0 +1,115 @@
+"""A diagnosis as a record: its JSON, its plain-text report and its picture."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from liggghts_oedo.case.effect_table import format_param
+from liggghts_oedo.core.format import quantity
+from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.inference.diagnose.candidate import Candidate
+from liggghts_oedo.inference.diagnose.views import E_KEY
+from liggghts_oedo.lab.compare import Comparison, plot_comparison
+
+
+def add_effect_command(effect: str, parameters: dict) -> str:
+    """The command that writes the verdict, with its fitted parameters, into a case."""
+    spec = CATALOGUE[effect].parameters
+    sets = []
+    for k, v in parameters.items():
+        p = k.rsplit(".", 1)[1]
+        if k.startswith(f"effects.{effect}.") and p in spec:
+            sets.append(f"--set {p}={format_param(spec[p], v)}")   # "26.68 MPa": shell-quoted
+    return " ".join(["liggghts-oedo add-effect CASE", effect] + sets)
+
+
+def error_cell(c: Candidate, view: str, width: int) -> str:
+    """A candidate's error in one view, right-aligned in ``width`` ("-" when none)."""
+    e = c.error_in(view)
+    return f"{e:>{width}.2%}" if e is not None and math.isfinite(e) else f"{'-':>{width}}"
+
+
+def ranking_line(c: Candidate) -> str:
+    """One row of the ranking table."""
+    mark = "*" if c.significant else " "
+    return (f"{mark}{c.effect:<25}{error_cell(c, 'measured', 9)}{error_cell(c, 'toe', 10)}"
+            f"{c.aic:>10.1f}{c.evidence.signature_score:>+11.2f}  "
+            + ", ".join(f"{k.split('.')[-1]} = {quantity(k, v)}" for k, v in c.parameters.items()))
+
+
+@dataclass
+class Diagnosis:
+    """Which effect the model lacks for one lab, with the evidence: the baseline, the
+    noise floor, the ranked candidates and the baseline's failures in words."""
+    verdict: str                       # effect name or "none"
+    baseline: dict                     # error, parameters
+    ranking: list                      # Candidates, best first
+    noise: dict
+    failures: list                     # plain-words statements about the baseline
+    runs: int
+    packings: int
+    wall_s: float
+    baseline_comparison: Comparison | None = None
+    notes: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {"verdict": self.verdict, "baseline": self.baseline,
+                "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
+                "failures": self.failures, "runs": self.runs, "packings": self.packings,
+                "minutes": self.wall_s / 60, "notes": self.notes}
+
+    def header_lines(self) -> list[str]:
+        """The baseline, its failures and the noise floor."""
+        b = self.baseline
+        lines = [f"baseline (no effect): error {b['error']:.2%} at its best modulus on its "
+                 f"packing (the run itself {b.get('run_error', b['error']):.2%}) with "
+                 + ", ".join(f"{k} = {quantity(k, v)}" for k, v in b["parameters"].items())]
+        lines += [f"  - {f}" for f in self.failures]
+        n = self.noise
+        lines.append(f"noise floor {n['floor']:.2%} (lab noise {n['lab']:.2%}, packing scatter "
+                     f"{n['packing']:.2%} from {n['seeds']} other packings and "
+                     f"{n.get('rerun_pairs', 0)} pairs of reruns)")
+        t = n.get("views", {}).get("toe")
+        if t:
+            lines.append(f"toe view (the model's seating toe mapped onto the lab's): baseline "
+                         f"error {t['baseline_error']:.2%}, noise floor {t['floor']:.2%} "
+                         f"(packing scatter {t['packing']:.2%})")
+        return lines
+
+    def verdict_lines(self) -> list[str]:
+        """The verdict, and the command that adds it to a case."""
+        if self.verdict == "none":
+            return ["verdict: none - no candidate explains the residual beyond the noise"
+                    + (f" ({self.notes[-1]})" if self.notes else "")]
+        best = self.ranking[0]
+        lines = [f"verdict: {self.verdict} - the error falls from {best.error_before:.2%}"
+                 f" to {best.error_after:.2%} "
+                 f"({best.error_before / best.error_after:.1f}-fold, {best.view} view)"]
+        m = best.views.get("measured")
+        if best.view != "measured" and m:
+            lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
+        E = best.parameters.get(E_KEY)
+        lines.append(f"  add it: {add_effect_command(best.effect, best.parameters)}"
+                     + (f" (and particle.youngs_modulus = {quantity(E_KEY, E)})" if E else ""))
+        return lines
+
+    def describe(self) -> str:
+        lines = self.header_lines()
+        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'AIC':>10}{'signature':>11}"
+                     f"  parameters")
+        lines += [ranking_line(c) for c in self.ranking]
+        lines += self.verdict_lines()
+        lines.append(f"{self.runs} compressions, {self.packings} packings, "
+                     f"{self.wall_s / 60:.1f} min")
+        return "\n".join(lines)
+
+
+def plot_diagnosis(diag: Diagnosis, path, title: str = ""):
+    """Baseline and best candidate against the lab, residuals before and after."""
+    cmps = [diag.baseline_comparison]
+    if diag.ranking and diag.ranking[0].comparison is not None:
+        best = diag.ranking[0]
+        best.comparison.label = f"with {best.effect}"
+        cmps.append(best.comparison)
+    cmps[0].label = "baseline"
+    plot_comparison(cmps, path, title or f"diagnosis: {diag.verdict}")

@@ -1,0 +1,305 @@
+"""The diagnosis of one lab: baseline, noise floor, candidates, verdict.
+
+1. **Baseline.** The case (or the one built from the lab folder) is calibrated without
+   effects: packing friction to the lab's initial porosity, then the particle modulus
+   (``calibrate.search_modulus``). Where it still fails is put in plain words.
+2. **Noise.** Lab noise and packing scatter, in both views (:mod:`.floor`).
+3. **Candidates.** Each effect's strength calibrated together with the modulus
+   (:mod:`.fit`). A candidate whose signature contradicts the lab (score below
+   ``SIGNATURE_VETO``) is not fitted: the verdict rule would refuse it anyway; nor is
+   one that needs more size classes than the specimen has (``Effect.min_sizes``: a
+   size-dependent modulus on a one-size pack is another modulus; across specimens of
+   several sizes it is judged by ``across.py``).
+4. **Ranking and verdict** (:mod:`.verdict`).
+"""
+from __future__ import annotations
+
+import difflib
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.errors import OedoError
+from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.effects.signatures import curve_features
+from liggghts_oedo.engine.runner import RunStore
+from liggghts_oedo.inference.calibrate import (
+    LabObjective,
+    make_parameter,
+    modulus_exponent,
+    search_modulus,
+    search_packing_friction,
+    tidy,
+)
+from liggghts_oedo.inference.diagnose.candidate import Candidate, Evidence, Fit
+from liggghts_oedo.inference.diagnose.features import (
+    failures_in_words,
+    feature_chi2,
+    feature_evidence,
+    modulus_at_bound,
+    porosity_unmatched,
+)
+from liggghts_oedo.inference.diagnose.fit import FeatureTarget, Runner, fit_effect
+from liggghts_oedo.inference.diagnose.floor import NoiseFloor, noise_floor
+from liggghts_oedo.inference.diagnose.report import Diagnosis
+from liggghts_oedo.inference.diagnose.strength import grid_values, strength_parameter
+from liggghts_oedo.inference.diagnose.verdict import SIGNATURE_VETO, judge
+from liggghts_oedo.inference.diagnose.views import (
+    E_KEY,
+    E_SPAN,
+    PROFILE_LOCAL,
+    VIEWS,
+    Profiles,
+)
+from liggghts_oedo.lab.format import LabTest, case_from_lab
+
+
+class DiagnosisError(OedoError, ValueError):
+    pass
+
+
+class timed_log:  # lower case: called as the log factory it is, timed_log(fh, t0)
+    """A ``log`` for :func:`diagnose` that writes each line to ``fh`` with the seconds
+    since ``t0`` (default: now), flushed: where a diagnosis spends its time."""
+
+    def __init__(self, fh, t0: float | None = None):
+        self.fh, self.t0 = fh, time.time() if t0 is None else t0
+
+    def __call__(self, *a, **k):
+        self.fh.write(f"{time.time() - self.t0:7.1f} s  " + " ".join(map(str, a)) + "\n")
+        self.fh.flush()
+
+
+@dataclass(frozen=True)
+class BaselineRuns:
+    """The calibrated baseline's finished runs, its other packings' runs, their
+    :class:`Profiles` and the baseline case: what a diagnosis across specimens
+    recalibrates each specimen from."""
+    runs: list
+    seed_runs: list
+    profiles: Profiles
+    case: Case
+
+
+@dataclass
+class Baseline:
+    """The baseline calibration: its objective, runs and best run, the calibrated case
+    and the packing-friction search (None when not fitted)."""
+    objective: LabObjective
+    runs: list
+    best: object
+    case: Case
+    porosity_search: object
+    seed_values: list
+    prefetch: list
+
+
+def checked_effects(effects) -> list[str]:
+    """The candidates' names (default: the whole catalogue); an unknown one is an error
+    that names the closest."""
+    names = list(effects) if effects else list(CATALOGUE)
+    unknown = [n for n in names if n not in CATALOGUE]
+    if unknown:
+        hints = {n: difflib.get_close_matches(n, list(CATALOGUE), 1) for n in unknown}
+        raise DiagnosisError("unknown effect(s) " + ", ".join(
+            f"{n!r}" + (f" (did you mean {h[0]!r}?)" if h else "") for n, h in hints.items())
+            + f"; the catalogue has: {', '.join(CATALOGUE)}")
+    return names
+
+
+def calibrate_baseline(case: Case, lab: LabTest, names: list, runner: Runner, seeds: int,
+                       packing_friction: bool, max_runs: int, log) -> Baseline:
+    """Packing friction to the lab's initial porosity, then the modulus. The modulus
+    search runs one compression at a time: the packings later steps need and the modulus
+    does not define are packed meanwhile by idle workers (the other seeds', then the
+    grids of the candidates that change the packing)."""
+    log("baseline: packing friction and modulus")
+    obj = LabObjective(case, lab, runner.store, runner.profile, runner.executor)
+    first = obj.evaluate({})
+    ps = None
+    if packing_friction and lab.initial_porosity is not None:
+        ps = search_packing_friction(obj, lab.initial_porosity, first_porosity=float(
+            first.result.summary["initial_porosity"]), log=log)
+        if ps.value != case["packing.friction"]:
+            obj.rebase(ps.case, ps.pack_dir)
+            first = None
+    seed0 = obj.case["packing.seed"]
+    seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
+    prefetch = obj.pack_ahead(seed_vals)
+    for name in names:
+        if CATALOGUE[name].affects_packing:
+            c, key, par = strength_parameter(name, obj.case, lab)
+            obj.pack_ahead(grid_values(par, key), case=c)
+    mod = search_modulus(obj, E_KEY, max_runs=max_runs, first=first, log=log)
+    base_evs = list(mod.evaluations)
+    best = min(base_evs, key=lambda e: e.error)
+    base_case = obj.case.with_values({E_KEY: best.values[E_KEY]})
+    return Baseline(obj, base_evs, best, base_case, ps, seed_vals, prefetch)
+
+
+class CandidateFitter:
+    """Fits each candidate against one baseline and gathers its evidence."""
+
+    def __init__(self, lab: LabTest, base: Baseline, e0: float, floor: NoiseFloor,
+                 profiles: Profiles, runner: Runner, E_start: float, log):
+        self.lab, self.base, self.e0, self.floor = lab, base, e0, floor
+        self.profiles, self.runner, self.E_start, self.log = profiles, runner, E_start, log
+        self.lab_feats = curve_features(lab.curve)
+        self.base_feats = curve_features(base.best.result.curve)
+        self.residual = {k: (None if self.lab_feats.get(k) is None
+                             or self.base_feats.get(k) is None
+                             else self.lab_feats[k] - self.base_feats[k])
+                         for k in self.lab_feats}
+        self.chi2_base = feature_chi2(self.lab_feats, floor.scales, base.best.result.curve)
+
+    def skip(self, name: str) -> Candidate | None:
+        """The candidate left unfitted, and why, or None to fit it."""
+        n_sizes = len(self.base.case.psd.d)
+        if n_sizes < CATALOGUE[name].min_sizes:
+            why = (f"not fitted: it acts between size classes and this specimen has "
+                   f"{n_sizes}; across specimens of several sizes it shows in "
+                   "their calibrated moduli (diagnose several labs at once)")
+            self.log(f"candidate {name}: {why}")
+            return Candidate(name, Fit(self.e0, float("inf"), skipped=why))
+        score = float(CATALOGUE[name].signature_score(self.residual, self.floor.scales))
+        if score < SIGNATURE_VETO:
+            # the verdict rule would refuse it whatever its fit: no runs spent on it
+            self.log(f"candidate {name}: not fitted, its signature contradicts the lab "
+                     f"(score {score:+.2f})")
+            return Candidate(name, Fit(self.e0, float("inf"), skipped=(
+                f"not fitted: its signature contradicts the lab (score {score:+.2f})")),
+                Evidence(signature_score=score))
+        return None
+
+    def __call__(self, name: str) -> Candidate:
+        skipped = self.skip(name)
+        if skipped is not None:
+            return skipped
+        self.log(f"candidate {name}")
+        base, floor = self.base, self.floor
+        fit = fit_effect(name, base.case, self.lab,
+                         base.runs if not CATALOGUE[name].needs_dem else [base.best],
+                         self.runner, E_start=self.E_start, log=self.log,
+                         profiles=self.profiles,
+                         features=FeatureTarget(self.lab_feats, floor.scales, floor.floors))
+        fit = replace(fit, error_before=self.e0)
+        return Candidate(name, fit, self.evidence(name, fit))
+
+    def evidence(self, name: str, fit: Fit) -> Evidence:
+        """The fitted candidate's features against the lab's and the baseline's."""
+        scales = self.floor.scales
+        fitted = fit.comparison.model_curve if fit.comparison is not None else None
+        z, note = feature_evidence(CATALOGUE[name], self.residual, scales, self.base_feats,
+                                   curve_features(fitted) if fitted is not None else {})
+        chi2 = {}
+        for v in VIEWS:
+            vf = fit.fits.get(v)
+            cmp_v = (vf.comparison if vf else None) or fit.comparison
+            if cmp_v is not None and cmp_v.model_curve is not None:
+                chi2[v] = feature_chi2(self.lab_feats, scales, cmp_v.model_curve) - self.chi2_base
+        score = float(CATALOGUE[name].signature_score(self.residual, scales))
+        return Evidence(score, z, note, chi2)
+
+
+def fit_candidates(fitter: CandidateFitter, names: list, executor) -> list:
+    """Every candidate fitted; with a pool of K > 1 workers side by side, each one's
+    batches queuing in the one pool, which then does not idle between a candidate's
+    phases (every run is the same as one after the other: the run store keys them)."""
+    jobs = getattr(executor, "jobs", 1) if executor is not None else 1
+    if jobs > 1 and len(names) > 1:
+        pool = ThreadPoolExecutor(max_workers=len(names), thread_name_prefix="candidate")
+        try:
+            return list(pool.map(fitter, names))
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+    return [fitter(n) for n in names]
+
+
+def baseline_failures(base: Baseline, profiles: Profiles, lab: LabTest, case: Case,
+                      floor: float, E_start: float):
+    """(the baseline's best run at its best modulus, its comparison, its failures in
+    plain words)."""
+    best_m = min(base.runs, key=lambda e: profiles(e, "measured")[1])
+    base_cmp = profiles.comparison(best_m, "measured")
+    failures = failures_in_words(base_cmp, lab, base_cmp.model_curve, floor)
+    at_bound = modulus_at_bound(base.case[E_KEY], make_parameter(case, E_KEY), E_start)
+    if at_bound:
+        failures.insert(0, at_bound)
+    loose = porosity_unmatched(base.porosity_search)
+    if loose:
+        failures.insert(0, loose)
+    return best_m, base_cmp, failures
+
+
+def with_packing_baselines(cands: list, e0s: dict, seed_done: list,
+                           profiles: Profiles) -> list:
+    """A candidate that packs anew for each run draws as many packings as it has runs:
+    its baseline is the best of the baseline's packings (its own and the other seeds', at
+    its modulus, profiled), or it wins by the packing lottery."""
+    e0_packings = {v: min([e0s[v]] + [profiles(e, v)[1] for e in seed_done]) for v in VIEWS}
+    return [replace(c, evidence=replace(c.evidence, baseline_views=dict(e0_packings)))
+            if CATALOGUE[c.effect].affects_packing else c for c in cands]
+
+
+def diagnose(lab: LabTest, case: Case | None = None, effects=None, **kwargs) -> Diagnosis:
+    """Which effect of the catalogue the model lacks (module doc); keywords as
+    :func:`diagnose_with_runs`."""
+    return diagnose_with_runs(lab, case, effects, **kwargs)[0]
+
+
+def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, store=None,
+                       profile=None, executor=None, seeds: int = 2,
+                       packing_friction: bool = True, max_runs: int = 5,
+                       log=print) -> tuple[Diagnosis, BaselineRuns]:
+    """The diagnosis, and the baseline's runs a diagnosis across specimens builds on."""
+    t0 = time.time()
+    store = store or RunStore()
+    case = case or case_from_lab(lab)
+    names = checked_effects(effects)
+    case = Case(values=dict(case.values), source=case.source, effects={})   # baseline: none
+    E_start = case[E_KEY]
+    runner = Runner(store, profile, executor, None)
+    base = calibrate_baseline(case, lab, names, runner, seeds, packing_friction, max_runs, log)
+    runner = replace(runner, pack_dir=base.best.pack_dir)
+    obj, base_case = base.objective, base.case
+    runs = obj.compressions
+    packs = {str(e.pack_dir) for e in obj.history}
+    exponent = modulus_exponent(base_case, E_KEY)
+    E0 = base_case[E_KEY]
+    profiles = Profiles(lab, exponent, (min(E0, E_start) / E_SPAN, max(E0, E_start) * E_SPAN),
+                        local=PROFILE_LOCAL)
+    # the baseline's error in each view: its best run at its best modulus (Profiles)
+    e0s = {v: min(profiles(e, v)[1] for e in base.runs) for v in VIEWS}
+    for f in base.prefetch:
+        f.exception()       # waits; a failed packing fails again, with its message, below
+    seed_evs = obj.evaluate_many([{E_KEY: E0, **s} for s in base.seed_values]) if seeds else []
+    runs += len(seed_evs)
+    packs |= {str(e.pack_dir) for e in seed_evs}
+    floor = noise_floor(lab, base.best, base.runs, seed_evs, exponent, E0)
+    noise = floor.to_json(e0s, float(base.best.error), [float(e.error) for e in seed_evs])
+    best_m, base_cmp, failures = baseline_failures(base, profiles, lab, case,
+                                                   floor.floors["measured"], E_start)
+    log(f"baseline error {e0s['measured']:.2%}; noise floor {floor.floors['measured']:.2%} "
+        f"(lab {floor.lab:.2%}, packing {floor.packing['measured']:.2%}); toe view: error "
+        f"{e0s['toe']:.2%}, floor {floor.floors['toe']:.2%} (packing {floor.packing['toe']:.2%})")
+    for f in failures:
+        log(f"  - {f}")
+    fitter = CandidateFitter(lab, base, e0s["measured"], floor, profiles, runner, E_start, log)
+    cands = fit_candidates(fitter, names, executor)
+    runs += sum(c.fit.runs for c in cands)
+    packs |= {str(p) for c in cands for p in c.fit.packings}   # rolling resistance packs its own
+    seed_done = [e for e in seed_evs if e.result is not None]
+    cands = with_packing_baselines(cands, e0s, seed_done, profiles)
+    verdict, cands = judge(cands, e0s, floor.floors, floor.n_eff)
+    notes = [cands[0].why] if verdict == "none" and cands else []
+    baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
+                "run_error": float(base.best.error), "parameters": {
+                    **({"packing.friction": base_case["packing.friction"]}
+                       if packing_friction else {}),
+                    E_KEY: tidy(profiles(best_m, "measured")[0])},
+                "runs_at_modulus": base_case[E_KEY]}
+    diag = Diagnosis(verdict, baseline, cands, noise, failures, runs, len(packs),
+                     time.time() - t0, base_cmp, notes)
+    return diag, BaselineRuns([e for e in base.runs if e.result is not None], seed_done,
+                              profiles, base_case)
