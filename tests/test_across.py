@@ -9,18 +9,41 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, SMALL_CASE
-from liggghts_oedo.inference.across import (ACROSS, across_candidate, diagnose_specimens, judge_across,
-                                  modulus_trend)
+from test_calibrate import stand_in_lab
+
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.inference.diagnose import E_KEY, Candidate, Diagnosis, DiagnosisError, Fit
+from liggghts_oedo.cli.main import build_parser
 from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.engine.executors import make_executor
+from liggghts_oedo.engine.runner import Profile, RunStore
+from liggghts_oedo.inference.across import (
+    ACROSS,
+    MIN_MODULUS_SCATTER,
+    across_candidate,
+    diagnose_specimens,
+    joint_candidates,
+    judge_across,
+    modulus_trend,
+    plot_specimens,
+    pooled_scatter,
+)
+from liggghts_oedo.inference.diagnose import (
+    E_KEY,
+    Candidate,
+    Diagnosis,
+    DiagnosisError,
+    Fit,
+    timed_log,
+)
+from liggghts_oedo.lab.format import read_lab
+from liggghts_oedo.lab.synth import synth
 
 MM = 1e-3
 COARSE_CASE = ROOT / "tests" / "data" / "diagnosis_case_2mm.toml"
@@ -82,7 +105,6 @@ def test_larger_grains_stiffer_is_outside_the_effect():
 
 
 def test_the_modulus_scatter_is_pooled_over_the_specimens_as_one_over_root_particles():
-    from liggghts_oedo.inference.across import MIN_MODULUS_SCATTER, pooled_scatter
     # two specimens of one particle count: their estimates pooled, the same for both
     s = pooled_scatter([0.116, 0.068], [1200, 1200])
     assert s == pytest.approx([math.sqrt((0.116 ** 2 + 0.068 ** 2) / 2)] * 2)
@@ -120,7 +142,6 @@ def specimen(verdict, before, after, floor=0.015):
 
 
 def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_all():
-    from liggghts_oedo.inference.across import joint_candidates
     floors = {"measured": 0.015, "toe": 0.015}
     # named in both, 6 -> 1.5 % in each: the material's effect
     [j] = joint_candidates([specimen("contact_plasticity", 0.06, 0.015),
@@ -138,13 +159,11 @@ def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_a
 
 
 def test_one_lab_is_no_diagnosis_across_specimens(tmp_path):
-    from test_calibrate import stand_in_lab
     with pytest.raises(DiagnosisError, match="at least two labs"):
         diagnose_specimens([stand_in_lab(tmp_path)], None)
 
 
 def test_the_command_line_takes_several_labs():
-    from liggghts_oedo.cli.main import build_parser
     args = build_parser().parse_args(["diagnose", "--lab", "a", "--lab", "b"])
     assert args.lab == ["a", "b"]
     assert build_parser().parse_args(["diagnose", "--lab", "a"]).lab == ["a"]
@@ -156,9 +175,6 @@ def specimen_lab(store_root, out, case, alpha, E=30e9, noise=0.004, reference_si
     """A lab folder of ``case`` with the size-dependent modulus hidden (alpha > 0), its
     reference size fixed for the material (uniform specimens: each is then a pack of
     modulus E (d / d_ref)^-alpha)."""
-    from liggghts_oedo.lab.format import read_lab
-    from liggghts_oedo.engine.runner import RunStore
-    from liggghts_oedo.lab.synth import synth
     case = case.with_values({E_KEY: E})
     if alpha:
         case = case.with_effect(ACROSS, {"exponent": alpha, "reference_size": reference_size})
@@ -175,7 +191,6 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
     is skipped there: one size); across them the moduli's trend is the verdict, with
     alpha near 2 and the error falling 3-fold. Strong, because on 500 spheres a
     calibrated modulus scatters between packings too much for a moderate exponent."""
-    from liggghts_oedo.engine.runner import Profile
     fine = Case.load(SMALL_CASE)
     # geometric similarity at one inertial number I = rate d sqrt(rho/p): the coarse
     # specimen loads at 0.7/2 of the fine one's strain rate (the same plate speed)
@@ -197,7 +212,6 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
         assert own["skipped"] and own["runs"] == 0
         assert spec["verdict"] == "none"
     assert "add-effect CASE size_dependent_stiffness --set exponent=" in diag.describe()
-    from liggghts_oedo.inference.across import plot_specimens
     paths = plot_specimens(diag, tmp_path)
     assert [p.name for p in paths] == ["diagnosis_fine.png", "diagnosis_coarse.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
@@ -216,10 +230,6 @@ def test_diagnose_across_specimens_names_the_hidden_size_dependent_modulus(
     diagnosis is found again in a kept run store. The size-dependent modulus is named
     and the RMS error over the specimens falls 3-fold, or to twice the floor; the
     control gets "none". Results and minutes are in bench/RESULTS.md."""
-    import os
-    from liggghts_oedo.inference.diagnose import timed_log
-    from liggghts_oedo.engine.executors import make_executor
-    from liggghts_oedo.engine.runner import Profile, RunStore
     root = Path(os.environ.get("LIGGGHTS_OEDO_RUNS") or
                 tmp_path_factory.getbasetemp() / "diagnosis_runs")
     out = tmp_path_factory.mktemp(f"across_{'size' if alpha else 'control'}")

@@ -12,32 +12,60 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shlex
+import shutil
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
-import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import ROOT, SMALL_CASE
+from test_calibrate import stand_in_curve, stand_in_lab
+
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.lab.compare import compare
+from liggghts_oedo.cli.main import main
+from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.effects.signatures import curve_features
+from liggghts_oedo.engine.executors import make_executor
+from liggghts_oedo.engine.runner import Profile, RunStore
+from liggghts_oedo.engine.simulation import pack_definition
+from liggghts_oedo.inference.calibrate import (
+    PACK_AHEAD_PRIORITY,
+    LabObjective,
+    make_parameter,
+    modulus_exponent,
+)
 from liggghts_oedo.inference.diagnose import (
+    E_KEY,
+    GRID,
+    PROFILE_LOCAL,
     Candidate,
     DiagnosisError,
     Evidence,
     Fit,
+    Profiles,
     ViewFit,
+    add_effect_command,
     curve_as_lab,
     diagnose,
     feature_evidence,
+    feature_misfit,
+    grid_values,
     judge,
     lab_noise,
+    merged,
+    modulus_at_bound,
+    next_strength,
+    porosity_unmatched,
+    strength_parameter,
     timed_log,
+    with_strain_limit,
 )
-from liggghts_oedo.effects import CATALOGUE
-from liggghts_oedo.lab.format import read_lab
-from test_calibrate import stand_in_curve, stand_in_lab
+from liggghts_oedo.lab.compare import compare
+from liggghts_oedo.lab.format import case_from_lab, read_lab
+from liggghts_oedo.lab.synth import synth
 
 DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
 
@@ -185,8 +213,6 @@ def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
 
 
 def test_feature_misfit_counts_the_effects_features_in_packing_scatters():
-    from liggghts_oedo.inference.diagnose import feature_misfit
-    from liggghts_oedo.effects.signatures import curve_features
     lab = stand_in_curve(30e9)
     lab["bottom_stress_MPa"] = 0.6 * lab["axial_stress_MPa"]
     model = stand_in_curve(30e9)
@@ -202,8 +228,6 @@ def test_feature_misfit_counts_the_effects_features_in_packing_scatters():
 
 
 def test_a_porosity_no_packing_friction_reaches_is_said_in_words():
-    from types import SimpleNamespace
-    from liggghts_oedo.inference.diagnose import porosity_unmatched
     ps = SimpleNamespace(porosity=0.4508, target=0.4720, value=1.1, trials=[0] * 4)
     words = porosity_unmatched(ps)
     assert "0.4508" in words and "1.1" in words and "4 packings" in words and "loose" in words
@@ -212,8 +236,6 @@ def test_a_porosity_no_packing_friction_reaches_is_said_in_words():
 
 
 def test_a_modulus_on_its_search_bound_is_said_in_words():
-    from liggghts_oedo.inference.calibrate import make_parameter
-    from liggghts_oedo.inference.diagnose import E_KEY, modulus_at_bound
     case = Case.load(SMALL_CASE)                      # 25 GPa: bounds 5-125 GPa
     par = make_parameter(case, E_KEY)
     low = modulus_at_bound(5.05e9, par, 25e9)
@@ -232,8 +254,6 @@ def test_an_unknown_effect_names_the_closest(tmp_path):
 
 def synth_lab(store_root, out, case_file, effect=None, params=None, seed=20011, E="30 GPa",
               noise=0.004):
-    from liggghts_oedo.engine.runner import RunStore
-    from liggghts_oedo.lab.synth import synth
     case = Case.load(case_file).with_values({"packing.seed": seed, "youngs_modulus": E})
     if effect:
         case = case.with_effect(effect, params or {})
@@ -248,7 +268,6 @@ def test_diagnose_on_the_models_own_packing_names_the_compliance(engine_store, t
     The whole chain runs (baseline calibration, a second packing for the scatter, the
     fit, the verdict) and the compliance must be named, its modulus found and the error
     fall 3-fold."""
-    from liggghts_oedo.engine.runner import Profile
     seed = Case.load(SMALL_CASE)["packing.seed"]
     lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
                     {"modulus": 150e6}, seed=seed)
@@ -272,7 +291,6 @@ def test_diagnose_finds_a_strong_hidden_apparatus_compliance(engine_store, tmp_p
     baseline bends its modulus down to mimic the frame, so the fit must search the
     modulus around the case's starting one too (frame and modulus trade off on 500
     spheres: the frame is asked within 50 %)."""
-    from liggghts_oedo.engine.runner import Profile
     lab = synth_lab(engine_store.root, tmp_path / "lab", SMALL_CASE, "apparatus_compliance",
                     {"modulus": 150e6})
     assert "effect" not in (tmp_path / "lab" / "meta.json").read_text()
@@ -314,9 +332,6 @@ def test_diagnose_names_the_hidden_effect(effect, params, tmp_path_factory):
     floors, or to the truth model's own error on the diagnosis's packing (within the floor):
     no calibration on that packing can beat the truth (`truth.json` beside each set).
     Results and minutes of each set are in bench/RESULTS.md."""
-    import os
-    from liggghts_oedo.engine.executors import make_executor
-    from liggghts_oedo.engine.runner import Profile, RunStore
     root = Path(os.environ.get("LIGGGHTS_OEDO_RUNS") or
                 tmp_path_factory.getbasetemp() / "diagnosis_runs")
     out = tmp_path_factory.mktemp(f"set_{effect or 'control'}")
@@ -355,10 +370,6 @@ def truth_on_the_diagnosis_packing(lab, effect, params, root, view) -> dict:
     on the packing the diagnosis uses (another seed than the lab's): no calibration on
     that packing can be expected to beat it: a crushing cascade differs from packing to
     packing far more than an elastic pack does."""
-    from liggghts_oedo.inference.calibrate import LabObjective
-    from liggghts_oedo.inference.diagnose import E_KEY, PROFILE_LOCAL, Profiles, modulus_exponent
-    from liggghts_oedo.lab.format import case_from_lab
-    from liggghts_oedo.engine.runner import Profile, RunStore
     E = 30e9
     case = case_from_lab(lab).with_values({
         "packing.friction": Case.load(DIAGNOSIS_CASE)["packing.friction"]})
@@ -385,8 +396,6 @@ def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
 
 
 def test_a_judged_profile_stays_near_its_run_and_says_when_it_hits_the_edge():
-    from types import SimpleNamespace
-    from liggghts_oedo.inference.diagnose import E_KEY, Profiles
     prof = Profiles(None, -2 / 3, (1e9, 1e11), local=1.25)
     assert prof.span_of(20e9) == pytest.approx((16e9, 25e9))
     assert prof.span_of(1.1e9) == pytest.approx((1e9, 1.375e9))
@@ -401,7 +410,6 @@ def flat(pairs):
 
 
 def test_the_next_strength_is_the_predicted_minimum_at_its_nearest_runs_modulus():
-    from liggghts_oedo.inference.diagnose import GRID, next_strength
     E = {GRID[0]: 10e9, GRID[1]: 20e9, GRID[2]: 40e9}
     # the curve alone: error^2 a parabola with its minimum at 0.6
     rows = [(u, math.sqrt(0.01 + (u - 0.6) ** 2), E[u], {}) for u in GRID]
@@ -425,7 +433,6 @@ def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_canno
     """Contact plasticity: the curve error is flat at the grid's middle
     and both ends nearly equal, while the permanent strain ratio, moving steadily with
     the strength, crosses the lab's value at 0.63: the prediction goes there."""
-    from liggghts_oedo.inference.diagnose import GRID, next_strength
     lab, scatter = 0.869, 0.025
     psr = {GRID[0]: 0.676, GRID[1]: 0.808, GRID[2]: 0.924}
     err = {GRID[0]: 0.058, GRID[1]: 0.036, GRID[2]: 0.034}
@@ -437,7 +444,6 @@ def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_canno
 
 
 def test_the_next_strength_looks_beyond_the_grid_and_stops_on_a_run():
-    from liggghts_oedo.inference.diagnose import GRID, next_strength
     # the feature crosses the lab beyond the lowest strength: up to one spacing beyond
     rows = [(u, 0.02, 20e9, {"f": (u - 0.05) * 10}) for u in GRID]
     [(u, E)] = next_strength(rows, 1.0, 1 / 3)
@@ -454,7 +460,6 @@ def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
     """Crushing whose lowest grid strength collapsed, the features of the two that
     finished pointing below them. The collapse owns the strengths nearer to it than to
     a finished run: the next run goes to the edge of that, not into it."""
-    from liggghts_oedo.inference.diagnose import GRID, next_strength
     done = [(u, err, 10e9, {"stiffness_growth": z}) for u, err, z in
             [(GRID[1], 0.20, 4.0), (GRID[2], 0.22, 8.0)]]
     [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3)
@@ -471,7 +476,6 @@ def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
 
 
 def test_nearly_equal_runs_of_the_two_views_are_run_once():
-    from liggghts_oedo.inference.diagnose import merged
     out = merged([(0.60, 20e9), (0.62, 20e9 * 1.21), (0.9, 5e9)])
     assert flat(out) == pytest.approx([0.61, 22e9, 0.9, 5e9])
     assert merged([]) == []
@@ -480,8 +484,6 @@ def test_nearly_equal_runs_of_the_two_views_are_run_once():
 
 
 def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_percent():
-    from types import SimpleNamespace
-    from liggghts_oedo.inference.diagnose import with_strain_limit
     case = Case.load(SMALL_CASE)
     assert case["test.max_strain"] == pytest.approx(0.3)
     lab = SimpleNamespace(curve=pd.DataFrame({"axial_strain": [0.0, 0.04, 0.0665, 0.05]}))
@@ -496,11 +498,6 @@ def test_the_packings_a_candidate_grid_needs_are_packed_ahead_as_its_runs_will_a
     """While the baseline's modulus search runs one compression at a time, an idle
     worker packs the grids of the candidates that change the packing: those packings
     must be the ones the candidate's runs look up later, at whatever modulus."""
-    from types import SimpleNamespace
-    from liggghts_oedo.inference.calibrate import LabObjective
-    from liggghts_oedo.inference.diagnose import GRID, grid_values, strength_parameter
-    from liggghts_oedo.engine.simulation import pack_definition
-    from liggghts_oedo.inference.calibrate import PACK_AHEAD_PRIORITY
     submitted, priorities = [], []
     executor = SimpleNamespace(jobs=2, submit=lambda fn, job, priority=0: (
         submitted.append(job), priorities.append(priority)))
@@ -523,10 +520,6 @@ def test_the_packings_a_candidate_grid_needs_are_packed_ahead_as_its_runs_will_a
 
 
 def test_the_add_effect_command_of_a_verdict_writes_its_fitted_parameters(tmp_path):
-    import shlex
-    import shutil
-    from liggghts_oedo.cli.main import main
-    from liggghts_oedo.inference.diagnose import add_effect_command
     params = {"particle.youngs_modulus": 20.86e9,
               "effects.size_dependent_stiffness.exponent": 0.7542,
               "effects.size_dependent_stiffness.reference_size": 1.183e-3}
