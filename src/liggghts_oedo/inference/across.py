@@ -409,6 +409,16 @@ def modulus_trend_record(specs, sizes, counts, fitted: dict, Es: dict):
     return scat, trend
 
 
+def material_baseline(shared: dict, names, specs, labs) -> dict:
+    """The material's baseline record: one modulus for all, view -> (E, RMS error)."""
+    E_shared = shared["measured"][0]
+    return {"error": shared["measured"][1], "error_toe_view": shared["toe"][1],
+            "parameters": {E_KEY: tidy(E_shared)},
+            "parameters_toe_view": {E_KEY: tidy(shared["toe"][0])},
+            "specimen_errors": {n: error_at(s, lab, E_shared, "measured")
+                                for n, s, lab in zip(names, specs, labs)}}
+
+
 def diagnose_specimens(labs, case=None, effects=None, *, log=print,
                        **kwargs) -> SpecimensDiagnosis:
     """Diagnose specimens of one material together (module doc). ``labs``: LabTests;
@@ -457,11 +467,7 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
                      key=lambda c: (not c.significant, c.aic))
     verdict = ranking[0].effect if ranking and ranking[0].significant else "none"
     E_shared = shared["measured"][0]
-    baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
-                "parameters": {E_KEY: tidy(E_shared)},
-                "parameters_toe_view": {E_KEY: tidy(shared["toe"][0])},
-                "specimen_errors": {n: error_at(s, lab, E_shared, "measured")
-                                    for n, s, lab in zip(names, specs, labs)}}
+    baseline = material_baseline(shared, names, specs, labs)
     noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},
              "n_eff": n_eff}
     log(f"across {len(diags)} specimens: one modulus {E_shared / 1e9:.4g} GPa, RMS error "
