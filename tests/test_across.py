@@ -9,18 +9,41 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, SMALL_CASE
-from liggghts_oedo.inference.across import (ACROSS, across_candidate, diagnose_specimens, judge_across,
-                                  modulus_trend)
+from test_calibrate import stand_in_lab
+
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.inference.diagnose import E_KEY, DiagnosisError
+from liggghts_oedo.cli.main import build_parser
 from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.engine.executors import make_executor
+from liggghts_oedo.engine.runner import Profile, RunStore
+from liggghts_oedo.inference.across import (
+    ACROSS,
+    MIN_MODULUS_SCATTER,
+    across_candidate,
+    diagnose_specimens,
+    joint_candidates,
+    judge_across,
+    modulus_trend,
+    plot_specimens,
+    pooled_scatter,
+)
+from liggghts_oedo.inference.diagnose import (
+    E_KEY,
+    Candidate,
+    Diagnosis,
+    DiagnosisError,
+    Fit,
+    timed_log,
+)
+from liggghts_oedo.lab.format import read_lab
+from liggghts_oedo.lab.synth import synth
 
 MM = 1e-3
 COARSE_CASE = ROOT / "tests" / "data" / "diagnosis_case_2mm.toml"
@@ -47,8 +70,8 @@ def candidate(moduli, scatter, before, after, sizes=(0.7 * MM, 2 * MM)):
 
 
 def test_a_modulus_falling_with_size_beyond_its_scatter_is_the_verdict():
-    # the 1,200-sphere pair: 0.7 mm and 2 mm at alpha 0.4 (30 and 19.8 GPa), each
-    # calibrated modulus known to 3 %; one modulus for both misses by 7 %, the trend by 1.5 %
+    # 0.7 mm and 2 mm at alpha 0.4 (30 and 19.8 GPa), each calibrated modulus known to
+    # 3 %; one modulus for both misses by 7 %, the trend by 1.5 %
     c = candidate([30e9, 30e9 * (2 / 0.7) ** -0.4], [0.03, 0.03], 0.07, 0.015)
     assert c.trend["measured"]["alpha"] == pytest.approx(0.4)
     assert c.trend["toe"]["z"] == pytest.approx(0.4 * math.log(2 / 0.7) / math.hypot(0.03, 0.03))
@@ -82,8 +105,7 @@ def test_larger_grains_stiffer_is_outside_the_effect():
 
 
 def test_the_modulus_scatter_is_pooled_over_the_specimens_as_one_over_root_particles():
-    from liggghts_oedo.inference.across import MIN_MODULUS_SCATTER, pooled_scatter
-    # two specimens of 1,200 spheres, two seeds each: 11.6 % and 6.8 % -> 9.5 % both
+    # two specimens of one particle count: their estimates pooled, the same for both
     s = pooled_scatter([0.116, 0.068], [1200, 1200])
     assert s == pytest.approx([math.sqrt((0.116 ** 2 + 0.068 ** 2) / 2)] * 2)
     # four times the particles: half the scatter
@@ -109,20 +131,17 @@ def test_each_view_is_judged_on_its_own_and_the_significant_one_is_kept():
 
 def test_specimens_of_one_size_give_no_trend():
     c = candidate([30e9, 25e9], [0.03, 0.03], 0.07, 0.015, sizes=(0.7 * MM, 0.7 * MM))
-    assert c.skipped and "differ by less than 5 %" in c.skipped
+    assert c.fit.skipped and "differ by less than 5 %" in c.fit.skipped
 
 
 def specimen(verdict, before, after, floor=0.015):
-    from liggghts_oedo.inference.diagnose import Candidate, Diagnosis
-    c = Candidate("contact_plasticity", before, after, {}, 1,
-                  views={v: (before, after) for v in ("measured", "toe")},
-                  significant=verdict != "none")
+    c = Candidate("contact_plasticity", Fit(before, after, {}, 1,
+                                            {v: (before, after) for v in ("measured", "toe")}))
     noise = {"views": {v: {"baseline_error": before, "floor": floor} for v in ("measured", "toe")}}
     return Diagnosis(verdict, {}, [c], noise, [], 10, 3, 60.0)
 
 
 def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_all():
-    from liggghts_oedo.inference.across import joint_candidates
     floors = {"measured": 0.015, "toe": 0.015}
     # named in both, 6 -> 1.5 % in each: the material's effect
     [j] = joint_candidates([specimen("contact_plasticity", 0.06, 0.015),
@@ -140,13 +159,11 @@ def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_a
 
 
 def test_one_lab_is_no_diagnosis_across_specimens(tmp_path):
-    from test_calibrate import stand_in_lab
     with pytest.raises(DiagnosisError, match="at least two labs"):
         diagnose_specimens([stand_in_lab(tmp_path)], None)
 
 
 def test_the_command_line_takes_several_labs():
-    from liggghts_oedo.cli.main import build_parser
     args = build_parser().parse_args(["diagnose", "--lab", "a", "--lab", "b"])
     assert args.lab == ["a", "b"]
     assert build_parser().parse_args(["diagnose", "--lab", "a"]).lab == ["a"]
@@ -158,9 +175,6 @@ def specimen_lab(store_root, out, case, alpha, E=30e9, noise=0.004, reference_si
     """A lab folder of ``case`` with the size-dependent modulus hidden (alpha > 0), its
     reference size fixed for the material (uniform specimens: each is then a pack of
     modulus E (d / d_ref)^-alpha)."""
-    from liggghts_oedo.lab.format import read_lab
-    from liggghts_oedo.engine.runner import RunStore
-    from liggghts_oedo.lab.synth import synth
     case = case.with_values({E_KEY: E})
     if alpha:
         case = case.with_effect(ACROSS, {"exponent": alpha, "reference_size": reference_size})
@@ -176,10 +190,7 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
     0.4 % noise. Each specimen alone fits at its own modulus (size_dependent_stiffness
     is skipped there: one size); across them the moduli's trend is the verdict, with
     alpha near 2 and the error falling 3-fold. Strong, because on 500 spheres a
-    calibrated modulus scatters by 14-16 % between packings (measured with alpha 1:
-    24.8 and 11.9 GPa where the truth is 30 and 10.5, alpha 0.70 +- 0.20, 3.5
-    standard errors: no verdict)."""
-    from liggghts_oedo.engine.runner import Profile
+    calibrated modulus scatters between packings too much for a moderate exponent."""
     fine = Case.load(SMALL_CASE)
     # geometric similarity at one inertial number I = rate d sqrt(rho/p): the coarse
     # specimen loads at 0.7/2 of the fine one's strain rate (the same plate speed)
@@ -201,7 +212,6 @@ def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, 
         assert own["skipped"] and own["runs"] == 0
         assert spec["verdict"] == "none"
     assert "add-effect CASE size_dependent_stiffness --set exponent=" in diag.describe()
-    from liggghts_oedo.inference.across import plot_specimens
     paths = plot_specimens(diag, tmp_path)
     assert [p.name for p in paths] == ["diagnosis_fine.png", "diagnosis_coarse.png"]
     assert all(p.stat().st_size > 10_000 for p in paths)
@@ -219,22 +229,7 @@ def test_diagnose_across_specimens_names_the_hidden_size_dependent_modulus(
     control's 0.7 mm lab (d_ref = 0.7 mm: the same curve, byte for byte), so its
     diagnosis is found again in a kept run store. The size-dependent modulus is named
     and the RMS error over the specimens falls 3-fold, or to twice the floor; the
-    control gets "none".
-
-    Measured 2026-12-16 (2 cores, commit ac594f4): alpha 0.8: size_dependent_stiffness,
-    alpha 0.754 +- 0.14 (5.4 standard errors; toe view 0.93, 7.7), the RMS error over the
-    specimens 10.30 -> 2.48 % (4.2-fold); the specimens alone: none and none; 50
-    compressions, 17 packings, 7.3 min with the 0.7 mm specimen's diagnosis found in the
-    store (9.3 min fresh). Control: none (alpha 0.02 +- 0.16; alone: none and none).
-    With alpha 0.4 (19.8 GPa at 2 mm): the toe view's calibrated
-    moduli were 28.9 and 20.0 GPa, alpha 0.35 +- 0.13: 2.8 standard errors, no verdict.
-    At 1,200 spheres one packing's calibrated modulus scatters by 8-10 % (two seeds
-    each: 31.8 and 24.0 GPa against the baseline packing's 28.6), so two specimens
-    0.7 and 2 mm resolve alpha to 0.13 and name it from about 0.5 up."""
-    import os
-    from liggghts_oedo.inference.diagnose import timed_log
-    from liggghts_oedo.engine.executors import make_executor
-    from liggghts_oedo.engine.runner import Profile, RunStore
+    control gets "none". Results and minutes are in bench/RESULTS.md."""
     root = Path(os.environ.get("LIGGGHTS_OEDO_RUNS") or
                 tmp_path_factory.getbasetemp() / "diagnosis_runs")
     out = tmp_path_factory.mktemp(f"across_{'size' if alpha else 'control'}")
