@@ -79,9 +79,8 @@ def reasons_against(c: Candidate, views: dict, view: str) -> list[str]:
     if not (any(x["clear"] for x in views.values()) or by_features):
         reasons += [view_reason(v, x) for v, x in views.items()]
         if ev.feature_evidence >= FEATURE_Z:
-            last = list(views.values())[-1]   # the errors quoted are the last view's
             reasons.append(f"its signature feature moved ({ev.feature_note}), but the curve "
-                           f"error went {last['before']:.2%} -> {last['after']:.2%} "
+                           f"error went {d['before']:.2%} -> {d['after']:.2%} "
                            f"({view} view)")
         else:
             reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing "
