@@ -1,57 +1,17 @@
-"""Shared helpers of the test suite: paths, case-file writing, the engine run.
+"""Fixtures of the test suite, and the rule that the folders are the markers.
 
-Tests marked ``liggghts`` run the real binary; they are skipped (with the
-install hint) when it is not on PATH. The packing and compression of
-tests/data/small_case.toml are done once per session in a temporary run store
-and shared by every engine test.
+tests/unit needs no LIGGGHTS; tests/engine runs the real binary (marker ``liggghts``, skipped
+with the install hint when it is not on PATH); tests/slow holds the long studies (marker
+``slow``, run on purpose with -m slow). The packing and compression of
+tests/data/small_case.toml are done once per session in a temporary run store and shared by
+every engine test.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-
-TESTS = Path(__file__).resolve().parent
-ROOT = TESTS.parent
-DATA = TESTS / "data"
-FIXTURES = TESTS / "fixtures"
-SMALL_CASE = DATA / "small_case.toml"
-
-
-def toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    return repr(v)
-
-
-def toml_text(data: dict) -> str:
-    """A small TOML writer for case dicts: top-level scalars, then one table per section."""
-    def table(prefix: str, d: dict) -> list[str]:
-        out = [f"{k} = {toml_value(v)}" for k, v in d.items() if not isinstance(v, dict)]
-        for k, v in d.items():
-            if isinstance(v, dict):
-                name = f"{prefix}.{k}" if prefix else k
-                out += [f"\n[{name}]"] + table(name, v)
-        return out
-    return "\n".join(table("", data)) + "\n"
-
-
-def base_case() -> dict:
-    """A valid case as a dict of TOML values (the small test specimen)."""
-    return {
-        "name": "unit_case",
-        "specimen": {"cell_diameter": "6 mm", "particle_count": 500},
-        "psd": {"sizes": ["0.7 mm"], "mass_fractions": [1.0]},
-        "particle": {"density": "2023 kg/m^3", "youngs_modulus": "25 GPa",
-                     "poisson_ratio": 0.2, "friction": 0.5, "restitution": 0.5},
-        "packing": {"friction": 0.2, "youngs_modulus": "100 MPa", "seed": 10007},
-        "test": {"seating_stress": "50 kPa", "plate_speed": "200 mm/s",
-                 "stages": ["load to 5 MPa", "unload to 1 MPa", "load to 10 MPa"]},
-    }
+from helpers import DATA, FIXTURES, ROOT, SMALL_CASE, TESTS, base_case, toml_text  # noqa: F401
 
 
 @pytest.fixture
@@ -74,7 +34,17 @@ def liggghts_available() -> bool:
         return False
 
 
+FOLDER_MARKERS = {"engine": ("liggghts",), "slow": ("slow",)}
+
+
+@pytest.hookimpl(tryfirst=True)   # before -m deselects by marker
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        folder = Path(str(item.path)).relative_to(TESTS).parts[0]
+        for name in FOLDER_MARKERS.get(folder, ()):
+            item.add_marker(name)
+        if folder == "unit" and "liggghts" in item.keywords:
+            raise pytest.UsageError(f"{item.nodeid}: runs LIGGGHTS, so it belongs in tests/engine")
     if liggghts_available():
         return
     skip = pytest.mark.skip(reason="LIGGGHTS not found: sudo apt-get install -y liggghts")

@@ -12,14 +12,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import ROOT
 
-from liggghts_oedo.studies.psd_proppant import reproduce as rp
 from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.engine.runner import RunStore
 from liggghts_oedo.engine import simulation
-
-from conftest import ROOT
+from liggghts_oedo.engine.runner import RunStore
+from liggghts_oedo.studies.psd_proppant import reproduce as rp
 
 DECKS = ROOT / "decks"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -299,7 +298,11 @@ def test_linear_forces_use_the_type_pair_stiffness():
 
 
 def test_renders_are_made_off_screen(tmp_path):
-    from liggghts_oedo.decks.render import hertz_network, render_force_network, render_packing
+    from liggghts_oedo.decks.render import (
+        hertz_network,
+        render_force_network,
+        render_packing,
+    )
     rng = np.random.default_rng(3)
     # a loose cubic lattice with small random overlaps: 64 spheres, two sizes
     g = np.stack(np.meshgrid(*[np.arange(4)] * 3, indexing="ij"), -1).reshape(-1, 3)

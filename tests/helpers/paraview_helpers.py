@@ -1,0 +1,10 @@
+"""Helpers shared by the unit and engine tests of paraview."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+
+def pvd_entries(path):
+    return [(float(d.get("timestep")), path.parent / d.get("file"))
+            for d in ET.parse(path).getroot().iter("DataSet")]

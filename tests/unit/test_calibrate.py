@@ -1,0 +1,191 @@
+"""Calibration: the searches on stand-in objectives (no LIGGGHTS: the search loop is apart
+from the solver call), then the real thing on the shipped lab set, the CLI and its JSON.
+
+Stand-in model (exact where the search's physics holds): a toe of rearrangement that does
+not depend on the modulus, then Hertz-like strain gained beyond it that scales as
+E^(-2/3), plus optionally a plastic part that does not scale (the search's fixed-fabric
+prediction is then too short and it must iterate)."""
+
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace as NS
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import ROOT, SMALL_CASE
+from helpers.labs import stand_in_curve, stand_in_lab
+
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.inference.calibrate import (
+    Evaluation,
+    Parameter,
+    make_parameter,
+    nelder_mead,
+    parse_grid,
+    rise_note,
+    search_modulus,
+    search_packing_friction,
+    tidy,
+)
+from liggghts_oedo.lab.compare import compare, toe_reference
+from liggghts_oedo.lab.format import read_lab
+
+KEY = "particle.youngs_modulus"
+
+
+SHIPPED = ROOT / "lab" / "small_e32_noise0p4"
+
+
+
+
+@dataclass
+class FakeResult:
+    curve: pd.DataFrame
+    summary: dict = field(default_factory=lambda: {"initial_porosity": 0.45})
+
+
+class StandInObjective:
+    """The objective's interface (case, lab, modulus_range, evaluate) on the stand-in model."""
+
+    def __init__(self, lab, plastic=0.0):
+        self.case = Case.load(SMALL_CASE)
+        self.lab, self.plastic, self.modulus_range = lab, plastic, None
+        self.history = []
+
+    def evaluate(self, values):
+        E = values.get(KEY, self.case[KEY])
+        curve = stand_in_curve(E, self.plastic)
+        cmp = compare(curve, self.lab)
+        ev = Evaluation({KEY: E}, cmp.error, cmp, FakeResult(curve), Path("."), Path("."),
+                        True, 0.0)
+        self.history.append(ev)
+        return ev
+
+
+
+
+def grid_minimum(obj, lo=30e9, hi=34e9, n=81):
+    """The fine grid: 0.05 GPa steps around the truth."""
+    errs = [(E, obj.evaluate({KEY: E}).error) for E in np.linspace(lo, hi, n)]
+    return min(errs, key=lambda t: t[1])
+
+
+@pytest.mark.parametrize("plastic", [0.0, 0.3, 0.5])
+def test_modulus_search_reaches_the_fine_grid_minimum_in_at_most_5_runs(tmp_path, plastic):
+    lab = stand_in_lab(tmp_path, plastic=plastic, noise=0.004, seed=2)
+    obj = StandInObjective(lab, plastic)
+    res = search_modulus(obj, KEY, start=25e9, max_runs=5, log=lambda *a: None)
+    runs = len(obj.history)
+    E_grid, err_grid = grid_minimum(StandInObjective(lab, plastic))
+    assert runs <= 5
+    assert res.converged
+    assert res.error <= 1.01 * err_grid
+    assert res.value == pytest.approx(E_grid, rel=0.01)
+    if plastic == 0.0:      # the fixed-fabric law holds: the first prediction is nearly there
+        assert runs <= 3 and res.estimates[0] == pytest.approx(32e9, rel=0.01)
+
+
+def test_toe_reference_is_the_lab_strain_at_a_fifth_of_the_peak(tmp_path):
+    lab = stand_in_lab(tmp_path)
+    toe = toe_reference(lab)
+    assert toe.stress_MPa == pytest.approx(2.0, rel=0.01)
+    c = stand_in_curve(32e9)
+    first = c[c["stage"] == 1]
+    assert toe.lab_strain == pytest.approx(np.interp(2.0, first["axial_stress_MPa"],
+                                                     first["axial_strain"]), rel=0.01)
+
+
+def test_packing_friction_search_on_a_monotone_porosity(tmp_path):
+    """porosity(mu) rising and flattening like a real packing's: the secant finds mu for
+    porosity 0.458 within the tolerance in a few packings."""
+    measured = [(0.0, 0.4413), (0.1, 0.4502), (0.2, 0.4534), (0.35, 0.4561), (0.5, 0.4648)]
+
+    def porosity(mu):
+        return float(np.interp(mu, *zip(*measured)))
+
+    class PorosityObjective:
+        case = Case.load(SMALL_CASE)
+        pack_dir = Path("pack-0")
+        history = []
+
+        def evaluate_many(self, batch, kind="compression"):
+            mu = batch[0]["packing.friction"]
+            ev = Evaluation(batch[0], float("nan"), None,
+                            FakeResult(None, {"initial_porosity": porosity(mu)}), Path("."),
+                            Path(f"pack-{mu}"), True, 0.0, kind)
+            self.history.append(ev)
+            return [ev]
+
+    obj = PorosityObjective()
+    ps = search_packing_friction(obj, 0.4600, tol=0.002, first_porosity=porosity(0.2),
+                                 log=lambda *a: None)
+    assert abs(ps.porosity - 0.46) <= 0.002
+    assert len(obj.history) <= 3
+    assert ps.case["packing.friction"] == ps.value
+
+
+def test_nelder_mead_on_two_scaled_parameters():
+    target = {"particle.friction": 0.42, KEY: 31e9}
+    params = [Parameter("particle.friction", 0.1, 1.0), Parameter(KEY, 10e9, 80e9, log=True)]
+
+    class Quadratic:
+        calls = 0
+
+        def evaluate_many(self, batch):
+            return [self.evaluate(v) for v in batch]
+
+        def evaluate(self, v):
+            Quadratic.calls += 1
+            err = math.hypot(v["particle.friction"] - 0.42, math.log(v[KEY] / 31e9))
+            return Evaluation(dict(v), err, None, None, Path("."), Path("."), True, 0.0)
+
+    res = nelder_mead(Quadratic(), params, {"particle.friction": 0.6, KEY: 25e9},
+                      max_runs=60, xtol=0.002, ftol=1e-5, log=lambda *a: None)
+    assert res.values["particle.friction"] == pytest.approx(target["particle.friction"], abs=0.01)
+    assert res.values[KEY] == pytest.approx(target[KEY], rel=0.02)
+    assert Quadratic.calls <= 60
+
+
+def test_parameters_and_grids():
+    case = Case.load(SMALL_CASE)
+    p = make_parameter(case, "youngs_modulus")
+    assert p.key == KEY and p.log and p.lo == pytest.approx(5e9) and p.hi == pytest.approx(125e9)
+    assert p.from_unit(p.to_unit(32e9)) == pytest.approx(32e9)
+    key, vals = parse_grid(case, "youngs_modulus=10GPa:40GPa:7")
+    assert key == KEY and vals == pytest.approx([10e9, 15e9, 20e9, 25e9, 30e9, 35e9, 40e9])
+    assert parse_grid(case, "friction=0.3,0.5")[1] == [0.3, 0.5]
+    assert parse_grid(case, "youngs_modulus=10GPa:40GPa:3:log")[1] == pytest.approx(
+        [10e9, 20e9, 40e9], rel=1e-3)
+    with pytest.raises(ValueError, match="has no unit"):
+        parse_grid(case, "youngs_modulus=30")
+    with pytest.raises(ValueError, match="not a case key"):
+        make_parameter(case, "youngs_modulous")
+    assert tidy(3.14159e10) == 3.142e10
+
+
+def test_shipped_lab_set_has_no_trace_of_its_truth():
+    files = sorted(p.name for p in SHIPPED.iterdir())
+    assert {"curve.csv", "meta.json"} <= set(files)
+    meta = json.loads((SHIPPED / "meta.json").read_text())
+    text = json.dumps(meta).lower()
+    assert "modulus" not in text and "effect" not in text and "gpa" not in text
+    assert "small_0p7mm" not in text
+    header = (SHIPPED / "curve.csv").read_text().splitlines()[0]
+    assert header == "axial_strain,axial_stress_MPa,bottom_stress_MPa,porosity"
+    lab = read_lab(SHIPPED)
+    assert [s.label() for s in lab.stages] == [s.label() for s in Case.load(SMALL_CASE).stages]
+
+
+def test_a_rise_of_the_measured_error_is_said_and_explained():
+
+    def ev(err, toe):
+        return NS(error=err, comparison=NS(toe_corrected_error=toe))
+    note = rise_note(ev(0.0694, 0.0549), ev(0.1797, 0.0175))
+    assert "6.94% -> 17.97%" in note and "5.49% -> 1.75%" in note and "toe" in note
+    assert rise_note(ev(0.09, 0.08), ev(0.01, 0.01)) is None

@@ -1,0 +1,393 @@
+"""Diagnosis of the missing physics.
+
+Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
+rule, feature evidence); one real diagnosis of a strong hidden apparatus
+compliance on the small specimen's own packing runs by default (on another
+packing it is in the slow set); the full set of hidden-effect
+data sets (1,200 spheres, one per catalogue effect that acts within one curve, plus a
+control) is slow: ``pytest -m slow tests/test_diagnose.py``; the size-dependent modulus,
+which shows only across specimens, has its sets in tests/test_across.py."""
+
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+import shutil
+from types import SimpleNamespace
+
+import pandas as pd
+import pytest
+from helpers import ROOT, SMALL_CASE
+from helpers.diagnose_helpers import synth_lab  # noqa: F401
+from helpers.labs import stand_in_curve, stand_in_lab
+
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.cli.main import main
+from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.effects.signatures import curve_features
+from liggghts_oedo.engine.simulation import pack_definition
+from liggghts_oedo.inference.calibrate import (
+    PACK_AHEAD_PRIORITY,
+    LabObjective,
+    make_parameter,
+)
+from liggghts_oedo.inference.diagnose import (
+    E_KEY,
+    GRID,
+    Candidate,
+    DiagnosisError,
+    Evidence,
+    Fit,
+    Profiles,
+    ViewFit,
+    add_effect_command,
+    curve_as_lab,
+    diagnose,
+    feature_evidence,
+    feature_misfit,
+    grid_values,
+    judge,
+    lab_noise,
+    merged,
+    modulus_at_bound,
+    next_strength,
+    porosity_unmatched,
+    strength_parameter,
+    with_strain_limit,
+)
+from liggghts_oedo.lab.compare import compare
+
+DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
+
+
+def cand(name, after, sig=0.5, evidence=0.0, note="", parameters=None, added=1, views=None,
+         fits=None, baseline_views=None):
+    return Candidate(name, Fit(0.0, after, parameters or {}, added, views or {}, fits or {}),
+                     Evidence(signature_score=sig, feature_evidence=evidence, feature_note=note,
+                              baseline_views=baseline_views or {}))
+
+
+def viewed(name, measured, toe, **kw):
+    return cand(name, measured, views={"measured": (float("nan"), measured),
+                                       "toe": (float("nan"), toe)}, **kw)
+
+
+def flat(pairs):
+    return [x for p in pairs for x in p]
+
+
+def test_lab_noise_grows_with_the_noise_put_in(tmp_path):
+    quiet = lab_noise(stand_in_lab(tmp_path / "a", noise=0.0))[0]
+    low = lab_noise(stand_in_lab(tmp_path / "b", noise=0.003, seed=1))[0]
+    high = lab_noise(stand_in_lab(tmp_path / "c", noise=0.01, seed=1))[0]
+    assert quiet < 0.002
+    assert quiet < low < high
+    # the estimate is of the order of the noise put in (0.3 %, 1 % of full scale)
+    assert 0.001 < low < 0.01 and 0.004 < high < 0.03
+
+
+def test_a_model_curve_posing_as_lab_compares_to_zero_with_itself(tmp_path):
+    lab = stand_in_lab(tmp_path, noise=0.0)
+    curve = stand_in_curve(30e9).assign(bottom_stress_MPa=lambda d: d["axial_stress_MPa"])
+    as_lab = curve_as_lab(curve, lab, "model")
+    assert [b[2] for b in as_lab.branches()] == ["load", "unload", "reload"]
+    assert compare(curve, as_lab).error == pytest.approx(0.0, abs=1e-12)
+    assert compare(stand_in_curve(25e9), as_lab).error > 0.02
+
+
+def test_verdict_none_when_the_baseline_fits_to_noise():
+    verdict, ranked = judge([cand("wall_friction", 0.035), cand("contact_plasticity", 0.03)],
+                            e0=0.04, floor=0.03, n_eff=200)
+    assert verdict == "none"
+    assert "noise floor" in ranked[0].why
+
+
+def test_verdict_names_a_clear_improvement_and_prefers_fewer_parameters_on_a_tie():
+    a = cand("wall_friction", 0.02)
+    b = cand("particle_crushing", 0.02, added=3)
+    verdict, ranked = judge([b, a, cand("apparatus_compliance", 0.25)], e0=0.30, floor=0.02,
+                            n_eff=200)
+    assert verdict == "wall_friction"
+    assert [c.effect for c in ranked][:2] == ["wall_friction", "particle_crushing"]
+    assert not ranked[-1].significant          # 0.25 of 0.30: not enough
+
+
+def test_a_contradicting_signature_is_not_a_verdict():
+    verdict, ranked = judge([cand("apparatus_compliance", 0.02, sig=-0.9)], e0=0.30,
+                            floor=0.02, n_eff=200)
+    assert verdict == "none" and "contradicts" in ranked[0].why
+
+
+def test_judge_returns_new_candidates_and_leaves_the_given_ones_as_they_were():
+    given = viewed("wall_friction", 0.02, 0.03)
+    verdict, [judged] = judge([given], {"measured": 0.30, "toe": 0.30},
+                              {"measured": 0.02, "toe": 0.02}, n_eff=200)
+    assert verdict == "wall_friction" and judged is not given
+    assert given.judgement is None and not given.significant and given.why == ""
+    assert math.isnan(given.views["measured"][0]) and given.error_before == 0.0
+    assert judged.views["measured"] == (0.30, 0.02) and judged.error_before == 0.30
+
+
+def test_a_candidate_that_repacks_is_judged_against_the_best_of_the_baselines_packings():
+    """A control with no effect whose seed packing fits far better than the baseline's
+    own: a rolling resistance near zero, another packing at each run, beats the
+    baseline's packing, but against the best of the baseline's packings
+    (Evidence.baseline_views) it gains nothing."""
+    e0, floor = {"measured": 0.0624, "toe": 0.0154}, {"measured": 0.0176, "toe": 0.0166}
+    params = {"effects.rolling_resistance.coefficient": 0.0206}
+    rolling = viewed("rolling_resistance", 0.0164, 0.0090, parameters=params)
+    assert judge([rolling], e0, floor, n_eff=200)[0] == "rolling_resistance"
+    rolling = viewed("rolling_resistance", 0.0164, 0.0090,
+                     baseline_views={"measured": 0.0143, "toe": 0.0154})
+    verdict, [judged] = judge([rolling], e0, floor, n_eff=200)
+    assert verdict == "none"
+    assert judged.views["measured"] == (0.0143, 0.0164)
+
+
+def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
+    # measured view: packing scatter 2.6 % hides a fall of 5.0 -> 4.4 %; toe view: the
+    # scatter is 1 % and the same fit takes 5.3 -> 3.0 %
+    e0 = {"measured": 0.050, "toe": 0.053}
+    floor = {"measured": 0.026, "toe": 0.0105}
+    key = "effects.contact_plasticity.plasticity_ratio"
+    plastic = viewed("contact_plasticity", 0.044, 0.030,
+                     fits={"measured": ViewFit({key: 0.2}), "toe": ViewFit({key: 0.5})})
+    verdict, ranked = judge([plastic, viewed("wall_friction", 0.057, 0.044)], e0, floor,
+                            n_eff=200)
+    assert verdict == "contact_plasticity"
+    best = ranked[0]
+    assert best.view == "toe" and best.views["toe"] == (0.053, 0.030)
+    assert (best.error_before, best.error_after) == (0.053, 0.030)   # the judged view's
+    assert best.parameters == {key: 0.5}                              # fitted in that view
+    assert best.to_json()["parameters_by_view"]["measured"] == {key: 0.2}
+    assert best.views["measured"] == (0.050, 0.044)
+    assert "toe view" in best.why
+    assert not ranked[1].significant
+
+
+def test_no_view_clear_means_none_and_each_view_says_why():
+    e0 = {"measured": 0.050, "toe": 0.030}
+    floor = {"measured": 0.026, "toe": 0.0105}
+    verdict, ranked = judge([viewed("apparatus_compliance", 0.030, 0.024)], e0, floor, n_eff=200)
+    assert verdict == "none"
+    why = ranked[0].why
+    assert "measured view" in why and "toe view" in why
+
+
+def test_a_feature_match_counts_on_a_curve_at_its_noise_if_the_curve_stays_there():
+    """A baseline curve within twice its floors, its pack denser than the lab's by about
+    5 packing scatters: a rolling resistance that matches the porosity and leaves the
+    curve within a floor of where it was counts."""
+    e0 = {"measured": 0.0143, "toe": 0.0181}
+    floor = {"measured": 0.0173, "toe": 0.0103}
+    rolling = viewed("rolling_resistance", 0.0171, 0.0187, evidence=4.95,
+                     note="initial_porosity: 5.0 x")
+    verdict, ranked = judge([rolling, viewed("particle_crushing", 0.0132, 0.0154)], e0, floor,
+                            n_eff=200)
+    assert verdict == "rolling_resistance"
+    # the same feature, but the curve spoiled by more than the floor: no verdict, and why
+    worse = viewed("rolling_resistance", 0.0400, 0.0320, evidence=4.95,
+                   note="initial_porosity: 5.0 x")
+    verdict, ranked = judge([worse], e0, floor, n_eff=200)
+    assert verdict == "none" and "but the curve error went" in ranked[0].why
+
+
+def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
+    eff = CATALOGUE["wall_friction"]             # declares bottom_top_ratio: -1
+    residual = {"bottom_top_ratio": -0.40}
+    scales = {"bottom_top_ratio": 0.02}
+    z, note = feature_evidence(eff, residual, scales, {"bottom_top_ratio": 1.0},
+                               {"bottom_top_ratio": 0.62})
+    assert z == pytest.approx(20.0) and "bottom_top_ratio" in note
+    z, _ = feature_evidence(eff, residual, scales, {"bottom_top_ratio": 1.0},
+                            {"bottom_top_ratio": 0.95})          # the fit did not follow
+    assert z == 0.0
+
+
+def test_feature_misfit_counts_the_effects_features_in_packing_scatters():
+    lab = stand_in_curve(30e9)
+    lab["bottom_stress_MPa"] = 0.6 * lab["axial_stress_MPa"]
+    model = stand_in_curve(30e9)
+    model["bottom_stress_MPa"] = 0.8 * model["axial_stress_MPa"]
+    lab_feats, scales = curve_features(lab), {"bottom_top_ratio": 0.02}
+    wall = CATALOGUE["wall_friction"]
+    assert feature_misfit(wall, lab_feats, scales, model) == pytest.approx(10.0 ** 2)
+    model["bottom_stress_MPa"] = 0.6 * model["axial_stress_MPa"]
+    assert feature_misfit(wall, lab_feats, scales, model) == pytest.approx(0.0, abs=1e-12)
+    # an effect that declares no feature, or a lab that lacks it, adds nothing
+    assert feature_misfit(CATALOGUE["size_dependent_stiffness"], lab_feats, scales, model) == 0.0
+    assert feature_misfit(wall, curve_features(stand_in_curve(30e9)), scales, model) == 0.0
+
+
+def test_a_porosity_no_packing_friction_reaches_is_said_in_words():
+    ps = SimpleNamespace(porosity=0.4508, target=0.4720, value=1.1, trials=[0] * 4)
+    words = porosity_unmatched(ps)
+    assert "0.4508" in words and "1.1" in words and "4 packings" in words and "loose" in words
+    assert porosity_unmatched(SimpleNamespace(porosity=0.470, target=0.472, value=0.3,
+                                              trials=[0])) is None
+
+
+def test_a_modulus_on_its_search_bound_is_said_in_words():
+    case = Case.load(SMALL_CASE)                      # 25 GPa: bounds 5-125 GPa
+    par = make_parameter(case, E_KEY)
+    low = modulus_at_bound(5.05e9, par, 25e9)
+    assert "lower search bound" in low and "5.05 GPa" in low and "0.2 x" in low
+    assert "upper search bound" in modulus_at_bound(124e9, par, 25e9)
+    assert modulus_at_bound(30e9, par, 25e9) is None
+
+
+def test_an_unknown_effect_names_the_closest(tmp_path):
+    lab = stand_in_lab(tmp_path)
+    with pytest.raises(DiagnosisError, match="did you mean 'wall_friction'"):
+        diagnose(lab, Case.load(SMALL_CASE), ["wall_fricton"])
+
+
+def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
+    """A wall friction fitted to 0 is the baseline at another modulus: what it gains is
+    a luckier realisation, no verdict."""
+    e0 = {"measured": 0.0774, "toe": 0.0155}
+    floor = {"measured": 0.0113, "toe": 0.0098}
+    wall = viewed("wall_friction", 0.0282, 0.0209,
+                  parameters={"effects.wall_friction.friction": 0.0})
+    verdict, ranked = judge([wall], e0, floor, n_eff=200)
+    assert verdict == "none" and "off value" in ranked[0].why
+    wall = viewed("wall_friction", 0.0282, 0.0209,
+                  parameters={"effects.wall_friction.friction": 0.2755})
+    assert judge([wall], e0, floor, n_eff=200)[0] == "wall_friction"
+
+
+def test_a_judged_profile_stays_near_its_run_and_says_when_it_hits_the_edge():
+    prof = Profiles(None, -2 / 3, (1e9, 1e11), local=1.25)
+    assert prof.span_of(20e9) == pytest.approx((16e9, 25e9))
+    assert prof.span_of(1.1e9) == pytest.approx((1e9, 1.375e9))
+    run = SimpleNamespace(values={E_KEY: 20e9})
+    assert prof.at_edge(run, 24.99e9) and prof.at_edge(run, 16.01e9)
+    assert not prof.at_edge(run, 22e9)
+    assert not Profiles(None, -2 / 3, (1e9, 1e11)).at_edge(run, 60e9)
+
+
+def test_the_next_strength_is_the_predicted_minimum_at_its_nearest_runs_modulus():
+    E = {GRID[0]: 10e9, GRID[1]: 20e9, GRID[2]: 40e9}
+    # the curve alone: error^2 a parabola with its minimum at 0.6
+    rows = [(u, math.sqrt(0.01 + (u - 0.6) ** 2), E[u], {}) for u in GRID]
+    [(u, E_next)] = next_strength(rows, 0.0, 1 / 3)
+    assert u == pytest.approx(0.6, abs=0.005)
+    assert E_next == 20e9                       # the modulus the run at 0.5 was made at
+    # a failed run (inf) is left out; a worse rerun at one strength does not count
+    rows2 = rows + [(0.9, float("inf"), 5e9, {}), (GRID[1], 1.0, 1e9, {})]
+    assert flat(next_strength(rows2, 0.0, 1 / 3)) == pytest.approx([u, E_next])
+    # a softening effect: at the middle strength the run at the case's 25 GPa beat the
+    # one at the baseline's 9.2 GPa, at the top strength the other way round; the next
+    # run, just above the middle, goes at 25 GPa, not a modulus interpolated between
+    rows3 = [(GRID[1], 0.100, 25e9, {}), (GRID[1], 0.202, 9.17e9, {}),
+             (GRID[2], 0.232, 9.17e9, {}), (GRID[2], 0.411, 25e9, {}),
+             (GRID[0], 0.30, 25e9, {})]
+    [(u, E_next)] = next_strength(rows3, 0.0, 1 / 3)
+    assert GRID[1] + 0.03 < u < GRID[1] + 0.08 and E_next == 25e9
+
+
+def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_cannot():
+    """Contact plasticity: the curve error is flat at the grid's middle
+    and both ends nearly equal, while the permanent strain ratio, moving steadily with
+    the strength, crosses the lab's value at 0.63: the prediction goes there."""
+    lab, scatter = 0.869, 0.025
+    psr = {GRID[0]: 0.676, GRID[1]: 0.808, GRID[2]: 0.924}
+    err = {GRID[0]: 0.058, GRID[1]: 0.036, GRID[2]: 0.034}
+    rows = [(u, err[u], 25e9, {"permanent_strain_ratio": (lab - psr[u]) / scatter})
+            for u in GRID]
+    [(u, _)] = next_strength(rows, 0.0117 ** 2, 1 / 3)
+    cross = GRID[1] + (lab - psr[GRID[1]]) / (psr[GRID[2]] - psr[GRID[1]]) * (1 / 3)
+    assert u == pytest.approx(cross, abs=0.01)
+
+
+def test_the_next_strength_looks_beyond_the_grid_and_stops_on_a_run():
+    # the feature crosses the lab beyond the lowest strength: up to one spacing beyond
+    rows = [(u, 0.02, 20e9, {"f": (u - 0.05) * 10}) for u in GRID]
+    [(u, E)] = next_strength(rows, 1.0, 1 / 3)
+    assert u == pytest.approx(0.05, abs=0.005) and E == pytest.approx(20e9)
+    # the predicted best on a run: nothing more to run
+    rows = [(u, 0.02, 20e9, {"f": (u - GRID[1]) * 10}) for u in GRID]
+    assert next_strength(rows, 1.0, 1 / 3) == []
+    assert next_strength([], 1.0, 1 / 3) == []
+    # one run: nowhere better to go
+    assert next_strength([(0.5, 0.02, 2e9, {})], 0.0, 1 / 3) == []
+
+
+def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
+    """Crushing whose lowest grid strength collapsed, the features of the two that
+    finished pointing below them. The collapse owns the strengths nearer to it than to
+    a finished run: the next run goes to the edge of that, not into it."""
+    done = [(u, err, 10e9, {"stiffness_growth": z}) for u, err, z in
+            [(GRID[1], 0.20, 4.0), (GRID[2], 0.22, 8.0)]]
+    [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3)
+    assert u < GRID[1] - 0.1                  # without the failure: toward the collapse
+    [(u, _)] = next_strength(done, 0.02 ** 2, 1 / 3, failed=[GRID[0]])
+    assert u == pytest.approx((GRID[0] + GRID[1]) / 2, abs=0.005)
+    # the curve alone, its best at the middle and a shallow rise above: a failure made
+    # up as twice the worst error would move the parabola's minimum above the best run;
+    # left out, it stays there (a prediction on the run: nothing to run)
+    curve = [(GRID[1], 0.10, 25e9, {}), (GRID[2], 0.23, 25e9, {})]
+    assert next_strength(curve, 0.0, 1 / 3, failed=[GRID[0]]) == []
+    [(u, _)] = next_strength(curve + [(GRID[0], 0.46, 25e9, {})], 0.0, 1 / 3)
+    assert u > GRID[1] + 0.03
+
+
+def test_nearly_equal_runs_of_the_two_views_are_run_once():
+    out = merged([(0.60, 20e9), (0.62, 20e9 * 1.21), (0.9, 5e9)])
+    assert flat(out) == pytest.approx([0.61, 22e9, 0.9, 5e9])
+    assert merged([]) == []
+    # asked at moduli beyond a profile's reach of each other: two runs
+    assert flat(merged([(0.5, 9.2e9), (0.52, 25e9)])) == pytest.approx([0.5, 9.2e9, 0.52, 25e9])
+
+
+def test_a_candidate_run_stops_at_twice_the_labs_strain_but_not_below_five_percent():
+    case = Case.load(SMALL_CASE)
+    assert case["test.max_strain"] == pytest.approx(0.3)
+    lab = SimpleNamespace(curve=pd.DataFrame({"axial_strain": [0.0, 0.04, 0.0665, 0.05]}))
+    assert with_strain_limit(case, lab)["test.max_strain"] == pytest.approx(0.133)
+    lab.curve["axial_strain"] *= 0.1                       # a stiff lab: the floor holds
+    assert with_strain_limit(case, lab)["test.max_strain"] == pytest.approx(0.05)
+    lab.curve["axial_strain"] *= 100                       # a soft lab: the case's own limit
+    assert with_strain_limit(case, lab) is case
+
+
+def test_the_packings_a_candidate_grid_needs_are_packed_ahead_as_its_runs_will_ask():
+    """While the baseline's modulus search runs one compression at a time, an idle
+    worker packs the grids of the candidates that change the packing: those packings
+    must be the ones the candidate's runs look up later, at whatever modulus."""
+    submitted, priorities = [], []
+    executor = SimpleNamespace(jobs=2, submit=lambda fn, job, priority=0: (
+        submitted.append(job), priorities.append(priority)))
+    lab = SimpleNamespace(curve=pd.DataFrame({"axial_stress_MPa": [0.0, 12.0, 30.0]}))
+    case = Case.load(DIAGNOSIS_CASE)
+    obj = LabObjective(case, None, None, None, executor)
+    c, key, par = strength_parameter("rolling_resistance", case, lab)
+    obj.pack_ahead(grid_values(par, key), case=c)
+    assert len(submitted) == len(GRID)
+    assert priorities == [PACK_AHEAD_PRIORITY] * len(GRID) and PACK_AHEAD_PRIORITY < 0
+    # the candidate's grid: at the calibrated modulus, with its strain limit
+    later = c.with_values({"particle.youngs_modulus": 9.2e9, "test.max_strain": 0.07})
+    for job, g in zip(submitted, grid_values(par, key)):
+        assert job.case.effects["rolling_resistance"]["coefficient"] == g[key]
+        assert pack_definition(job.case) == pack_definition(later.with_values(g))
+    assert len({json.dumps(pack_definition(j.case), sort_keys=True) for j in submitted}) == 3
+    # with one worker nothing is packed ahead: it would only serialise the same work
+    assert LabObjective(case, None, None, None, SimpleNamespace(jobs=1)).pack_ahead(
+        grid_values(par, key), case=c) == []
+
+
+def test_the_add_effect_command_of_a_verdict_writes_its_fitted_parameters(tmp_path):
+    params = {"particle.youngs_modulus": 20.86e9,
+              "effects.size_dependent_stiffness.exponent": 0.7542,
+              "effects.size_dependent_stiffness.reference_size": 1.183e-3}
+    cmd = add_effect_command("size_dependent_stiffness", params)
+    case = tmp_path / "case.toml"
+    shutil.copy(SMALL_CASE, case)
+    argv = shlex.split(cmd)
+    assert argv[:3] == ["liggghts-oedo", "add-effect", "CASE"]
+    main(["add-effect", str(case)] + argv[3:])
+    eff = Case.load(case).effects["size_dependent_stiffness"]
+    assert eff["exponent"] == pytest.approx(0.7542)
+    assert eff["reference_size"] == pytest.approx(1.183e-3)
