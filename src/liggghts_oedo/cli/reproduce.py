@@ -4,15 +4,15 @@ from __future__ import annotations
 from dataclasses import replace
 
 from liggghts_oedo.cli import options
-from liggghts_oedo.studies.psd_proppant.reproduce import (
+from liggghts_oedo.studies.psd_proppant.plan import (
     FULL,
     QUICK,
     add_calibration_estimate,
     load_paper_cases,
     plan,
     planned_cost,
-    reproduce_paper,
 )
+from liggghts_oedo.studies.psd_proppant.reproduce import reproduce_paper
 
 
 def cmd_reproduce(args):
@@ -34,7 +34,8 @@ def cmd_reproduce(args):
         return
     reproduce_paper(settings, args.decks, args.output, store, profile, args.jobs, args.lab,
                     budget_hours=None if args.yes else args.budget_hours,
-                    progress=False if args.no_progress else None, force=args.force)
+                    progress=False if args.no_progress else None, force=args.force,
+                    previous=args.previous)
 
 
 def add_commands(sub, common):
@@ -52,6 +53,10 @@ def add_commands(sub, common):
                    help="LIGGGHTS runs at a time, >= 1 (default 1)")
     p.add_argument("--lab", help="lab folder to calibrate E against (default: a lab-format curve "
                                  "made by liggghts_oedo.lab.synth from the E = 32 GPa case)")
+    p.add_argument("--previous", metavar="DIR",
+                   help="an earlier result folder (runs.csv, table3.csv, curves/): the README "
+                        "then says what changed, run by run, and whether each earlier run "
+                        "passes the energy gate")
     p.add_argument("--estimate", action="store_true", help="print the plan and its cost, run nothing")
     p.add_argument("--no-calibration", action="store_true",
                    help="skip the calibration of E against the lab curve")
