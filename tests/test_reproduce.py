@@ -446,7 +446,9 @@ def test_quick_reproduction_writes_the_whole_folder(tmp_path):
     out = tmp_path / "paper-quick"
     store = RunStore(tmp_path / "runs")
     lines = []
-    reproduce.reproduce_paper(plan.QUICK, DECKS, out, store, jobs=1, log=lambda *a, **k: lines.append(a[0]))
+    with simulation.accepting_invalid_runs():   # --quick proves the plumbing, not the physics
+        reproduce.reproduce_paper(plan.QUICK, DECKS, out, store, jobs=1,
+                                  log=lambda *a, **k: lines.append(a[0]))
     assert lines[0].startswith("plan: ")
     assert sum(line.startswith("[") for line in lines) == len(plan.plan(plan.QUICK, plan.load_paper_cases(DECKS)))
     for name in ("README.md", "COMMAND.txt", "table3.csv", "table3.md", "runs.csv", "findings.json",
@@ -480,8 +482,9 @@ def test_quick_reproduction_writes_the_whole_folder(tmp_path):
                                                    spun_up["plate_z_m"], math.pi * D ** 2 / 4)[1]
     spun_up.to_csv(spun, index=False)
     second = tmp_path / "second"
-    reproduce.reproduce_paper(plan.QUICK, DECKS, second, store, jobs=1, previous=earlier,
-                              log=lambda *a, **k: None)
+    with simulation.accepting_invalid_runs():
+        reproduce.reproduce_paper(plan.QUICK, DECKS, second, store, jobs=1, previous=earlier,
+                                  log=lambda *a, **k: None)
     for name in ("table3.csv", "runs.csv", "findings.json"):
         assert (second / name).read_text() == (out / name).read_text(), name
     text = (second / "README.md").read_text()

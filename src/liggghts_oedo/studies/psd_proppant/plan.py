@@ -123,9 +123,9 @@ def apply_settings(case: Case, pack: str, settings: Settings) -> Case:
 
 def with_tall_ring(case: Case) -> Case:
     """The case with a packing ring that reaches 2 largest diameters above the insertion
-    cloud: a sphere splashed up by the pour cannot leave over the rim (a 4 x 2.5 mm
-    gap-graded cell lost one that way). The test deck cuts the ring to the pack, so this
-    costs nothing there; a case that is tall enough already is returned unchanged."""
+    cloud, so that a sphere splashed up by the pour cannot leave over the rim. The test
+    deck cuts the ring to the pack, so this costs nothing there; a case that is tall
+    enough already is returned unchanged."""
     geo = geometry(case)
     need = geo.insertion_zhi + 2 * max(case.psd.d)
     if geo.cell_height >= need:
