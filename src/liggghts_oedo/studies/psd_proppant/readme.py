@@ -99,6 +99,7 @@ def readme(inp: ReadmeInputs) -> str:
            "renders": inp.renders, "min_force_fraction": MIN_FORCE_FRACTION,
            "full_cells": [(PACK_LABELS[p], t) for p, t in inp.full_cells.items()],
            "study_cell": STUDY_CELL_MM, "why": why_section(inp, main),
+           "ref_pack": PACK_LABELS["0p7mm"],
            "previous": previous_section(inp.comparison)}
     return environment().get_template("README.md.j2").render(**ctx)
 
