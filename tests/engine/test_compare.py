@@ -9,7 +9,7 @@ import json
 
 import pytest
 from helpers import ROOT, SMALL_CASE
-from helpers.compare_helpers import lab  # noqa: F401
+from helpers.compare import lab  # noqa: F401
 
 from liggghts_oedo.cli.main import main
 from liggghts_oedo.lab.compare import (

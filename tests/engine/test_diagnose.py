@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import pytest
 from helpers import SMALL_CASE
-from helpers.diagnose_helpers import synth_lab  # noqa: F401
+from helpers.diagnose import synth_lab  # noqa: F401
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.engine.runner import Profile

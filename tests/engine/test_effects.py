@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.effects_helpers import case, run, two_sizes  # noqa: F401
+from helpers.effects import case, run, two_sizes  # noqa: F401
 
 from liggghts_oedo.analysis.parse import iter_dump, read_data_file
 from liggghts_oedo.case.geometry import geometry

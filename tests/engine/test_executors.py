@@ -7,7 +7,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 from helpers import ROOT, SMALL_CASE
-from helpers.executors_helpers import _dask_cluster  # noqa: F401
+from helpers.executors import _dask_cluster  # noqa: F401
 
 from liggghts_oedo.cli.main import main
 from liggghts_oedo.engine.executors import (

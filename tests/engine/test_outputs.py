@@ -7,7 +7,7 @@ import json
 
 import pytest
 from helpers import ROOT
-from helpers.outputs_helpers import _pattern, _under, check, documented, leaves  # noqa: F401
+from helpers.outputs import _pattern, _under, check, documented, leaves  # noqa: F401
 
 DOC = ROOT / "docs" / "outputs.md"
 

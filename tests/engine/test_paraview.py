@@ -6,7 +6,7 @@ from __future__ import annotations
 import meshio
 import numpy as np
 import pytest
-from helpers.paraview_helpers import pvd_entries  # noqa: F401
+from helpers.paraview import pvd_entries  # noqa: F401
 
 from liggghts_oedo.analysis.parse import iter_dump
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 from helpers import ROOT, SMALL_CASE
-from helpers.diagnose_helpers import synth_lab  # noqa: F401
+from helpers.diagnose import synth_lab  # noqa: F401
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.engine.executors import make_executor

@@ -7,7 +7,7 @@ effect leaves its declared signature against the baseline on the same packing. (
 from __future__ import annotations
 
 import pytest
-from helpers.effects_helpers import case, run, two_sizes  # noqa: F401
+from helpers.effects import case, run, two_sizes  # noqa: F401
 
 from liggghts_oedo.decks.context import test_context as oedometer_context  # not a test
 from liggghts_oedo.engine.runner import Profile

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
-from helpers.compare_helpers import lab  # noqa: F401
+from helpers.compare import lab  # noqa: F401
 from helpers.labs import META, elog_curve, model_from, protocol_curve, write_lab
 
 from liggghts_oedo.lab.compare import (

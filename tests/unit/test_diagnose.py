@@ -20,7 +20,7 @@ from types import SimpleNamespace
 import pandas as pd
 import pytest
 from helpers import ROOT, SMALL_CASE
-from helpers.diagnose_helpers import synth_lab  # noqa: F401
+from helpers.diagnose import synth_lab  # noqa: F401
 from helpers.labs import stand_in_curve, stand_in_lab
 
 from liggghts_oedo.case.schema import Case

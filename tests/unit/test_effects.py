@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from helpers import SMALL_CASE
-from helpers.effects_helpers import case, run, two_sizes  # noqa: F401
+from helpers.effects import case, run, two_sizes  # noqa: F401
 
 from liggghts_oedo import effects
 from liggghts_oedo.case.effect_table import write_effect
@@ -91,7 +91,7 @@ def loaded_atoms(n, mean_stress, d=0.7e-3):
     return {i: (d / 2, s, s, s) for i in range(1, n + 1)}
 
 
-def synthetic_curve(permanent=0.5, n=200):
+def loading_loop_curve(permanent=0.5, n=200):
     """Load to 10 (strain ~ sigma^(2/3)), unload to 1 along a stiffer line, reload to 12."""
     s_load = np.linspace(0.05, 10, n)
     e_load = 0.03 * (s_load / 10) ** (2 / 3)
@@ -456,7 +456,7 @@ def test_crushing_step_script_round_trip(tmp_path):
 
 
 def test_curve_features_of_a_known_curve():
-    f = curve_features(synthetic_curve(permanent=0.6))
+    f = curve_features(loading_loop_curve(permanent=0.6))
     assert f["permanent_strain_ratio"] == pytest.approx(0.6, rel=1e-6)
     assert f["bottom_top_ratio"] == pytest.approx(0.9)
     assert f["initial_porosity"] == 0.42
@@ -466,7 +466,7 @@ def test_curve_features_of_a_known_curve():
 
 
 def test_branches_are_found_from_the_stress_alone():
-    c = synthetic_curve()
+    c = loading_loop_curve()
     derived = branch_labels(c["axial_stress_MPa"])
     assert (derived == c["branch"].to_numpy()).mean() > 0.98
     f1 = curve_features(c)
@@ -488,7 +488,7 @@ def test_signature_scores_follow_the_declared_directions():
     # a residual scale (e.g. packing scatter) makes the same residual count less
     small = wall.signature_score({"bottom_top_ratio": -0.01})
     assert wall.signature_score({"bottom_top_ratio": -0.01}, {"bottom_top_ratio": 0.1}) < small
-    res = residual_features(synthetic_curve(0.7), synthetic_curve(0.5))
+    res = residual_features(loading_loop_curve(0.7), loading_loop_curve(0.5))
     assert res["permanent_strain_ratio"] == pytest.approx(0.2, rel=1e-6)
     assert plastic.signature_score(res) > 0.5
     assert CATALOGUE["apparatus_compliance"].signature_score(res) < 0

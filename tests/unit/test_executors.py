@@ -9,7 +9,7 @@ import time
 
 import pytest
 from helpers import SMALL_CASE
-from helpers.executors_helpers import _dask_cluster  # noqa: F401
+from helpers.executors import _dask_cluster  # noqa: F401
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.engine.executors import (

@@ -8,7 +8,7 @@ import json
 import meshio
 import numpy as np
 import pytest
-from helpers.paraview_helpers import pvd_entries  # noqa: F401
+from helpers.paraview import pvd_entries  # noqa: F401
 
 from liggghts_oedo.analysis.parse import Snapshot
 from liggghts_oedo.report.paraview import (

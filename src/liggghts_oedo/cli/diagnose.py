@@ -9,6 +9,7 @@ import pandas as pd
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
+from liggghts_oedo.cli.common import profile_from, store_from
 from liggghts_oedo.engine.executors import make_executor
 from liggghts_oedo.engine.results import ResultFolder, write_json
 from liggghts_oedo.inference.across import diagnose_specimens, plot_specimens
@@ -47,7 +48,7 @@ def cmd_diagnose(args):
     folder = ResultFolder(args.output, force=args.force) if args.output else None
     effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
     executor = make_executor(args.jobs, args.scheduler)
-    kw = dict(store=args._store(args), profile=args._profile(args), executor=executor,
+    kw = dict(store=store_from(args), profile=profile_from(args), executor=executor,
               seeds=args.seeds, packing_friction=not args.no_packing_friction)
     try:
         if len(labs) > 1:

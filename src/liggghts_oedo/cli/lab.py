@@ -8,6 +8,7 @@ from pathlib import Path
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
+from liggghts_oedo.cli.common import profile_from, store_from
 from liggghts_oedo.core.errors import OedoError, UsageError
 from liggghts_oedo.engine.executors import make_executor
 from liggghts_oedo.engine.results import (
@@ -128,7 +129,7 @@ def cmd_compare(args):
             "case-from-lab")
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-vs-{lab.name}",
                           force=args.force)
-    res = run_case(case, args._store(args), args._profile(args),
+    res = run_case(case, store_from(args), profile_from(args),
                    progress=False if args.no_progress else None)
     cmp = compare(res, lab)
     print(cmp.describe())
@@ -170,7 +171,7 @@ def cmd_calibrate(args):
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-calibrated-{lab.name}",
                           force=args.force)
     with _executor(args) as ex:
-        cal = calibrate(case, lab, params, store=args._store(args), profile=args._profile(args),
+        cal = calibrate(case, lab, params, store=store_from(args), profile=profile_from(args),
                         executor=ex, packing_friction=args.packing_friction,
                         porosity_tol=args.porosity_tol, max_runs=args.max_runs,
                         bounds=bounds, sensitivity_runs=args.sensitivity_runs)
@@ -212,7 +213,7 @@ def cmd_sweep(args):
                           f"{case.name}-sweep-{'-'.join(k.split('.')[-1] for k in keys)}",
                           force=args.force)
     with _executor(args) as ex:
-        table = sweep(case, grid, lab, store=args._store(args), profile=args._profile(args),
+        table = sweep(case, grid, lab, store=store_from(args), profile=profile_from(args),
                       executor=ex)
     cols = keys + [c for c in ("error", "initial_porosity", "constrained_modulus_MPa",
                                "max_axial_strain", "executed") if c in table]
@@ -238,7 +239,7 @@ def cmd_synth(args):
         if k not in KNOWN_CHOICES:
             raise UsageError(f"--known {k!r}: choose from {', '.join(KNOWN_CHOICES)}")
     out = synth(case, args.output, noise=args.noise, seed=args.seed, force=args.force,
-                store=args._store(args), profile=args._profile(args),
+                store=store_from(args), profile=profile_from(args),
                 progress=False if args.no_progress else None, truth=args.truth, known=known,
                 command=command_line(), record_command=args.record_command)
     print(f"lab data in {out}/ (curve.csv, meta.json)" +

@@ -189,8 +189,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None):
     """Run one command; exit 1 on bad data or a failed run, 2 on a usage error (see EPILOG)."""
     args = build_parser().parse_args(argv)
-    # removed once every command uses cli.common
-    args._store, args._profile = store_from, profile_from
     try:
         with accepting_invalid_runs(getattr(args, "accept_invalid", False)):
             args.func(args)

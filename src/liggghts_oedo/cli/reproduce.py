@@ -1,9 +1,13 @@
 """liggghts-oedo reproduce paper: the reference study, planned, estimated and run."""
 from __future__ import annotations
 
+import sys
+from contextlib import nullcontext
 from dataclasses import replace
 
 from liggghts_oedo.cli import options
+from liggghts_oedo.cli.common import profile_from, store_from
+from liggghts_oedo.engine.simulation import accepting_invalid_runs
 from liggghts_oedo.studies.psd_proppant.plan import (
     FULL,
     QUICK,
@@ -21,7 +25,7 @@ def cmd_reproduce(args):
         settings = replace(settings, calibration=False)
     if args.no_renders:
         settings = replace(settings, renders=False)
-    store, profile = args._store(args), args._profile(args)
+    store, profile = store_from(args), profile_from(args)
     if args.estimate:
         cases = load_paper_cases(args.decks)
         specs = plan(settings, cases)
@@ -32,10 +36,15 @@ def cmd_reproduce(args):
             print(f"  {r['key']:<32} {int(r['particles']):>7} particles  pack {r['pack_s']:6.0f} s"
                   f"  test {r['test_s']:6.0f} s{'  (in the run store)' if r['cached'] else ''}")
         return
-    reproduce_paper(settings, args.decks, args.output, store, profile, args.jobs, args.lab,
-                    budget_hours=None if args.yes else args.budget_hours,
-                    progress=False if args.no_progress else None, force=args.force,
-                    previous=args.previous)
+    if args.quick:
+        # a pipeline check at a fast plate: its runs may fail the energy gate, and are used
+        print("liggghts-oedo: warning: --quick accepts runs that fail the energy gate "
+              "(tiny cells, fast plate); its numbers are not physics", file=sys.stderr)
+    with accepting_invalid_runs() if args.quick else nullcontext():
+        reproduce_paper(settings, args.decks, args.output, store, profile, args.jobs, args.lab,
+                        budget_hours=None if args.yes else args.budget_hours,
+                        progress=False if args.no_progress else None, force=args.force,
+                        previous=args.previous)
 
 
 def add_commands(sub, common):

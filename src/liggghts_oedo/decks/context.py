@@ -19,7 +19,11 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from liggghts_oedo.case.geometry import PLATE_SEGMENTS, Geometry, geometry  # geometry: also for callers
+from liggghts_oedo.case.geometry import (  # geometry: also for callers
+    PLATE_SEGMENTS,
+    Geometry,
+    geometry,
+)
 from liggghts_oedo.case.schema import Case, Stage
 from liggghts_oedo.core.files import atomic_write
 from liggghts_oedo.core.format import number

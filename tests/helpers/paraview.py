@@ -1,4 +1,4 @@
-"""Helpers shared by the unit and engine tests of paraview."""
+"""Helpers shared by the unit, engine and slow tests of paraview."""
 
 from __future__ import annotations
 

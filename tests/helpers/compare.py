@@ -1,4 +1,4 @@
-"""Helpers shared by the unit and engine tests of compare."""
+"""Helpers shared by the unit, engine and slow tests of compare."""
 
 from __future__ import annotations
 

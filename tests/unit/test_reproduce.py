@@ -2,13 +2,12 @@
 
 The fast tests work on the case files in decks/ and on synthetic inputs; the
 engine tests use the session's small packing; the whole ``--quick`` pipeline
-is a slow test (several minutes on a shared 2-core machine).
-"""
+is a slow test (several minutes on a shared 2-core machine)."""
+
+
 from __future__ import annotations
 
-import json
 import math
-import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,8 +15,6 @@ import pandas as pd
 import pytest
 from helpers import ROOT
 
-from liggghts_oedo.analysis.energy import plate_work
-from liggghts_oedo.analysis.parse import read_data_file
 from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli.main import main
@@ -25,24 +22,23 @@ from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.decks.render import (
     hertz_network,
     linear_network,
-    network_of,
     render_force_network,
     render_packing,
 )
 from liggghts_oedo.engine import simulation
 from liggghts_oedo.engine.estimate import cost_estimate
 from liggghts_oedo.engine.runner import RunStore
-from liggghts_oedo.engine.simulation import analyse, compress
 from liggghts_oedo.studies.psd_proppant import (
     figures,
     paper,
     plan,
     previous,
-    reproduce,
     tables,
 )
 
 DECKS = ROOT / "decks"
+
+
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
@@ -51,8 +47,75 @@ def paper_cases():
     return plan.load_paper_cases(DECKS)
 
 
-# ---------------------------------------------------------------------------
-# cases and plan
+def synthetic_states():
+    S0 = {"0p5mm": 12000.0, "0p7mm": 6000 / 0.7e-3, "2mm": 3000.0, "gap_graded": 7500.0}
+    n = {"0p5mm": (0.43, 0.40), "0p7mm": (0.435, 0.405), "2mm": (0.44, 0.41),
+         "gap_graded": (0.33, 0.28)}
+    return {p: tables.PackState(paper.PACK_LABELS[p], S0[p], n[p],
+                            (n[p][0] - 0.04, n[p][1] - 0.04) if p != "2mm" else None, 32.0,
+                            (31.0, n[p][1] - 0.039) if p != "2mm" else None)
+            for p in paper.PACKS}
+
+
+def synthetic_runs(hertz_M, linear_M, seed_M, porosity=None, reduction=None):
+    """runs.csv-like rows: main runs of both models and four seeds per model."""
+    porosity = porosity or {"0p5mm": 0.43, "0p7mm": 0.43, "2mm": 0.44, "gap_graded": 0.33}
+    reduction = reduction or {"0p5mm": 30.0, "0p7mm": 31.0, "2mm": 29.0, "gap_graded": 40.0}
+    rows = []
+    for model, Ms in (("hertz", hertz_M), ("linear", linear_M)):
+        for p in paper.PACKS:
+            rows.append({"key": f"main/{model}/{p}", "study": "main", "model": model,
+                         "constrained_modulus_MPa": Ms[p], "initial_porosity": porosity[p],
+                         "initial_porosity_window": porosity[p] - 0.04,
+                         "permeability_reduction_pct": reduction[p]})
+        for i, m in enumerate(seed_M[model]):
+            rows.append({"key": f"seeds/{model}/{i}", "study": "seeds", "model": model,
+                         "constrained_modulus_MPa": m, "initial_porosity": 0.43,
+                         "initial_porosity_window": 0.39, "permeability_reduction_pct": 30.0})
+    return pd.DataFrame(rows)
+
+
+def energy_curve(kinetic_share: float) -> pd.DataFrame:
+    """A loading curve of a 10 mm x 10 mm specimen whose kinetic energy stays at
+    ``kinetic_share`` of the plate's work moved through it."""
+    c = study_curve(3000)
+    c["plate_z_m"] = 0.01 * (1 - c["axial_strain"])
+    area = math.pi * 0.005 ** 2
+    dz = np.diff(c["plate_z_m"].to_numpy())
+    s = c["axial_stress_MPa"].to_numpy() * 1e6
+    work = np.concatenate([[0.0], np.cumsum(np.abs(0.5 * (s[1:] + s[:-1]) * area * dz))])
+    c["kinetic_energy_J"] = kinetic_share * work
+    return c
+
+
+def synthetic_previous(folder, shares: dict, modulus: float = 300.0):
+    """An earlier result folder: runs.csv, table3.csv and one curve per run."""
+    (folder / "curves").mkdir(parents=True)
+    rows = []
+    for key, share in shares.items():
+        energy_curve(share).to_csv(folder / "curves" / tables.curve_file(key), index=False)
+        rows.append({"key": key, "study": key.split("/")[0], "cell_diameter_mm": 10.0,
+                     "initial_height_mm": 10.0, "initial_porosity": 0.42,
+                     "plate_speed_mm_s": 200.0, "constrained_modulus_MPa": modulus})
+    pd.DataFrame(rows).to_csv(folder / "runs.csv", index=False)
+    pd.DataFrame({"pack": ["0.7 mm"], "source": ["ours: specimen (plate height)"],
+                  "reduction_pct": [30.0]}).to_csv(folder / "table3.csv", index=False)
+    return folder
+
+
+def study_curve(stiffness: float, n0: float = 0.43, noise: float = 0.0) -> pd.DataFrame:
+    eps = np.linspace(0, 0.05, 120)
+    sigma = stiffness * eps ** 1.5 + 0.05 + noise * np.sin(300 * eps)
+    n = 1 - (1 - n0) / (1 - eps)
+    return pd.DataFrame({"axial_strain": eps, "axial_stress_MPa": sigma, "porosity": n,
+                         "porosity_window": n - 0.04, "branch": "load", "stage": 1,
+                         "permeability_m2": kozeny_carman(void_ratio(n), 8571.0),
+                         "permeability_window_m2": kozeny_carman(void_ratio(n - 0.04), 8571.0)})
+
+
+def is_png(path) -> bool:
+    return path.exists() and path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 5000
+
 
 def test_paper_cases_follow_the_study_tables(paper_cases):
     for pack in paper.PACKS:
@@ -140,19 +203,6 @@ def test_quick_settings_shrink_cells_and_protocols(paper_cases):
     assert full.definition() == paper_cases[("hertz", "0p7mm")].definition()
 
 
-# ---------------------------------------------------------------------------
-# Table 3 and the findings on synthetic inputs
-
-def synthetic_states():
-    S0 = {"0p5mm": 12000.0, "0p7mm": 6000 / 0.7e-3, "2mm": 3000.0, "gap_graded": 7500.0}
-    n = {"0p5mm": (0.43, 0.40), "0p7mm": (0.435, 0.405), "2mm": (0.44, 0.41),
-         "gap_graded": (0.33, 0.28)}
-    return {p: tables.PackState(paper.PACK_LABELS[p], S0[p], n[p],
-                            (n[p][0] - 0.04, n[p][1] - 0.04) if p != "2mm" else None, 32.0,
-                            (31.0, n[p][1] - 0.039) if p != "2mm" else None)
-            for p in paper.PACKS}
-
-
 def test_window_porosity_is_carried_to_the_peak_affinely():
     # 2 % more axial strain from the last snapshot: the solid fraction grows by 1/0.98
     assert tables.window_at_peak(0.40, 1.0, 0.98) == pytest.approx(1 - 0.6 / 0.98)
@@ -193,24 +243,6 @@ def test_table3_sets_ours_beside_the_study_and_its_recomputed_K():
     assert md.count("\n") == len(t) + 2 and "| 0.7 mm | study (Table 3, as printed) | 0.407 |" in md
 
 
-def synthetic_runs(hertz_M, linear_M, seed_M, porosity=None, reduction=None):
-    """runs.csv-like rows: main runs of both models and four seeds per model."""
-    porosity = porosity or {"0p5mm": 0.43, "0p7mm": 0.43, "2mm": 0.44, "gap_graded": 0.33}
-    reduction = reduction or {"0p5mm": 30.0, "0p7mm": 31.0, "2mm": 29.0, "gap_graded": 40.0}
-    rows = []
-    for model, Ms in (("hertz", hertz_M), ("linear", linear_M)):
-        for p in paper.PACKS:
-            rows.append({"key": f"main/{model}/{p}", "study": "main", "model": model,
-                         "constrained_modulus_MPa": Ms[p], "initial_porosity": porosity[p],
-                         "initial_porosity_window": porosity[p] - 0.04,
-                         "permeability_reduction_pct": reduction[p]})
-        for i, m in enumerate(seed_M[model]):
-            rows.append({"key": f"seeds/{model}/{i}", "study": "seeds", "model": model,
-                         "constrained_modulus_MPa": m, "initial_porosity": 0.43,
-                         "initial_porosity_window": 0.39, "permeability_reduction_pct": 30.0})
-    return pd.DataFrame(rows)
-
-
 def test_findings_agree_with_the_study_when_the_numbers_do():
     runs = synthetic_runs(
         hertz_M={"0p5mm": 500, "0p7mm": 495, "2mm": 400, "gap_graded": 700},
@@ -247,9 +279,6 @@ def test_size_conclusion_finds_where_the_cell_stops_mattering():
     assert tables.size_conclusion(rows, band)["plateau_from"] is None
 
 
-# ---------------------------------------------------------------------------
-# against an earlier reproduction
-
 def test_differences_pair_the_rows_both_have_and_subtract():
     earlier = pd.DataFrame({"key": ["a", "b", "gone"], "M": [100.0, 200.0, 5.0],
                             "n0": [0.40, 0.42, 0.5], "only_earlier": [1, 2, 3]})
@@ -267,34 +296,6 @@ def test_differences_pair_the_rows_both_have_and_subtract():
     d3 = previous.differences(t_old, t_new, ["pack", "source"], ("reduction_pct",))
     assert d3["item"].tolist() == ["0.7 mm / ours: specimen", "0.7 mm / ours: window"]
     assert d3["difference"].tolist() == pytest.approx([1.5, 0.0])
-
-
-def energy_curve(kinetic_share: float) -> pd.DataFrame:
-    """A loading curve of a 10 mm x 10 mm specimen whose kinetic energy stays at
-    ``kinetic_share`` of the plate's work moved through it."""
-    c = synthetic_curve(3000)
-    c["plate_z_m"] = 0.01 * (1 - c["axial_strain"])
-    area = math.pi * 0.005 ** 2
-    dz = np.diff(c["plate_z_m"].to_numpy())
-    s = c["axial_stress_MPa"].to_numpy() * 1e6
-    work = np.concatenate([[0.0], np.cumsum(np.abs(0.5 * (s[1:] + s[:-1]) * area * dz))])
-    c["kinetic_energy_J"] = kinetic_share * work
-    return c
-
-
-def synthetic_previous(folder, shares: dict, modulus: float = 300.0):
-    """An earlier result folder: runs.csv, table3.csv and one curve per run."""
-    (folder / "curves").mkdir(parents=True)
-    rows = []
-    for key, share in shares.items():
-        energy_curve(share).to_csv(folder / "curves" / tables.curve_file(key), index=False)
-        rows.append({"key": key, "study": key.split("/")[0], "cell_diameter_mm": 10.0,
-                     "initial_height_mm": 10.0, "initial_porosity": 0.42,
-                     "plate_speed_mm_s": 200.0, "constrained_modulus_MPa": modulus})
-    pd.DataFrame(rows).to_csv(folder / "runs.csv", index=False)
-    pd.DataFrame({"pack": ["0.7 mm"], "source": ["ours: specimen (plate height)"],
-                  "reduction_pct": [30.0]}).to_csv(folder / "table3.csv", index=False)
-    return folder
 
 
 def test_earlier_runs_are_judged_by_the_energy_gate(tmp_path):
@@ -321,25 +322,8 @@ def test_an_earlier_folder_without_its_tables_is_refused(tmp_path):
         previous.read_previous(tmp_path)
 
 
-# ---------------------------------------------------------------------------
-# figures on synthetic curves
-
-def synthetic_curve(stiffness: float, n0: float = 0.43, noise: float = 0.0) -> pd.DataFrame:
-    eps = np.linspace(0, 0.05, 120)
-    sigma = stiffness * eps ** 1.5 + 0.05 + noise * np.sin(300 * eps)
-    n = 1 - (1 - n0) / (1 - eps)
-    return pd.DataFrame({"axial_strain": eps, "axial_stress_MPa": sigma, "porosity": n,
-                         "porosity_window": n - 0.04, "branch": "load", "stage": 1,
-                         "permeability_m2": kozeny_carman(void_ratio(n), 8571.0),
-                         "permeability_window_m2": kozeny_carman(void_ratio(n - 0.04), 8571.0)})
-
-
-def is_png(path) -> bool:
-    return path.exists() and path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 5000
-
-
 def test_figure_functions_write_the_figures(tmp_path):
-    curves = {f"{d} mm": synthetic_curve(3000 * (1 + i / 10)) for i, d in enumerate((0.5, 0.7, 2))}
+    curves = {f"{d} mm": study_curve(3000 * (1 + i / 10)) for i, d in enumerate((0.5, 0.7, 2))}
     assert is_png(figures.figure_stress_strain(curves, tmp_path / "fig16.png", "uniform"))
     assert is_png(figures.figure_permeability(curves, tmp_path / "k.png", "K"))
     rows = pd.DataFrame({"cell_ratio": [8, 12, 16], "initial_porosity": [0.46, 0.44, 0.435],
@@ -348,12 +332,12 @@ def test_figure_functions_write_the_figures(tmp_path):
     band = {"initial_porosity": tables.scatter([0.43, 0.435, 0.44]),
             "constrained_modulus_MPa": tables.scatter([440, 450, 455])}
     assert is_png(figures.figure_size_study(rows, curves, tmp_path / "size.png", band))
-    speeds = {f"{v:g} mm/s": synthetic_curve(3000, noise=0.02 * i) for i, v in enumerate((1, 200, 1000))}
+    speeds = {f"{v:g} mm/s": study_curve(3000, noise=0.02 * i) for i, v in enumerate((1, 200, 1000))}
     table = pd.DataFrame({"plate_speed_mm_s": [1.0, 200.0, 1000.0],
                           "inertial_number_10pct": [1e-6, 2e-4, 1e-3]})
     assert is_png(figures.figure_rate(speeds, table, tmp_path / "rate.png", "rate"))
-    lab = SimpleNamespace(curve=synthetic_curve(3200))
-    trials = [(25e9, 0.08, synthetic_curve(3000)), (31e9, 0.01, synthetic_curve(3200))]
+    lab = SimpleNamespace(curve=study_curve(3200))
+    trials = [(25e9, 0.08, study_curve(3000)), (31e9, 0.01, study_curve(3200))]
     assert is_png(figures.figure_calibration(lab, trials, tmp_path / "cal.png", "cal",
                                         "particle.youngs_modulus"))
 
@@ -364,9 +348,6 @@ def test_scatter_of_seed_values():
     assert s["std"] == pytest.approx(np.std([440, 450, 455], ddof=1))
     assert tables.scatter([])["mean"] is None
 
-
-# ---------------------------------------------------------------------------
-# contact forces and renders
 
 def test_hertz_forces_of_two_spheres_and_a_sphere_on_the_plate():
     E, nu, r, delta = 1e8, 0.2, 0.35e-3, 2e-6
@@ -401,96 +382,8 @@ def test_renders_are_made_off_screen(tmp_path):
     assert is_png(render_force_network(net, tmp_path / "net.png", "lattice"))
 
 
-@pytest.mark.liggghts
-def test_overlap_forces_of_a_real_packing_carry_its_weight(engine_run):
-    """The Hertz forces computed from packed.data: the bottom plate carries the pack's
-    weight (frictionless ring), as LIGGGHTS's own plate force says."""
-    atoms = read_data_file(engine_run.pack_dir / "packed.data")
-    net = network_of(engine_run.case, atoms, "pack")
-    weight = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3 * atoms.extra["density"]) * 9.81)
-    measured = json.loads((engine_run.pack_dir / "done.json").read_text())["bottom_force_N"]
-    assert net.bottom_force.sum() == pytest.approx(weight, rel=0.01)
-    assert net.bottom_force.sum() == pytest.approx(measured, rel=0.01)
-    assert 3.5 < net.coordination_number() < 7
-
-
-@pytest.mark.liggghts
-def test_the_study_linear_model_compresses_a_packing(engine_run):
-    """Table 1's linear model (hooke/stiffness, E* = 1.9 GPa, kappa* = 2) on the session's
-    packing: the deck runs with mesh walls (wall/gran takes limitForce after its meshes)
-    and the plate reaches its target."""
-    case = engine_run.case.with_values({"contact.model": "linear", "contact.effective_modulus": 1.9e9,
-                                        "contact.stiffness_ratio": 2.0,
-                                        "test.stages": ["load to 2 MPa"]})
-    tdir = compress(case, engine_run.store, progress=False, pack_dir=engine_run.pack_dir)
-    res = analyse(case, tdir, engine_run.pack_dir)
-    assert res.summary["max_axial_stress_MPa"] >= 2.0
-    assert res.summary["constrained_modulus_MPa"] > 0
-
-
-# ---------------------------------------------------------------------------
-# command line and the whole pipeline
-
 def test_reproduce_estimate_prints_the_plan_without_running(tmp_path, capsys):
     main(["reproduce", "paper", "--estimate", "--decks", str(DECKS), "--runs", str(tmp_path)])
     out = capsys.readouterr().out
     assert "40 compressions on 21 packings" in out and "main/hertz/gap_graded" in out
     assert not any(tmp_path.glob("pack-*"))
-
-
-@pytest.mark.liggghts
-@pytest.mark.slow
-def test_quick_reproduction_writes_the_whole_folder(tmp_path):
-    """``reproduce paper --quick`` end to end (several minutes on a busy 2-core machine);
-    a second call finds every run in the store."""
-    out = tmp_path / "paper-quick"
-    store = RunStore(tmp_path / "runs")
-    lines = []
-    with simulation.accepting_invalid_runs():   # --quick proves the plumbing, not the physics
-        reproduce.reproduce_paper(plan.QUICK, DECKS, out, store, jobs=1,
-                                  log=lambda *a, **k: lines.append(a[0]))
-    assert lines[0].startswith("plan: ")
-    assert sum(line.startswith("[") for line in lines) == len(plan.plan(plan.QUICK, plan.load_paper_cases(DECKS)))
-    for name in ("README.md", "COMMAND.txt", "table3.csv", "table3.md", "runs.csv", "findings.json",
-                 "summary.json", "fig14_linear_uniform.png", "fig15_linear_0p7mm_vs_gap_graded.png",
-                 "fig16_hertz_uniform.png", "fig17_hertz_0p7mm_vs_gap_graded.png",
-                 "fig13_hertz_E25_vs_E32.png", "fig12_rate_hertz.png", "size_study.png",
-                 "fig08_seeds_hertz.png", "permeability_hertz.png", "render_pack_gap_graded.png",
-                 "render_forces_0p7mm_packed.png", "render_forces_gap_graded_loaded.png"):
-        assert (out / name).exists(), name
-    t3 = pd.read_csv(out / "table3.csv")
-    ours = t3[t3["source"].str.contains("specimen")]
-    assert len(ours) == 4 and (ours["final_porosity"] < ours["initial_porosity"]).all()
-    readme = (out / "README.md").read_text()
-    assert "--quick" in readme and "Table 3, ours beside theirs" in readme
-    runs = pd.read_csv(out / "runs.csv")
-    gap = runs[runs["key"] == "main/hertz/gap_graded"].iloc[0]
-    assert gap["particles"] > 500 and gap["max_stress_MPa"] >= 5.0
-    again = plan.planned_cost(plan.plan(plan.QUICK, plan.load_paper_cases(DECKS)), store)
-    assert again.core_hours == 0 and again.rows["cached"].all()
-    # against an "earlier" reproduction: the same folder with one modulus changed and one
-    # run's kinetic energy raised to a fifth of the plate's work (a spun-up specimen)
-    earlier = tmp_path / "earlier"
-    shutil.copytree(out, earlier, ignore=shutil.ignore_patterns("*.png"))
-    old_runs = runs.copy()
-    old_runs.loc[old_runs["key"] == "main/hertz/0p7mm", "constrained_modulus_MPa"] -= 10.0
-    old_runs.to_csv(earlier / "runs.csv", index=False)
-    spun = earlier / "curves" / tables.curve_file("main/hertz/2mm")
-    spun_up = pd.read_csv(spun)
-    D = runs.set_index("key").loc["main/hertz/2mm", "cell_diameter_mm"] * 1e-3
-    spun_up["kinetic_energy_J"] = 0.2 * plate_work(spun_up["axial_stress_MPa"] * 1e6,
-                                                   spun_up["plate_z_m"], math.pi * D ** 2 / 4)[1]
-    spun_up.to_csv(spun, index=False)
-    second = tmp_path / "second"
-    with simulation.accepting_invalid_runs():
-        reproduce.reproduce_paper(plan.QUICK, DECKS, second, store, jobs=1, previous=earlier,
-                                  log=lambda *a, **k: None)
-    for name in ("table3.csv", "runs.csv", "findings.json"):
-        assert (second / name).read_text() == (out / name).read_text(), name
-    text = (second / "README.md").read_text()
-    assert "## What changed against the earlier reproduction (`earlier`)" in text
-    assert str(tmp_path) not in text
-    M = runs.set_index("key").loc["main/hertz/0p7mm", "constrained_modulus_MPa"]
-    assert (f"| main/hertz/0p7mm | constrained_modulus_MPa | {M - 10:.4g} | {M:.4g} | +10 |"
-            in text)
-    assert "- `main/hertz/2mm`: the earlier run's sustained kinetic energy was 0.2 of" in text

@@ -1,4 +1,4 @@
-"""Helpers shared by the unit and engine tests of executors."""
+"""Helpers shared by the unit, engine and slow tests of executors."""
 
 from __future__ import annotations
 

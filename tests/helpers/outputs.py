@@ -1,4 +1,4 @@
-"""Helpers shared by the unit and engine tests of outputs."""
+"""Helpers shared by the unit, engine and slow tests of outputs."""
 
 from __future__ import annotations
 

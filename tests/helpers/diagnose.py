@@ -1,4 +1,4 @@
-"""Helpers shared by the unit and engine tests of diagnose."""
+"""Helpers shared by the unit, engine and slow tests of diagnose."""
 
 from __future__ import annotations
 

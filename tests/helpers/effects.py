@@ -1,4 +1,4 @@
-"""Helpers shared by the unit and engine tests of effects."""
+"""Helpers shared by the unit, engine and slow tests of effects."""
 
 from __future__ import annotations
 
