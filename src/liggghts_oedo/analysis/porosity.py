@@ -8,7 +8,7 @@ integrand is smooth between the heights where the slice starts or stops
 touching the cylinder (rho = |Rw - s|, rho = Rw + s), so splitting the z range
 there and using Gauss-Legendre on each piece integrates it to about 1e-7
 relative or better (where a slice starts to touch the cylinder the lens area
-grows like a 3/2 power, which bounds the fixed rule; tests/test_porosity.py).
+grows like a 3/2 power, which bounds the fixed rule; tests/unit/test_porosity.py).
 Spheres wholly inside (radially) use the closed-form spherical-cap formula.
 """
 from __future__ import annotations
