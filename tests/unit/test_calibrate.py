@@ -33,6 +33,8 @@ from liggghts_oedo.inference.calibrate import (
     search_packing_friction,
     tidy,
 )
+from liggghts_oedo.inference.calibrate.parameters import bound_side
+from liggghts_oedo.inference.calibrate.report import Calibration
 from liggghts_oedo.lab.compare import compare, toe_reference
 from liggghts_oedo.lab.format import read_lab
 
@@ -189,3 +191,22 @@ def test_a_rise_of_the_measured_error_is_said_and_explained():
     note = rise_note(ev(0.0694, 0.0549), ev(0.1797, 0.0175))
     assert "6.94% -> 17.97%" in note and "5.49% -> 1.75%" in note and "toe" in note
     assert rise_note(ev(0.09, 0.08), ev(0.01, 0.01)) is None
+
+
+def test_a_modulus_on_its_search_bound_is_reported_as_a_bound():
+    """A search that ends on its bound has found no estimate: the report says '>=' and
+    gives no per-run scatter that would read as an uncertainty."""
+    par = Parameter("particle.youngs_modulus", 5e9, 125e9, True)
+    assert bound_side(124e9, par) == "upper" and bound_side(5.1e9, par) == "lower"
+    assert bound_side(30e9, par) is None
+    ev = NS(comparison=NS(toe_corrected_error=None))
+    modulus = NS(key=par.key, estimates=[124e9, 125e9, 125e9])
+    cal = Calibration(case=None, parameters={par.key: 125e9}, error_before=0.4,
+                      error_after=0.37, before=ev, after=ev, runs=5, packings=1, executed=5,
+                      liggghts_wall_s=1.0, wall_s=1.0, modulus=modulus,
+                      at_bound={par.key: "upper"})
+    text = cal.describe()
+    assert "particle.youngs_modulus >= 125 GPa: the upper search bound, a bound" in text
+    assert "per-run estimates" not in text and "scatter" not in text
+    cal.at_bound = {}
+    assert "the packing-to-packing and fabric scatter is not in it" in cal.describe()

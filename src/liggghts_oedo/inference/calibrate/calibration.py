@@ -19,7 +19,9 @@ from liggghts_oedo.inference.calibrate.packing import (
 )
 from liggghts_oedo.inference.calibrate.parameters import (
     CalibrationError,
+    bound_side,
     make_parameter,
+    modulus_at_bound,
     modulus_exponent,
 )
 from liggghts_oedo.inference.calibrate.report import Calibration, Sensitivity
@@ -38,6 +40,7 @@ class _Progress:
     packing: PackingSearch | None = None
     modulus: SearchResult | None = None
     general: NMResult | None = None
+    at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper"
 
 
 def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profile=None,
@@ -91,7 +94,8 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         runs=objective.compressions, packings=len({str(e.pack_dir) for e in objective.history}),
         executed=objective.executed, liggghts_wall_s=objective.liggghts_wall_s,
         wall_s=time.time() - t0, sensitivity=sensitivity, modulus=run.modulus,
-        packing=run.packing, general=run.general, notes=run.notes)
+        packing=run.packing, general=run.general, notes=run.notes,
+        at_bound=run.at_bound)
 
 
 def _packing_step(run: _Progress, case: Case, tol: float, max_packings: int, log):
@@ -120,6 +124,11 @@ def _modulus_step(run: _Progress, key: str, bounds, max_runs: int, rel_tol: floa
     run.modulus = m
     run.values[key] = m.value
     run.after = next(e for e in m.evaluations if e.values[key] == m.value)
+    par = make_parameter(run.objective.case, key, *(bounds or (None, None)))
+    side = bound_side(m.value, par)
+    if side is not None:
+        run.at_bound[key] = side
+        run.notes.append(modulus_at_bound(m.value, par, run.objective.case[key]))
     if not m.converged:
         run.notes.append(f"the {key} search spent its {max_runs} runs before converging; the "
                          "run nearest the final estimate is reported")

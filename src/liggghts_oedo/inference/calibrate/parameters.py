@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from liggghts_oedo.case.schema import PACKING_KEYS, Case, flat_defaults
 from liggghts_oedo.core.errors import OedoError
+from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE
 
 MODULUS_EXPONENTS = {   # strain at a given stress ~ modulus ** exponent (fixed fabric)
@@ -116,3 +117,29 @@ def plain_kind(key: str) -> bool:
         _, eff, par = key.split(".")
         return CATALOGUE[eff].parameters[par].kind == "float"
     return flat_defaults()[key].kind in ("float", "fraction", "int")
+
+
+def bound_side(value: float, par: Parameter, rel: float = 0.03) -> str | None:
+    """"lower" or "upper" when ``value`` sits within ``rel`` of that search bound of
+    ``par``: the search stopped at the bound, so the value is a bound, not an estimate."""
+    if value <= par.lo * (1 + rel):
+        return "lower"
+    if value >= par.hi / (1 + rel):
+        return "upper"
+    return None
+
+
+def modulus_at_bound(E: float, par, E_start: float, rel: float = 0.03) -> str | None:
+    """A plain-words note when the calibrated modulus sits on its search bound: no
+    particle stiffness then gives the lab's curve, which is itself a finding (a frame
+    or bedding that gives, or contacts that yield, make the particles look soft)."""
+    side = bound_side(E, par, rel)
+    if side is None:
+        return None
+    as_, why = (("soft", ", so the missing compliance lies elsewhere (frame and bedding, "
+                 "yielding or breaking contacts)") if side == "lower" else
+                ("stiff", " (interlocking, rolling resistance or wall friction would add "
+                 "stiffness)"))
+    return (f"the calibrated modulus sits on its {side} search bound ({quantity(par.key, E)}, "
+            f"{E / E_start:.2g} x the starting {quantity(par.key, E_start)}): no stiffness of the "
+            f"particles alone makes the model as {as_} as the lab{why}")

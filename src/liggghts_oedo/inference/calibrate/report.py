@@ -51,6 +51,7 @@ class Calibration:
     packing: PackingSearch | None = None
     general: NMResult | None = None
     notes: list = field(default_factory=list)
+    at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper": a bound
 
     def to_json(self) -> dict:
         """The --json document: parameters (SI), error_before, error_after, runs, packings."""
@@ -65,7 +66,8 @@ class Calibration:
             "compressions_executed": self.executed, "liggghts_wall_s": self.liggghts_wall_s,
             "wall_s": self.wall_s,
             "sensitivity": {k: s.to_json() for k, s in self.sensitivity.items()},
-            "notes": self.notes, "before": _run_json(self.before),
+            "notes": self.notes, "at_bound": dict(self.at_bound),
+            "before": _run_json(self.before),
             "after": _run_json(self.after)})
         if self.modulus:
             d["modulus_search"] = _modulus_json(self.modulus)
@@ -86,14 +88,21 @@ class Calibration:
             lines.append(f"  toe-corrected (the model's seating toe mapped onto the lab's): "
                          f"before {tb:.2%}, after {ta:.2%}")
         for k, v in self.parameters.items():
+            side = self.at_bound.get(k)
+            if side is not None:   # the search stopped there: no estimate, no uncertainty
+                lines.append(f"  {k} {'<=' if side == 'lower' else '>='} "
+                             f"{quantity(k, v, digits=5)}: the {side} search bound, a bound "
+                             "and not an estimate")
+                continue
             s = self.sensitivity.get(k)
             lines.append(f"  {k} = {quantity(k, v, digits=5)}" + (s.describe() if s else ""))
-        if self.modulus and len(self.modulus.estimates) > 1:
+        if self.modulus and len(self.modulus.estimates) > 1 and self.modulus.key not in self.at_bound:
             key, est = self.modulus.key, np.array(self.modulus.estimates)
             lines.append(f"  per-run estimates of {key}: "
                          + ", ".join(quantity(key, x, digits=5) for x in est) +
-                         f" (scatter {np.std(est, ddof=1) / est.mean():.1%}: the model's "
-                         "run-to-run uncertainty)")
+                         f" (scatter {np.std(est, ddof=1) / est.mean():.1%} between runs on "
+                         f"{'one packing' if self.packings == 1 else 'these packings'}: "
+                         "the packing-to-packing and fabric scatter is not in it)")
         if self.packing:
             p = self.packing
             lines.append(f"  initial porosity {p.porosity:.4f} (lab {p.target:.4f}) with packing "

@@ -6,6 +6,7 @@ the modulus (:mod:`.fit`), and the candidates ranked and judged against the floo
 (:mod:`.verdict`); every error is a run's error at its best modulus at fixed fabric, in
 two views of the curve (:mod:`.views`). :func:`diagnose` runs it all (:mod:`.run`).
 """
+from liggghts_oedo.inference.calibrate.parameters import modulus_at_bound
 from liggghts_oedo.inference.diagnose.candidate import (
     Candidate,
     Evidence,
@@ -20,7 +21,6 @@ from liggghts_oedo.inference.diagnose.features import (
     feature_misfit,
     feature_misses,
     feature_z,
-    modulus_at_bound,
     porosity_unmatched,
 )
 from liggghts_oedo.inference.diagnose.fit import (

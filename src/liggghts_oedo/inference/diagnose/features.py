@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pandas as pd
 
-from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects.signatures import FEATURE_SCALES, curve_features
 from liggghts_oedo.lab.compare import LEVELS, Comparison
 from liggghts_oedo.lab.format import STRESS, LabTest
@@ -73,23 +72,6 @@ def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict
         if z > best and moved:
             best, note = z, f"{f}: lab - baseline = {r:+.3g}, {z:.1f} x the packing scatter"
     return float(best), note
-
-
-def modulus_at_bound(E: float, par, E_start: float, rel: float = 0.03) -> str | None:
-    """A plain-words note when the calibrated modulus sits on its search bound: no
-    particle stiffness then gives the lab's curve, which is itself a finding (a frame
-    or bedding that gives, or contacts that yield, make the particles look soft)."""
-    if E <= par.lo * (1 + rel):
-        side, as_, why = ("lower", "soft", ", so the missing compliance lies elsewhere (frame and "
-                          "bedding, yielding or breaking contacts)")
-    elif E >= par.hi / (1 + rel):
-        side, as_, why = ("upper", "stiff", " (interlocking, rolling resistance or wall friction "
-                          "would add stiffness)")
-    else:
-        return None
-    return (f"the calibrated modulus sits on its {side} search bound ({quantity(par.key, E)}, "
-            f"{E / E_start:.2g} x the starting {quantity(par.key, E_start)}): no stiffness of the "
-            f"particles alone makes the model as {as_} as the lab{why}")
 
 
 def porosity_unmatched(ps, tol: float = FEATURE_SCALES["initial_porosity"]) -> str | None:

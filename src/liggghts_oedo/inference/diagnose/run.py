@@ -32,12 +32,12 @@ from liggghts_oedo.inference.calibrate import (
     search_packing_friction,
     tidy,
 )
+from liggghts_oedo.inference.calibrate.parameters import modulus_at_bound
 from liggghts_oedo.inference.diagnose.candidate import Candidate, Evidence, Fit
 from liggghts_oedo.inference.diagnose.features import (
     failures_in_words,
     feature_chi2,
     feature_evidence,
-    modulus_at_bound,
     porosity_unmatched,
 )
 from liggghts_oedo.inference.diagnose.fit import FeatureTarget, Runner, fit_effect
