@@ -87,14 +87,20 @@ def compare_with_lab(model, lab: LabTest, *, runs=None, np: int | None = None,
 
 def calibrate_to_lab(case, lab: LabTest, params=("youngs_modulus",), *, runs=None,
                      np: int | None = None, liggghts: str | None = None,
-                     packing_friction: bool = False, log=print, **options) -> _calibrate.Calibration:
+                     packing_friction: bool | None = None, log=print,
+                     **options) -> _calibrate.Calibration:
     """Fit ``params`` of ``case`` to ``lab`` (the modulus by its physics search, others by
-    Nelder-Mead); ``.case`` is the calibrated case, ``.describe()`` the report. Other
-    options as calibrate.calibrate (max_runs, bounds, porosity_tol, executor...)."""
+    Nelder-Mead); ``.case`` is the calibrated case, ``.describe()`` the report. The lab's
+    stated initial porosity is matched first by the packing friction unless
+    ``packing_friction=False``. Other options as calibrate.calibrate (max_runs, bounds,
+    porosity_tol, executor...)."""
     case = case if isinstance(case, Case) else Case.load(case)
     return _calibrate.calibrate(case, lab, list(params), store=_store(runs),
                                 profile=_profile(np, liggghts),
-                                packing_friction=packing_friction, log=log, **options)
+                                packing_friction=(lab.initial_porosity is not None
+                                                  if packing_friction is None
+                                                  else packing_friction),
+                                log=log, **options)
 
 
 def diagnose_lab(lab: LabTest, case=None, effects=None, *, runs=None, np: int | None = None,

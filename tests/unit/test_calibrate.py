@@ -22,6 +22,7 @@ from helpers import ROOT, SMALL_CASE
 from helpers.labs import stand_in_curve, stand_in_lab
 
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.cli.lab import match_porosity
 from liggghts_oedo.inference.calibrate import (
     Evaluation,
     Parameter,
@@ -210,3 +211,13 @@ def test_a_modulus_on_its_search_bound_is_reported_as_a_bound():
     assert "per-run estimates" not in text and "scatter" not in text
     cal.at_bound = {}
     assert "the packing-to-packing and fabric scatter is not in it" in cal.describe()
+
+
+def test_calibrate_matches_a_stated_initial_porosity_unless_told_not_to(capsys):
+    """What the lab states (its initial porosity) is matched before what it does not (the
+    modulus) by default, and the command line says so; --no-packing-friction turns it off."""
+    assert match_porosity(NS(initial_porosity=0.391), None) is True
+    assert "stated initial porosity 0.3910" in capsys.readouterr().err
+    assert match_porosity(NS(initial_porosity=0.391), False) is False
+    assert match_porosity(NS(initial_porosity=None), None) is False
+    assert match_porosity(NS(initial_porosity=None), True) is True

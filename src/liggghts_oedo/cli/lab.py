@@ -172,7 +172,7 @@ def cmd_calibrate(args):
                           force=args.force)
     with _executor(args) as ex:
         cal = calibrate(case, lab, params, store=store_from(args), profile=profile_from(args),
-                        executor=ex, packing_friction=args.packing_friction,
+                        executor=ex, packing_friction=match_porosity(lab, args.packing_friction),
                         porosity_tol=args.porosity_tol, max_runs=args.max_runs,
                         bounds=bounds, sensitivity_runs=args.sensitivity_runs)
     print(cal.describe())
@@ -293,8 +293,9 @@ def _add_calibrate(sub, common):
                    "packing_friction, any numeric case key, effects.<name>.<param>")
     p.add_argument("--bounds", action="append", metavar="KEY=LO:HI",
                    help="search bounds, e.g. youngs_modulus=5GPa:100GPa")
-    p.add_argument("--packing-friction", action="store_true",
-                   help="first match the lab's initial porosity with the packing friction")
+    p.add_argument("--packing-friction", action=argparse.BooleanOptionalAction, default=None,
+                   help="first match the lab's initial porosity with the packing friction "
+                        "(default: when the lab's meta.json states one)")
     p.add_argument("--porosity-tol", type=options.positive_float, default=0.003,
                    help="accepted initial porosity difference (default 0.003)")
     p.add_argument("--max-runs", type=options.positive_int, default=5,
@@ -349,3 +350,16 @@ def _add_synth(sub, common):
                    help="write COMMAND.txt into the lab folder (it shows the truth)")
     common(p)
     p.set_defaults(func=cmd_synth)
+
+
+def match_porosity(lab, asked: bool | None) -> bool:
+    """Match the lab's stated initial porosity before fitting what it does not state:
+    by default whenever it states one; ``--[no-]packing-friction`` decides otherwise."""
+    if asked is not None:
+        return asked
+    if lab.initial_porosity is None:
+        return False
+    print(f"liggghts-oedo: matching the lab's stated initial porosity "
+          f"{lab.initial_porosity:.4f} first with the packing friction "
+          "(--no-packing-friction turns this off)", file=sys.stderr)
+    return True
