@@ -34,10 +34,12 @@ from liggghts_oedo.inference.calibrate import (
     search_packing_friction,
     tidy,
 )
+from liggghts_oedo.inference.calibrate.calibration import beyond_noise_note
 from liggghts_oedo.inference.calibrate.parameters import bound_side
 from liggghts_oedo.inference.calibrate.report import Calibration
 from liggghts_oedo.lab.compare import compare, toe_reference
 from liggghts_oedo.lab.format import read_lab
+from liggghts_oedo.lab.noise import lab_noise
 
 KEY = "particle.youngs_modulus"
 
@@ -221,3 +223,14 @@ def test_calibrate_matches_a_stated_initial_porosity_unless_told_not_to(capsys):
     assert match_porosity(NS(initial_porosity=0.391), False) is False
     assert match_porosity(NS(initial_porosity=None), None) is False
     assert match_porosity(NS(initial_porosity=None), True) is True
+
+
+def test_a_misfit_well_above_the_lab_noise_is_said_in_words(tmp_path):
+    """A calibrated error several times the lab's own noise means model and lab disagree
+    beyond noise; at the noise it is said nothing."""
+    noise = lab_noise(stand_in_lab(tmp_path, noise=0.004, seed=3))[0]
+    assert 0.001 < noise < 0.01
+    assert beyond_noise_note(1.2 * noise, noise) is None
+    note = beyond_noise_note(4.5 * noise, noise)
+    assert note and "4.5 x the lab's own noise" in note and "beyond noise" in note
+    assert beyond_noise_note(0.05, 0.0) is None

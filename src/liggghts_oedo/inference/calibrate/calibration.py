@@ -26,6 +26,7 @@ from liggghts_oedo.inference.calibrate.parameters import (
 )
 from liggghts_oedo.inference.calibrate.report import Calibration, Sensitivity
 from liggghts_oedo.lab.compare import same_stress_path
+from liggghts_oedo.lab.noise import lab_noise
 
 
 @dataclass
@@ -88,6 +89,10 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     if rose:
         run.notes.append(rose)
     sensitivity = _sensitivity(objective, run.after, values, run.modulus, sensitivity_runs)
+    noise = lab_noise(lab)[0]
+    beyond = beyond_noise_note(run.after.error, noise)
+    if beyond:
+        run.notes.append(beyond)
     return Calibration(   # the counts after the sensitivity's runs
         case=calibrated, parameters=values, error_before=before.error,
         error_after=run.after.error, before=before, after=run.after,
@@ -95,7 +100,7 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         executed=objective.executed, liggghts_wall_s=objective.liggghts_wall_s,
         wall_s=time.time() - t0, sensitivity=sensitivity, modulus=run.modulus,
         packing=run.packing, general=run.general, notes=run.notes,
-        at_bound=run.at_bound)
+        at_bound=run.at_bound, lab_noise=noise)
 
 
 def _packing_step(run: _Progress, case: Case, tol: float, max_packings: int, log):
@@ -182,3 +187,17 @@ def _sensitivity(objective: LabObjective, after: Evaluation, values: dict,
             out[k] = Sensitivity(minus, plus, "toe-corrected error predicted at fixed "
                                  "fabric from the calibrated run", at=at)
     return out
+
+
+BEYOND_NOISE = 3.0   # a misfit this many times the lab's own noise is not noise
+
+
+def beyond_noise_note(error: float, noise: float) -> str | None:
+    """Words for a calibrated misfit well above the lab's own noise: the model lacks
+    something the lab has, the fitted values absorb it, and no scatter shown bounds them."""
+    if not noise > 0 or not error > BEYOND_NOISE * noise:
+        return None
+    return (f"the calibrated model still misses the lab by {error / noise:.1f} x the lab's own "
+            f"noise ({noise:.2%}): model and lab disagree beyond noise. The model lacks "
+            "something the lab has (its fabric, or a physical effect: `diagnose` asks which), "
+            "the fitted values absorb it, and their error is larger than any scatter shown here")

@@ -52,6 +52,7 @@ class Calibration:
     general: NMResult | None = None
     notes: list = field(default_factory=list)
     at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper": a bound
+    lab_noise: float | None = None   # the lab's misfit against itself smoothed (lab.noise)
 
     def to_json(self) -> dict:
         """The --json document: parameters (SI), error_before, error_after, runs, packings."""
@@ -66,7 +67,7 @@ class Calibration:
             "compressions_executed": self.executed, "liggghts_wall_s": self.liggghts_wall_s,
             "wall_s": self.wall_s,
             "sensitivity": {k: s.to_json() for k, s in self.sensitivity.items()},
-            "notes": self.notes, "at_bound": dict(self.at_bound),
+            "notes": self.notes, "at_bound": dict(self.at_bound), "lab_noise": self.lab_noise,
             "before": _run_json(self.before),
             "after": _run_json(self.after)})
         if self.modulus:

@@ -29,7 +29,7 @@ from liggghts_oedo.inference.diagnose.fit import (
     Runner,
     fit_effect,
 )
-from liggghts_oedo.inference.diagnose.floor import NoiseFloor, lab_as_model, lab_noise
+from liggghts_oedo.inference.diagnose.floor import NoiseFloor
 from liggghts_oedo.inference.diagnose.report import (
     Diagnosis,
     add_effect_command,
@@ -62,6 +62,7 @@ from liggghts_oedo.inference.diagnose.views import (
     scaled_comparison,
     view_error,
 )
+from liggghts_oedo.lab.noise import lab_as_model, lab_noise
 
 __all__ = [
     "E_KEY",
