@@ -97,9 +97,7 @@ def calibrate_to_lab(case, lab: LabTest, params=("youngs_modulus",), *, runs=Non
     case = case if isinstance(case, Case) else Case.load(case)
     return _calibrate.calibrate(case, lab, list(params), store=_store(runs),
                                 profile=_profile(np, liggghts),
-                                packing_friction=(lab.initial_porosity is not None
-                                                  if packing_friction is None
-                                                  else packing_friction),
+                                packing_friction=_calibrate.matches_porosity(lab, packing_friction),
                                 log=log, **options)
 
 

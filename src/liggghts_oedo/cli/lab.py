@@ -21,6 +21,7 @@ from liggghts_oedo.engine.simulation import run_case
 from liggghts_oedo.inference.calibrate import (
     calibrate,
     make_parameter,
+    matches_porosity,
     parse_grid,
     plot_sweep,
     sweep,
@@ -353,13 +354,10 @@ def _add_synth(sub, common):
 
 
 def match_porosity(lab, asked: bool | None) -> bool:
-    """Match the lab's stated initial porosity before fitting what it does not state:
-    by default whenever it states one; ``--[no-]packing-friction`` decides otherwise."""
-    if asked is not None:
-        return asked
-    if lab.initial_porosity is None:
-        return False
-    print(f"liggghts-oedo: matching the lab's stated initial porosity "
-          f"{lab.initial_porosity:.4f} first with the packing friction "
-          "(--no-packing-friction turns this off)", file=sys.stderr)
-    return True
+    """``calibrate.matches_porosity``, said on stderr when it is the default that chose to."""
+    match = matches_porosity(lab, asked)
+    if match and asked is None:
+        print(f"liggghts-oedo: matching the lab's stated initial porosity "
+              f"{lab.initial_porosity:.4f} first with the packing friction "
+              "(--no-packing-friction turns this off)", file=sys.stderr)
+    return match

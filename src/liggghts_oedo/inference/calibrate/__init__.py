@@ -15,7 +15,11 @@
 On a small specimen the curve is chaotic in the modulus on one packing (different
 rearrangement events), so the per-run estimates scatter; the report states that scatter.
 """
-from liggghts_oedo.inference.calibrate.calibration import calibrate, rise_note
+from liggghts_oedo.inference.calibrate.calibration import (
+    calibrate,
+    matches_porosity,
+    rise_note,
+)
 from liggghts_oedo.inference.calibrate.general import NMResult, nelder_mead
 from liggghts_oedo.inference.calibrate.modulus import (
     Prediction,
@@ -51,6 +55,6 @@ __all__ = [
     "PACK_AHEAD_PRIORITY", "Calibration", "CalibrationError", "Evaluation", "LabObjective",
     "NMResult", "PackingSearch", "PackingTrial", "Parameter", "Prediction", "SearchResult",
     "Sensitivity", "Step", "Surrogate", "calibrate", "is_packing_key", "make_parameter",
-    "modulus_exponent", "nelder_mead", "parse_grid", "plot_sweep", "probe_case", "rise_note",
+    "modulus_exponent", "nelder_mead", "parse_grid", "plot_sweep", "probe_case", "rise_note", "matches_porosity",
     "scaled_curve", "search_modulus", "search_packing_friction", "sweep", "tidy",
 ]

@@ -201,3 +201,9 @@ def beyond_noise_note(error: float, noise: float) -> str | None:
             f"noise ({noise:.2%}): model and lab disagree beyond noise. The model lacks "
             "something the lab has (its fabric, or a physical effect: `diagnose` asks which), "
             "the fitted values absorb it, and their error is larger than any scatter shown here")
+
+
+def matches_porosity(lab, asked: bool | None) -> bool:
+    """Whether a calibration first matches the lab's stated initial porosity: as
+    ``asked``, else whenever the lab states one (what it states before what it does not)."""
+    return lab.initial_porosity is not None if asked is None else asked

@@ -155,18 +155,14 @@ def plan(settings: Settings, cases: dict) -> list[RunSpec]:
                                  PACK_LABELS[pack]))
     specs.append(RunSpec("main/hertz/0p7mm_E32", "main", main[("hertz", "0p7mm_E32")],
                          "0.7 mm, E = 32 GPa"))
-    base = main[("hertz", "0p7mm")]
-    d = max(base.psd.d)
-    for r in settings.size_ratios:
-        specs.append(RunSpec(f"size/hertz/0p7mm/D{r:g}", "size",
-                             with_tall_ring(base.with_values({"specimen.cell_diameter": r * d})),
-                             f"D/d = {r:g}"))
-    gap = main[("hertz", "gap_graded")]
-    dl = max(gap.psd.d)
-    for r in settings.gap_size_ratios:
-        specs.append(RunSpec(f"size/hertz/gap_graded/D{r:g}", "size",
-                             with_tall_ring(gap.with_values({"specimen.cell_diameter": r * dl})),
-                             f"gap-graded, D/d_large = {r:g}"))
+    for pack, ratios, label in (("0p7mm", settings.size_ratios, "D/d"),
+                                ("gap_graded", settings.gap_size_ratios, "gap-graded, D/d_large")):
+        base = main[("hertz", pack)]
+        d = max(base.psd.d)   # the cell in diameters of the largest particle
+        for r in ratios:
+            specs.append(RunSpec(f"size/hertz/{pack}/D{r:g}", "size",
+                                 with_tall_ring(base.with_values({"specimen.cell_diameter": r * d})),
+                                 f"{label} = {r:g}"))
     for model in settings.seed_models:
         b = main[(model, "0p7mm")]
         for s in settings.seeds:
