@@ -245,7 +245,7 @@ def test_version_and_the_exit_status_in_help():
     code, out, _ = invoke(["run", "--help"])
     assert code == 0
     assert re.search(r"exit status:\s+0 +success\s+1 +bad data.*\s+2 +usage error", out)
-    assert re.search(r"--force\s+write even where -o holds files.*moved\s+aside", out, re.S)
+    assert re.search(r"--force\s+write even where an output \(-o, --json.*moved\s+aside", out, re.S)
 
 
 def test_a_usage_error_exits_2_and_bad_data_1(tmp_path):

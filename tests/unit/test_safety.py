@@ -45,7 +45,7 @@ def cli(capsys, fake_liggghts, tmp_path):
     """cli(*argv) -> (exit code, stderr); run commands get the fake LIGGGHTS and a store."""
     def call(*argv):
         argv = [str(a) for a in argv]
-        if argv[0] in ("run", "synth"):
+        if argv[0] in ("run", "synth", "compare", "calibrate", "diagnose"):
             argv += ["--liggghts", fake_liggghts, "--runs", str(tmp_path / "runs")]
         code = 0
         try:
@@ -89,6 +89,47 @@ def test_run_into_a_folder_it_did_not_write_refuses_and_keeps_every_file(tmp_pat
     assert str(folder) in err and "--force" in err and "thesis.txt" in err
     assert tree(folder) == before
     assert not (tmp_path / "runs").exists()          # refused before any work
+
+
+FILE_OPTIONS = {
+    "compare --json": ["compare", SMALL_CASE, "--lab", LAB, "--use-lab-stages", "--json"],
+    "calibrate --json": ["calibrate", SMALL_CASE, "--lab", LAB, "--json"],
+    "calibrate --write-case": ["calibrate", SMALL_CASE, "--lab", LAB, "--write-case"],
+    "diagnose --json": ["diagnose", "--lab", LAB, "--case", SMALL_CASE, "--json"],
+    "compression --json": ["compression", LAB, "--json"],
+    "synth --truth": ["synth", SMALL_CASE, "--truth"],
+}
+
+
+@pytest.mark.parametrize("what", sorted(FILE_OPTIONS))
+def test_a_file_option_never_overwrites_an_existing_file(tmp_path, cli, monkeypatch, what):
+    """Every single-file output is refused over an existing file before any work, naming
+    the option; --force moves the file aside and keeps it."""
+    monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "notes.json"
+    mine.write_text("my own notes")
+    argv = FILE_OPTIONS[what] + [mine]
+    if argv[0] == "synth":
+        argv += ["-o", tmp_path / "lab"]
+    code, err = cli(*argv)
+    assert code == 1, err
+    assert str(mine) in err and what.split()[1] in err and "--force" in err
+    assert mine.read_text() == "my own notes"
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "results").exists()
+
+
+def test_add_effect_output_is_a_new_file_and_force_moves_the_old_one_aside(tmp_path, cli):
+    case = small_case(tmp_path)
+    mine = tmp_path / "other.toml"
+    mine.write_text("# my other case\n")
+    code, err = cli("add-effect", case, "wall_friction", "-o", mine)
+    assert code == 1 and str(mine) in err and "--force" in err
+    assert mine.read_text() == "# my other case\n"
+    code, err = cli("add-effect", case, "wall_friction", "-o", mine, "--force")
+    assert code == 0, err
+    assert "wall_friction" in Case.load(mine).effects
+    kept = list(tmp_path.glob("other.toml.old-*"))
+    assert len(kept) == 1 and kept[0].read_text() == "# my other case\n"
 
 
 def test_synth_into_an_existing_lab_folder_refuses_and_keeps_it(tmp_path, cli):

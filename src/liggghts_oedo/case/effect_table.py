@@ -40,10 +40,19 @@ def _split_table(text: str, name: str):
     return text[:m.start()], text[m.start():end], text[end:]
 
 
-def write_effect(path, name: str, params: dict | None = None, remove: bool = False,
-                 output=None) -> Path:
+def write_effect(path, name: str, params: dict | None = None, remove: bool = False) -> Path:
     """Put effect ``name`` with ``params`` (SI numbers, or strings with units) into
-    the case file at ``path`` (or ``output``), or take it out (``remove``)."""
+    the case file at ``path`` in place (its other lines kept as written), or take it
+    out (``remove``)."""
+    path, text = effect_text(path, name, params, remove)
+    atomic_write(path, text)
+    return path
+
+
+def effect_text(path, name: str, params: dict | None = None,
+                remove: bool = False) -> tuple[Path, str]:
+    """(the case file, its text with effect ``name`` put in or taken out), checked to load
+    as a case; nothing is written."""
     path = Path(path)
     if path.is_dir():
         path = path / "case.toml"
@@ -61,13 +70,11 @@ def write_effect(path, name: str, params: dict | None = None, remove: bool = Fal
             new_text = before + block + ("\n" + after.lstrip("\n") if after else "")
         else:
             new_text = text.rstrip("\n") + "\n\n" + block
-    out = Path(output) if output else path
-    check = out.with_name(f".{out.name}.check")
+    check = path.with_name(f".{path.name}.check")
     try:
         check.write_text(new_text)
         Case.load(check)
     finally:
         if check.exists():
             check.unlink()
-    atomic_write(out, new_text)
-    return out
+    return path, new_text

@@ -3,7 +3,6 @@ several specimens of one material."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import pandas as pd
 
@@ -11,7 +10,7 @@ from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
 from liggghts_oedo.cli.common import profile_from, store_from
 from liggghts_oedo.engine.executors import make_executor
-from liggghts_oedo.engine.results import ResultFolder, write_json
+from liggghts_oedo.engine.results import ResultFolder, output_file, write_json
 from liggghts_oedo.inference.across import diagnose_specimens, plot_specimens
 from liggghts_oedo.inference.diagnose import diagnose, plot_diagnosis
 from liggghts_oedo.lab.format import read_lab
@@ -46,6 +45,7 @@ def cmd_diagnose(args):
             print(f"liggghts-oedo: warning: {w}", file=sys.stderr)
     case = Case.load(args.case) if args.case else None
     folder = ResultFolder(args.output, force=args.force) if args.output else None
+    json_out = output_file(args.json, args.force, "--json")
     effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
     executor = make_executor(args.jobs, args.scheduler)
     kw = dict(store=store_from(args), profile=profile_from(args), executor=executor,
@@ -59,9 +59,8 @@ def cmd_diagnose(args):
         executor.close()
     print(diag.describe())
     doc = diag.to_json()
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        write_json(args.json, doc)
+    if json_out:
+        json_out.write_json(doc)
     if folder is not None:
         with folder as d:
             write_json(d / "diagnosis.json", doc)

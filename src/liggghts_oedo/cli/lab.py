@@ -15,6 +15,7 @@ from liggghts_oedo.engine.results import (
     OutputFile,
     ResultFolder,
     command_line,
+    output_file,
     write_json,
 )
 from liggghts_oedo.engine.simulation import run_case
@@ -130,6 +131,7 @@ def cmd_compare(args):
             "case-from-lab")
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-vs-{lab.name}",
                           force=args.force)
+    json_out = output_file(args.json, args.force, "--json")
     res = run_case(case, store_from(args), profile_from(args),
                    progress=False if args.no_progress else None)
     cmp = compare(res, lab)
@@ -149,8 +151,8 @@ def cmd_compare(args):
                                            "run_dir": str(res.run_dir)})
         cmp.points.to_csv(d / "residuals.csv", index=False, float_format="%.7g")
         (d / "case.toml").write_text(case.to_toml())
-    if args.json:
-        write_json(args.json, cmp.to_json())
+    if json_out:
+        json_out.write_json(cmp.to_json())
     print(f"comparison in {out}/ (comparison.png, e_log_stress.png, comparison.json, "
           "residuals.csv)")
 
@@ -171,6 +173,8 @@ def cmd_calibrate(args):
         make_parameter(case, p, *(bounds.get(case.resolve_key(p)) or (None, None)))
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-calibrated-{lab.name}",
                           force=args.force)
+    json_out = output_file(args.json, args.force, "--json")
+    case_out = output_file(args.write_case, args.force, "--write-case")
     with _executor(args) as ex:
         cal = calibrate(case, lab, params, store=store_from(args), profile=profile_from(args),
                         executor=ex, packing_friction=match_porosity(lab, args.packing_friction),
@@ -184,11 +188,11 @@ def cmd_calibrate(args):
         plot_comparison([_labelled(cal.before.comparison, "before"),
                          _labelled(cal.after.comparison, "calibrated")], d / "calibration.png",
                         title=f"{case.name}: calibration against lab {lab.name}")
-    if args.json:
-        write_json(args.json, cal.to_json())
-    if args.write_case:
-        Path(args.write_case).write_text(cal.case.to_toml())
-        print(f"calibrated case written to {args.write_case}")
+    if json_out:
+        json_out.write_json(cal.to_json())
+    if case_out:
+        case_out.write(cal.case.to_toml())
+        print(f"calibrated case written to {case_out.target}")
     print(f"calibration in {out}/ (calibration.json, case.toml, calibration.png)")
 
 

@@ -8,8 +8,9 @@ import shutil
 
 from liggghts_oedo.core.units import UnitError, to_si
 
-FORCE_HELP = ("write even where -o holds files liggghts-oedo did not write (or is a file): "
-              "that folder or file is moved aside to <name>.old-<date>, never deleted")
+FORCE_HELP = ("write even where an output (-o, --json, --truth, --write-case) exists or holds "
+              "files liggghts-oedo did not write: that folder or file is moved aside to "
+              "<name>.old-<date>, never deleted")
 
 
 def _number(text: str, kind, what: str):

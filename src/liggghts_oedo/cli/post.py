@@ -12,7 +12,7 @@ from liggghts_oedo.api import compression
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
 from liggghts_oedo.cli.lab import _lab_options, _read_lab
-from liggghts_oedo.engine.results import ResultFolder, write_json
+from liggghts_oedo.engine.results import ResultFolder, output_file, write_json
 from liggghts_oedo.report.paraview import export_run
 from liggghts_oedo.report.plots import e_log_stress
 
@@ -47,13 +47,14 @@ def compression_of_path(path, args, modulus_range=None):
 
 def cmd_compression(args):
     folder = ResultFolder(args.output, force=args.force) if args.output else None
+    json_out = output_file(args.json, args.force, "--json")
     name, curve, comp, notes = compression_of_path(args.path, args, args.modulus_range)
     for n in notes:
         print(f"note: {n}")
     print(f"{name}:")
     print(comp.describe())
-    if args.json:
-        write_json(args.json, comp.to_json())
+    if json_out:
+        json_out.write_json(comp.to_json())
     if folder is not None:
         with folder as d:
             write_json(d / "compression.json", comp.to_json())

@@ -50,8 +50,13 @@ def _json_default(o):
     raise TypeError(type(o))
 
 
+def json_text(obj) -> str:
+    return json.dumps(obj, indent=2, default=_json_default) + "\n"
+
+
 def write_json(path, obj):
-    Path(path).write_text(json.dumps(obj, indent=2, default=_json_default) + "\n")
+    """A JSON file inside a folder the package owns (a ResultFolder being built)."""
+    Path(path).write_text(json_text(obj))
 
 
 # ---------------------------------------------------------------------------
@@ -104,9 +109,10 @@ def _check_parent(target: Path):
                           "choose another output path")
 
 
-def check_output(target, force: bool = False, kind: str = "folder") -> Path:
+def check_output(target, force: bool = False, kind: str = "folder", option: str = "-o") -> Path:
     """Refuse, before any work, an output that would lose files the package did not write
-    or that cannot be created. ``kind`` is "folder" (a result folder) or "file"."""
+    or that cannot be created. ``kind`` is "folder" (a result folder) or "file";
+    ``option`` is the command-line option the path came from, named in the refusal."""
     target = Path(target)
     here = Path.cwd().resolve()
     resolved = target.resolve()
@@ -116,11 +122,11 @@ def check_output(target, force: bool = False, kind: str = "folder") -> Path:
     aside = f"add {FORCE_HINT} to move it aside to {_aside_name(target).name} (nothing is deleted)"
     if kind == "file":
         if target.is_dir() and not target.is_symlink():
-            raise OutputError(f"{target}: is a folder; -o takes the file to write, e.g. "
-                              f"{target / 'case.toml'}")
+            raise OutputError(f"{target}: is a folder; {option} takes the file to write, e.g. "
+                              f"{target / 'out.json'}")
         if os.path.lexists(target) and not force:
             raise OutputError(f"{target}: exists and liggghts-oedo will not overwrite it; "
-                              f"choose another -o, or {aside}")
+                              f"choose another {option}, or {aside}")
     elif os.path.lexists(target) and not force:
         if target.is_symlink() or not target.is_dir():
             raise OutputError(f"{target}: is a file, not a result folder; nothing was written: "
@@ -248,11 +254,13 @@ class ResultFolder:
 
 
 class OutputFile:
-    """One output file (a case file): checked when made, written beside its target and
-    renamed into place; an existing file is moved aside only with ``force``."""
+    """One output file (a case file, a --json or --truth file): checked when made, before
+    the work, written beside its target and renamed into place; an existing file is moved
+    aside only with ``force``, never overwritten."""
 
-    def __init__(self, target, force: bool = False):
-        self.target = check_output(target, force, kind="file")
+    def __init__(self, target, force: bool = False, option: str = "-o"):
+        self.option = option
+        self.target = check_output(target, force, kind="file", option=option)
         self.force = force
 
     def write(self, text: str) -> Path:
@@ -262,7 +270,7 @@ class OutputFile:
         try:
             with os.fdopen(fd, "w") as fh:
                 fh.write(text)
-            check_output(self.target, self.force, kind="file")
+            check_output(self.target, self.force, kind="file", option=self.option)
             if os.path.lexists(self.target):
                 _move_aside(self.target)
             os.rename(tmp, self.target)
@@ -274,6 +282,14 @@ class OutputFile:
                 raise OutputError(f"{self.target}: cannot be written: {err}") from None
             raise
         return self.target
+
+    def write_json(self, obj) -> Path:
+        return self.write(json_text(obj))
+
+
+def output_file(path, force: bool, option: str) -> OutputFile | None:
+    """The OutputFile of an optional file option (None when not given)."""
+    return None if path is None else OutputFile(path, force=force, option=option)
 
 
 def _keep_runs(result, d: Path):

@@ -25,7 +25,7 @@ import pandas as pd
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.core.errors import UsageError
-from liggghts_oedo.engine.results import ResultFolder
+from liggghts_oedo.engine.results import ResultFolder, output_file
 from liggghts_oedo.engine.simulation import run_case
 
 KNOWN_CHOICES = {"poisson_ratio": "particle.poisson_ratio", "friction": "particle.friction"}
@@ -92,12 +92,14 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     ("poisson_ratio", "friction"); none by default, so nothing that might be
     calibrated leaks. record_command: also write COMMAND.txt (the command shows
     the truth; off by default). The folder is written as a result folder (see
-    results.py: refused over files the package did not write, unless ``force``).
+    results.py: refused over files the package did not write, unless ``force``); so is the
+    truth file, which never replaces an existing file.
     Returns the folder.
     """
     if not 0 <= noise < 0.2:
         raise UsageError(f"noise {noise!r} must be a fraction in [0, 0.2), e.g. 0.004 for 0.4 %")
     folder = ResultFolder(out_dir, command=command, force=force, record_command=False)
+    truth_file = output_file(truth, force, "--truth")
     result = run_case(case, store, profile, progress).require_valid()   # no lab from a spin-up
     rng = np.random.default_rng(seed)
     n0 = round(float(result.summary["initial_porosity"]), 4)
@@ -111,9 +113,8 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
                 "# made by liggghts-oedo synth (this command states the truth); regenerate with:\n"
                 f"{command}\n")
     out = folder.target
-    if truth is not None:
-        Path(truth).parent.mkdir(parents=True, exist_ok=True)
-        Path(truth).write_text(json.dumps({
+    if truth_file is not None:
+        truth_file.write(json.dumps({
             "lab_folder": str(out), "noise": noise, "seed": seed,
             "effects": case.effects, "values": {k: v for k, v in case.values.items()
                                                if k != "test.stages"},
