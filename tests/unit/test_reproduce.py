@@ -33,6 +33,7 @@ from liggghts_oedo.studies.psd_proppant import (
     paper,
     plan,
     previous,
+    readme,
     tables,
 )
 
@@ -125,8 +126,14 @@ def test_paper_cases_follow_the_study_tables(paper_cases):
         assert h["particle.friction"] == 0.5 and lin["particle.friction"] == 0.5
         assert h["packing.friction"] == 0.2 and lin["packing.friction"] == 0.4     # mu_CA
         assert lin["contact.effective_modulus"] == 1.9e9 and lin["contact.stiffness_ratio"] == 2
-        # the study's 200 mm/s over its 25 mm specimen
-        assert h["test.strain_rate"] == pytest.approx(0.2 / 0.025)
+        # the study's 200 mm/s over its 25 mm specimen for the 0.7 mm pack; the other
+        # uniform packs at its inertial number, I ~ (v/H) d: one plate speed in similar cells
+        d = max(h.psd.d)
+        rate = 0.2 / 0.025 * (0.7e-3 / d if len(h.psd.d) == 1 else 1.0)
+        for c in (h, lin):
+            assert c["test.strain_rate"] == pytest.approx(rate)
+            if len(c.psd.d) == 1:
+                assert c["specimen.fill_height"] == pytest.approx(10 * d)
         assert h.stages[-1].target == 32e6
     gap = paper_cases[("hertz", "gap_graded")]
     assert list(gap.psd.d * 1e3) == [0.5, 2.0] and list(gap.psd.w) == [0.5, 0.5]
@@ -387,3 +394,27 @@ def test_reproduce_estimate_prints_the_plan_without_running(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "40 compressions on 21 packings" in out and "main/hertz/gap_graded" in out
     assert not any(tmp_path.glob("pack-*"))
+
+
+def test_runs_that_fail_the_energy_gate_are_kept_apart_and_counted():
+    """runs.csv and curves/ hold only runs that pass the gate (a missing balance fails);
+    the README's energy section counts them, names the others and their study, and its
+    K0 range is the passing runs' own."""
+    runs = pd.DataFrame({
+        "key": ["main/hertz/0p7mm", "rate/hertz/1000mm_s", "rate/hertz/1mm_s", "size/x"],
+        "study": ["main", "rate", "rate", "size"],
+        "energy_valid": [True, False, True, None],
+        "kinetic_to_work_sustained_max": [0.001, 0.3, 0.0002, None],
+        "kinetic_to_work_max": [0.004, 0.5, 0.006, None],
+        "K0_virgin": [0.42, 0.7, 0.45, None]})
+    split = tables.by_energy_gate(runs)
+    assert list(split["curves"][1]["key"]) == ["main/hertz/0p7mm", "rate/hertz/1mm_s"]
+    assert split["curves"][0] == "runs.csv" and split["invalid_curves"][0] == "invalid_runs.csv"
+    assert list(split["invalid_curves"][1]["key"]) == ["rate/hertz/1000mm_s", "size/x"]
+    assert len(tables.by_energy_gate(runs, accept_invalid=True)["curves"][1]) == 4
+    e = readme.energy_section(SimpleNamespace(runs=runs))
+    assert (e["passed"], e["runs"]) == (2, 4)
+    assert e["raw_max"] == 0.006 and e["raw_max_key"] == "rate/hertz/1mm_s"
+    assert e["sustained_max"] == 0.001 and e["k0"] == (0.42, 0.45)
+    assert e["failed_outside"] == ["size/x"] and e["failed_studies"] == ["rate", "size"]
+    assert "lateral_stress_MPa" in tables.CURVE_COLUMNS and "K0" in tables.CURVE_COLUMNS

@@ -10,6 +10,7 @@ import jinja2
 import numpy as np
 import pandas as pd
 
+from liggghts_oedo.analysis.energy import CHECK_FROM_STRESS, QUASI_STATIC_FRACTION
 from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
 from liggghts_oedo.core.format import number
 from liggghts_oedo.decks.render import GRAVITY
@@ -100,7 +101,7 @@ def readme(inp: ReadmeInputs) -> str:
            "full_cells": [(PACK_LABELS[p], t) for p, t in inp.full_cells.items()],
            "study_cell": STUDY_CELL_MM, "why": why_section(inp, main),
            "ref_pack": PACK_LABELS["0p7mm"],
-           "previous": previous_section(inp.comparison)}
+           "previous": previous_section(inp.comparison), "energy": energy_section(inp)}
     return environment().get_template("README.md.j2").render(**ctx)
 
 
@@ -272,6 +273,25 @@ def why_section(inp: ReadmeInputs, main: pd.DataFrame) -> dict:
             "lab_porosity": STUDY_LAB_POROSITY, "study_porosity": STUDY_TABLE3["0p7mm"][0],
             "n_s": n_s, "n_w": n_w, "gap_w": g("main/hertz/gap_graded", "initial_porosity_window"),
             "k_ratio": _k_ratio(n_s, n_w)}
+
+
+def energy_section(inp: ReadmeInputs) -> dict:
+    """How many runs pass the energy gate, the worst kinetic energy of those that do, and
+    the keys of those that fail (the bound is the gate's own)."""
+    r = inp.runs
+    ok = r["energy_valid"].eq(True)
+    good = r[ok]
+    return {"bound": QUASI_STATIC_FRACTION, "check_from_MPa": CHECK_FROM_STRESS / 1e6,
+            "passed": int(ok.sum()), "runs": len(r),
+            "sustained_max": float(good["kinetic_to_work_sustained_max"].max()) if len(good) else None,
+            "raw_max": float(good["kinetic_to_work_max"].max()) if len(good) else None,
+            "raw_max_key": (str(good.loc[good["kinetic_to_work_max"].idxmax(), "key"])
+                            if len(good) else None),
+            "failed": r.loc[~ok, "key"].tolist(),
+            "failed_studies": sorted(set(r.loc[~ok, "study"])),
+            "failed_outside": r.loc[~ok & (r["study"] != "rate"), "key"].tolist(),
+            "k0": (float(good["K0_virgin"].min()), float(good["K0_virgin"].max()))
+                  if good["K0_virgin"].notna().any() else None}
 
 
 def previous_section(comparison: Comparison | None) -> dict | None:

@@ -16,6 +16,7 @@ import pandas as pd
 from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.engine.results import ResultFolder, write_json
 from liggghts_oedo.engine.runner import Profile, RunStore
+from liggghts_oedo.engine.simulation import ACCEPT_INVALID
 from liggghts_oedo.studies.psd_proppant.execute import (
     compute_time,
     full_cell_estimates,
@@ -38,6 +39,7 @@ from liggghts_oedo.studies.psd_proppant.readme import ReadmeInputs, readme
 from liggghts_oedo.studies.psd_proppant.renders import render_packs
 from liggghts_oedo.studies.psd_proppant.tables import (
     CURVE_COLUMNS,
+    by_energy_gate,
     curve_file,
     findings,
     pack_state,
@@ -94,14 +96,20 @@ def reproduce_paper(settings: Settings = FULL, decks_dir="decks", out_dir=None, 
 
 
 def write_tables(d: Path, settings, cases, records, runs, rates) -> ReadmeInputs:
-    """curves/, runs.csv, table3.csv/.md, findings.json, rate_<model>.csv; the README's
-    inputs so far (figures, renders, facts follow)."""
-    (d / "curves").mkdir()
-    for key, rec in records.items():
-        c = rec.result.curve
-        c[[k for k in CURVE_COLUMNS if k in c]].to_csv(d / "curves" / curve_file(key),
-                                                       index=False, float_format="%.7g")
-    runs.to_csv(d / "runs.csv", index=False, float_format="%.6g")
+    """curves/ and runs.csv (the runs that pass the energy gate), invalid_curves/ and
+    invalid_runs.csv (those that fail it: the rate study's too fast plates, by design),
+    table3.csv/.md, findings.json, rate_<model>.csv; the README's inputs so far
+    (figures, renders, facts follow). Under ``accepting_invalid_runs`` (--quick) every run
+    is in runs.csv, its energy_valid column saying which fail."""
+    for folder, (table, rows) in by_energy_gate(runs, ACCEPT_INVALID.get()).items():
+        if rows.empty:
+            continue
+        (d / folder).mkdir()
+        for key in rows["key"]:
+            c = records[key].result.curve
+            c[[k for k in CURVE_COLUMNS if k in c]].to_csv(d / folder / curve_file(key),
+                                                           index=False, float_format="%.7g")
+        rows.to_csv(d / table, index=False, float_format="%.6g")
     states = {p: pack_state(records[f"main/hertz/{p}"].result, PACK_LABELS[p]) for p in PACKS}
     t3 = table3(states, cases[("hertz", "0p7mm")]["analysis.kozeny_carman_constant"])
     t3.to_csv(d / "table3.csv", index=False, float_format="%.6g")

@@ -167,6 +167,7 @@ def run_row(rec: RunRecord) -> dict:
     r, c = rec.result, rec.spec.case
     s = r.summary
     win = s.get("window", {})
+    energy = s.get("energy") or {}
     pack_done = json.loads((rec.pack_dir / "done.json").read_text())
     test_done = json.loads((rec.test_dir / "done.json").read_text())
     return {"key": rec.spec.key, "study": rec.spec.study, "label": rec.spec.label,
@@ -184,6 +185,10 @@ def run_row(rec: RunRecord) -> dict:
             "max_stress_MPa": s["max_axial_stress_MPa"], "max_strain": s["max_axial_strain"],
             "permeability_reduction_pct": s["permeability_reduction_percent"],
             "inertial_number_at_max_stress": s["quasi_static"]["inertial_number_at_max_stress"],
+            "K0_virgin": (s.get("lateral") or {}).get("K0_virgin"),
+            "energy_valid": energy.get("valid"),
+            "kinetic_to_work_sustained_max": energy.get("kinetic_to_work_sustained_max"),
+            "kinetic_to_work_max": energy.get("kinetic_to_work_max"),
             "pack_loop_s": pack_done.get("loop_time_s"), "test_loop_s": test_done.get("loop_time_s"),
             "pack_dir": rec.pack_dir.name, "test_dir": rec.test_dir.name}
 
@@ -324,7 +329,17 @@ def runs_markdown(df: pd.DataFrame, cols: list) -> str:
 
 CURVE_COLUMNS = ["axial_strain", "axial_stress_MPa", "bottom_stress_MPa", "porosity",
                  "void_ratio", "permeability_m2", "porosity_window", "permeability_window_m2",
-                 "stage", "branch", "step", "plate_z_m", "kinetic_energy_J"]
+                 "lateral_stress_MPa", "K0", "stage", "branch", "step", "plate_z_m",
+                 "kinetic_energy_J"]
+
+
+def by_energy_gate(runs: pd.DataFrame, accept_invalid: bool = False) -> dict:
+    """{"curves": (runs.csv, rows), "invalid_curves": (invalid_runs.csv, rows)}: the runs
+    that pass the energy gate and those that fail it (every run in the first with
+    ``accept_invalid``). A run without an energy balance counts as failing."""
+    valid = runs["energy_valid"].eq(True).to_numpy() | accept_invalid
+    return {"curves": ("runs.csv", runs[valid]),
+            "invalid_curves": ("invalid_runs.csv", runs[~valid])}
 
 
 def curve_file(key: str) -> str:
