@@ -23,11 +23,15 @@ KEY = "particle.youngs_modulus"
 @pytest.mark.liggghts
 def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_path):
     """The small case at 25 GPa against a lab set made by synth from the same case at
-    32 GPa with 0.4 % noise (made here, so that it shares the session's packing). One
-    packing, at most 5 compressions; the --json file has exactly the documented keys.
+    32 GPa with 0.4 % noise (made here, so that it shares the session's packing). At most
+    5 compressions on it, then one on each of two more packings for the 90 % interval,
+    which must hold the truth and be finite; the --json file has exactly the documented
+    keys.
 
     Tolerance: on this 500-sphere specimen the curve is chaotic in E (different
-    rearrangement events), so the answer scatters; 15 % covers it."""
+    rearrangement events), so the answer scatters; 15 % covers it. Packings of 500 spheres
+    scatter the fitted modulus by about 15 %, so three of them give a 90 % interval of a
+    factor near 3 (t(2) = 2.92): finite, not a bound on precision."""
     case = engine_run.case
     lab_dir = synth(case.with_values({KEY: "32 GPa"}), tmp_path / "lab32", noise=0.004, seed=1,
                     store=engine_run.store, progress=False)
@@ -36,12 +40,17 @@ def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_
           "--runs", str(engine_run.store.root), "--json", str(out), "-o", str(tmp_path / "res"),
           "--no-progress"])
     doc = json.loads(out.read_text())
-    assert set(doc) == {"parameters", "error_before", "error_after", "runs", "packings"}
+    assert set(doc) == {"parameters", "intervals", "error_before", "error_after",
+                        "noise_floor", "runs", "packings"}
     E = doc["parameters"][KEY]
     assert E == pytest.approx(32e9, rel=0.15)
-    assert doc["runs"] <= 5 and doc["packings"] == 1
+    assert doc["runs"] <= 5 + 2 and doc["packings"] == 3
+    iv = doc["intervals"][KEY]
+    assert iv["level"] == 0.9 and len(iv["packings"]) == 3
+    assert iv["low"] <= 32e9 <= iv["high"] and iv["high"] / iv["low"] < 4
+    assert len({p["seed"] for p in iv["packings"]}) == 3
     assert doc["error_after"] < doc["error_before"]
     report = json.loads((tmp_path / "res" / "calibration.json").read_text())
     est = report["modulus_search"]["per_run_estimates"]
-    assert len(est) == doc["runs"]
+    assert len(est) == doc["runs"] - 2
     assert (tmp_path / "res" / "calibration.png").stat().st_size > 10_000

@@ -179,7 +179,8 @@ def cmd_calibrate(args):
         cal = calibrate(case, lab, params, store=store_from(args), profile=profile_from(args),
                         executor=ex, packing_friction=match_porosity(lab, args.packing_friction),
                         porosity_tol=args.porosity_tol, max_runs=args.max_runs,
-                        bounds=bounds, sensitivity_runs=args.sensitivity_runs)
+                        bounds=bounds, sensitivity_runs=args.sensitivity_runs,
+                        packings=args.packings)
     print(cal.describe())
     out = folder.target
     with folder as d:
@@ -307,13 +308,16 @@ def _add_calibrate(sub, common):
                    help="compression budget of the modulus search (default 5)")
     p.add_argument("--sensitivity-runs", action="store_true",
                    help="measure the error at +-5 %% with two more runs per parameter")
+    p.add_argument("--packings", type=options.positive_int, default=3,
+                   help="packings (seeds) the calibrated modulus is run on for its 90 %% "
+                        "interval, the first included (default 3; 1: no interval)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a case value first")
     p.add_argument("--use-lab-stages", action="store_true",
                    help="run the case with the lab's stages and seating stress")
     p.add_argument("-o", "--output", help="folder (default results/<case>-calibrated-<lab>)")
     options.add_force(p)
-    p.add_argument("--json", metavar="FILE", help="write {parameters, error_before, error_after, "
-                   "runs, packings}")
+    p.add_argument("--json", metavar="FILE", help="write {parameters, intervals, error_before, "
+                   "error_after, noise_floor, runs, packings}")
     p.add_argument("--write-case", metavar="FILE", help="write the calibrated case file")
     _executor_options(p)
     _lab_options(p)

@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.inference.calibrate.general import NMResult, nelder_mead
+from liggghts_oedo.inference.calibrate.interval import (
+    interval_seeds,
+    modulus_interval,
+)
 from liggghts_oedo.inference.calibrate.modulus import (
     SearchResult,
     Surrogate,
@@ -42,12 +46,14 @@ class _Progress:
     modulus: SearchResult | None = None
     general: NMResult | None = None
     at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper"
+    intervals: dict = field(default_factory=dict)  # key -> Interval
 
 
 def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profile=None,
               executor=None, packing_friction: bool = False, porosity_tol: float = 0.003,
               max_runs: int = 5, max_packings: int = 4, bounds: dict | None = None,
-              rel_tol: float = 0.003, sensitivity_runs: bool = False, log=print) -> Calibration:
+              rel_tol: float = 0.003, sensitivity_runs: bool = False, packings: int = 3,
+              log=print) -> Calibration:
     """Calibrate ``params`` of ``case`` against ``lab``.
 
     params: names (aliases, dotted keys, effects.<name>.<param>). A single
@@ -57,7 +63,9 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     friction. max_runs: compression budget of the modulus search (the general
     search gets 10 per parameter more). sensitivity_runs: measure the error at
     +-5 % of each value with real runs (otherwise the modulus's comes from the
-    fixed-fabric surrogate and the others are not given).
+    fixed-fabric surrogate and the others are not given). packings: the calibrated
+    modulus is rerun on this many packings in all (other seeds) for its interval
+    (interval.py); 1: no interval.
     """
     t0 = time.time()
     if not same_stress_path(case, lab):
@@ -78,7 +86,9 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     current = objective.case
     mod_keys = [k for k in keys if modulus_exponent(current, k) is not None]
     if mod_keys:
+        objective.pack_ahead(interval_seeds(current, packings))   # idle workers pack them
         _modulus_step(run, mod_keys[0], bounds.get(mod_keys[0]), max_runs, rel_tol, log)
+        _interval_step(run, mod_keys[0], bounds.get(mod_keys[0]), packings, log)
     if [k for k in keys if k not in run.values]:
         _general_step(run, current, keys, bounds, max_runs, log)
     values = run.values
@@ -100,7 +110,7 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         executed=objective.executed, liggghts_wall_s=objective.liggghts_wall_s,
         wall_s=time.time() - t0, sensitivity=sensitivity, modulus=run.modulus,
         packing=run.packing, general=run.general, notes=run.notes,
-        at_bound=run.at_bound, lab_noise=noise)
+        at_bound=run.at_bound, lab_noise=noise, intervals=run.intervals)
 
 
 def _packing_step(run: _Progress, case: Case, tol: float, max_packings: int, log):
@@ -137,6 +147,20 @@ def _modulus_step(run: _Progress, key: str, bounds, max_runs: int, rel_tol: floa
     if not m.converged:
         run.notes.append(f"the {key} search spent its {max_runs} runs before converging; the "
                          "run nearest the final estimate is reported")
+
+
+def _interval_step(run: _Progress, key: str, bounds, packings: int, log):
+    """The modulus rerun on the other packings: its interval (none on a search bound,
+    where there is no estimate to put one around)."""
+    if key in run.at_bound or packings < 2:
+        return
+    obj = run.objective
+    par = make_parameter(obj.case, key, *(bounds or (None, None)))
+    log(f"interval: the calibrated {key} on {packings - 1} more packing(s)")
+    iv = modulus_interval(obj, key, run.after, modulus_exponent(obj.case, key),
+                          (par.lo, par.hi), packings)
+    if iv is not None:
+        run.intervals[key] = iv
 
 
 def _general_step(run: _Progress, current: Case, keys: list, bounds: dict, max_runs: int,

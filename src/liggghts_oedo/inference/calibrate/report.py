@@ -53,11 +53,16 @@ class Calibration:
     notes: list = field(default_factory=list)
     at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper": a bound
     lab_noise: float | None = None   # the lab's misfit against itself smoothed (lab.noise)
+    intervals: dict = field(default_factory=dict)  # key -> interval.Interval
+
 
     def to_json(self) -> dict:
-        """The --json document: parameters (SI), error_before, error_after, runs, packings."""
+        """The --json document: parameters (SI), intervals, error_before, error_after,
+        noise_floor (the lab's own noise), runs, packings."""
         return {"parameters": {k: float(v) for k, v in self.parameters.items()},
+                "intervals": {k: iv.to_json() for k, iv in self.intervals.items()},
                 "error_before": float(self.error_before), "error_after": float(self.error_after),
+                "noise_floor": self.lab_noise,
                 "runs": int(self.runs), "packings": int(self.packings)}
 
     def report(self) -> dict:
@@ -97,13 +102,18 @@ class Calibration:
                 continue
             s = self.sensitivity.get(k)
             lines.append(f"  {k} = {quantity(k, v, digits=5)}" + (s.describe() if s else ""))
+            if k in self.intervals:
+                lines.append("    " + self.intervals[k].describe(
+                    lambda x, k=k: quantity(k, x, digits=3)))
         if self.modulus and len(self.modulus.estimates) > 1 and self.modulus.key not in self.at_bound:
             key, est = self.modulus.key, np.array(self.modulus.estimates)
             lines.append(f"  per-run estimates of {key}: "
                          + ", ".join(quantity(key, x, digits=5) for x in est) +
                          f" (scatter {np.std(est, ddof=1) / est.mean():.1%} between runs on "
-                         f"{'one packing' if self.packings == 1 else 'these packings'}: "
-                         "the packing-to-packing and fabric scatter is not in it)")
+                         "its one packing: "
+                         + ("the interval above holds the packings' scatter)"
+                            if key in self.intervals else
+                            "the packing-to-packing and fabric scatter is not in it)"))
         if self.packing:
             p = self.packing
             lines.append(f"  initial porosity {p.porosity:.4f} (lab {p.target:.4f}) with packing "

@@ -176,10 +176,11 @@ def calibration_study(case: Case, lab_dir: Path, store, profile, param="youngs_m
                       max_runs: int = 5, log=print) -> ModulusCalibration:
     """Calibrate ``param`` of ``case`` against the lab folder ``lab_dir`` with
     :func:`liggghts_oedo.inference.calibrate.calibrate` (one packing, the physics search on
-    the modulus)."""
+    the modulus; no interval, which would cost two more packings per model)."""
     lab = read_lab(lab_dir)
     key = case.resolve_key(param)
     cal = calibrate(case, lab, (param,), store=store, profile=profile, max_runs=max_runs,
+                    packings=1,
                     log=lambda *a, **k: log("  calibrate: " + " ".join(map(str, a)), flush=True))
     evaluations = cal.modulus.evaluations if cal.modulus else [cal.before, cal.after]
     trials = [(float(e.values.get(key, case.get(key))), float(e.error), e.result.curve)
