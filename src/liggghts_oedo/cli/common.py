@@ -2,7 +2,8 @@
 LIGGGHTS, and the run store and profile those options choose.
 
 Commands call ``store_from(args)`` and ``profile_from(args)``; ``add_common`` is handed to
-each command module's ``add_commands`` so every such command spells the options the same.
+each command module's ``add_commands`` so every such command spells the options the same;
+``add_lab_options`` and ``lab_from`` do the same for the commands that read a lab curve.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import argparse
 
 from liggghts_oedo.cli import options
 from liggghts_oedo.engine.runner import Profile, RunStore
+from liggghts_oedo.lab.format import read_lab
 
 EPILOG = """exit status:
   0    success
@@ -50,3 +52,29 @@ def profile_from(args: argparse.Namespace) -> Profile:
 def store_from(args: argparse.Namespace) -> RunStore:
     """The run store of --runs (RunStore's default if absent)."""
     return RunStore(getattr(args, "runs", None))
+
+
+def add_lab_options(p: argparse.ArgumentParser):
+    """The options that say how to read a lab curve (columns, units, stages, seating)."""
+    g = p.add_argument_group("lab data (a folder with curve.csv + meta.json, or a plain CSV)")
+    g.add_argument("--strain-column", help="name of the strain column (default axial_strain)")
+    g.add_argument("--stress-column", help="name of the stress column (default axial_stress_MPa)")
+    g.add_argument("--strain-unit", help="unit of the strain column: 1 (default) or %%")
+    g.add_argument("--stress-unit", help="unit of the stress column: MPa (default), kPa, Pa, GPa")
+    g.add_argument("--lab-stages", help='stage protocol of a plain CSV, e.g. '
+                   '"load to 5 MPa, unload to 1 MPa, load to 10 MPa" (default: from meta.json, '
+                   "else the stress reversals)")
+    g.add_argument("--seating-stress", type=options.seating_stress_kpa, metavar="STRESS",
+                   help='seating stress of the lab test, e.g. "50 kPa" (a bare number is kPa; '
+                   "default: meta.json, else the first stress of the curve)")
+
+
+def lab_from(args: argparse.Namespace, path=None):
+    """The lab test at ``path`` (default ``--lab``), read as the lab options say."""
+    stages = None
+    if getattr(args, "lab_stages", None):
+        stages = [s.strip() for s in args.lab_stages.split(",") if s.strip()]
+    return read_lab(path or args.lab, strain_column=args.strain_column,
+                    stress_column=args.stress_column, strain_unit=args.strain_unit,
+                    stress_unit=args.stress_unit, stages=stages,
+                    seating_stress_kPa=args.seating_stress)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
-from liggghts_oedo.cli.common import profile_from, store_from
+from liggghts_oedo.cli.common import add_lab_options, lab_from, profile_from, store_from
 from liggghts_oedo.core.errors import OedoError, UsageError
 from liggghts_oedo.engine.executors import make_executor
 from liggghts_oedo.engine.results import (
@@ -33,32 +33,8 @@ from liggghts_oedo.lab.compare import (
     plot_compression,
     same_stress_path,
 )
-from liggghts_oedo.lab.format import case_from_lab, read_lab
+from liggghts_oedo.lab.format import case_from_lab
 from liggghts_oedo.lab.synth import KNOWN_CHOICES, synth
-
-
-def _lab_options(p: argparse.ArgumentParser):
-    g = p.add_argument_group("lab data (a folder with curve.csv + meta.json, or a plain CSV)")
-    g.add_argument("--strain-column", help="name of the strain column (default axial_strain)")
-    g.add_argument("--stress-column", help="name of the stress column (default axial_stress_MPa)")
-    g.add_argument("--strain-unit", help="unit of the strain column: 1 (default) or %%")
-    g.add_argument("--stress-unit", help="unit of the stress column: MPa (default), kPa, Pa, GPa")
-    g.add_argument("--lab-stages", help='stage protocol of a plain CSV, e.g. '
-                   '"load to 5 MPa, unload to 1 MPa, load to 10 MPa" (default: from meta.json, '
-                   "else the stress reversals)")
-    g.add_argument("--seating-stress", type=options.seating_stress_kpa, metavar="STRESS",
-                   help='seating stress of the lab test, e.g. "50 kPa" (a bare number is kPa; '
-                   "default: meta.json, else the first stress of the curve)")
-
-
-def _read_lab(args, path=None):
-    stages = None
-    if getattr(args, "lab_stages", None):
-        stages = [s.strip() for s in args.lab_stages.split(",") if s.strip()]
-    return read_lab(path or args.lab, strain_column=args.strain_column,
-                    stress_column=args.stress_column, strain_unit=args.strain_unit,
-                    stress_unit=args.stress_unit, stages=stages,
-                    seating_stress_kPa=args.seating_stress)
 
 
 def _executor_options(p: argparse.ArgumentParser):
@@ -95,7 +71,7 @@ def _print_notes(lab):
 
 def cmd_case_from_lab(args):
     out = OutputFile(args.output, force=args.force)
-    lab = _read_lab(args)
+    lab = lab_from(args)
     _print_notes(lab)
     template = Case.load(args.template) if args.template else None
     notes = []
@@ -112,7 +88,7 @@ def cmd_case_from_lab(args):
 def _lab_and_case(args):
     """The lab of --lab and the case of CASE with --set, on the lab's stages with
     --use-lab-stages."""
-    lab = _read_lab(args)
+    lab = lab_from(args)
     _print_notes(lab)
     case = _set_values(Case.load(args.case), args.set)
     if args.use_lab_stages:
@@ -211,7 +187,7 @@ def cmd_sweep(args):
         case = case.with_values(fixed)
     if not grid:
         raise UsageError("sweep needs at least one --set key=lo:hi:n (or key=a,b,c)")
-    lab = _read_lab(args) if args.lab else None
+    lab = lab_from(args) if args.lab else None
     if lab is not None:
         _print_notes(lab)
     keys = list(grid)
@@ -270,7 +246,7 @@ def _add_case_from_lab(sub, common):
     p.add_argument("--max-particles", type=options.positive_int, default=3000,
                    help="scale the cell down above this many particles (default 3000)")
     p.add_argument("--name", help="case name (default lab_<lab folder>)")
-    _lab_options(p)
+    add_lab_options(p)
     p.set_defaults(func=cmd_case_from_lab)
 
 
@@ -285,7 +261,7 @@ def _add_compare(sub, common):
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a case value")
     p.add_argument("--use-lab-stages", action="store_true",
                    help="run the case with the lab's stages and seating stress")
-    _lab_options(p)
+    add_lab_options(p)
     common(p)
     p.set_defaults(func=cmd_compare)
 
@@ -320,7 +296,7 @@ def _add_calibrate(sub, common):
                    "error_after, noise_floor, runs, packings}")
     p.add_argument("--write-case", metavar="FILE", help="write the calibrated case file")
     _executor_options(p)
-    _lab_options(p)
+    add_lab_options(p)
     common(p)
     p.set_defaults(func=cmd_calibrate)
 
@@ -335,7 +311,7 @@ def _add_sweep(sub, common):
     p.add_argument("-o", "--output", help="folder (default results/<case>-sweep-<keys>)")
     options.add_force(p)
     _executor_options(p)
-    _lab_options(p)
+    add_lab_options(p)
     common(p)
     p.set_defaults(func=cmd_sweep)
 

@@ -11,7 +11,7 @@ from liggghts_oedo.analysis.compression import analyse_compression, with_void_ra
 from liggghts_oedo.api import compression
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
-from liggghts_oedo.cli.lab import _lab_options, _read_lab
+from liggghts_oedo.cli.common import add_lab_options, lab_from
 from liggghts_oedo.engine.results import ResultFolder, output_file, write_json
 from liggghts_oedo.report.paraview import export_run
 from liggghts_oedo.report.plots import e_log_stress
@@ -39,7 +39,7 @@ def compression_of_path(path, args, modulus_range=None):
                                 if case.exists() else (2e6, 10e6))
         curve = pd.read_csv(path / "curve.csv")
         return path.name, curve, analyse_compression(curve, modulus_range=rng), []
-    lab = _read_lab(args, path)
+    lab = lab_from(args, path)
     n0 = lab.initial_porosity
     curve = with_void_ratio(lab.curve, None if n0 is None else n0 / (1 - n0))
     return lab.name, curve, compression(lab, modulus_range), lab.notes
@@ -79,7 +79,7 @@ def add_commands(sub, common):
     p.add_argument("--json", metavar="FILE", help="write the compression section as JSON")
     p.add_argument("-o", "--output", help="folder for compression.json and e_log_stress.png")
     options.add_force(p)
-    _lab_options(p)
+    add_lab_options(p)
     p.set_defaults(func=cmd_compression)
 
     p = sub.add_parser("vtk", help="a stored run or a result folder's run as a ParaView time "
