@@ -121,3 +121,23 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
             "stages": [s.label() for s in case.stages],
             "case_toml": case.to_toml(), "command": command}, indent=2, default=str) + "\n")
     return out
+
+
+UNSEEN_VARIANTS = ("other seed", "other insertion", "wider cell")
+
+
+def unseen_case(case: Case, k: int) -> tuple[Case, str]:
+    """The truth of the k-th lab a calibration or diagnosis of ``case`` must never have
+    seen: another seed (50021 + 7919 k, none of the package's own), and in turn the case's
+    own packing procedure, another insertion (a sparse cloud, volume fraction 0.10), or
+    another specimen (the cell 1.25 times wider, as many more spheres)."""
+    variant = UNSEEN_VARIANTS[k % len(UNSEEN_VARIANTS)]
+    changes = {"packing.seed": 50021 + 7919 * k}
+    if variant == "other insertion":
+        changes["packing.insertion_volume_fraction"] = 0.10
+    elif variant == "wider cell":
+        changes["specimen.cell_diameter"] = 1.25 * case["specimen.cell_diameter"]
+        if case.get("specimen.particle_count"):
+            changes["specimen.particle_count"] = int(round(1.25 ** 2 *
+                                                           case["specimen.particle_count"]))
+    return case.with_values(changes), variant
