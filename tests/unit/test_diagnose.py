@@ -53,6 +53,7 @@ from liggghts_oedo.inference.diagnose import (
     merged,
     modulus_at_bound,
     next_strength,
+    no_effect_lines,
     porosity_unmatched,
     strength_parameter,
     with_strain_limit,
@@ -114,10 +115,23 @@ def test_verdict_names_a_clear_improvement_and_prefers_fewer_parameters_on_a_tie
     assert not ranked[-1].significant          # 0.25 of 0.30: not enough
 
 
-def test_a_contradicting_signature_is_not_a_verdict():
+def test_a_contradicting_signature_is_not_a_verdict_and_the_miss_is_unexplained():
+    """The baseline misses by 15 x its floor and the one candidate that closes the gap
+    contradicts the lab: no effect is named, and "none" (nothing to explain) would be
+    wrong: the answer is "unexplained", with where the baseline fails and the nearest
+    candidate in words."""
     verdict, ranked = judge([cand("apparatus_compliance", 0.02, sig=-0.9)], e0=0.30,
                             floor=0.02, n_eff=200)
-    assert verdict == "none" and "contradicts" in ranked[0].why
+    assert verdict == "unexplained" and "contradicts" in ranked[0].why
+    lines = no_effect_lines(verdict, ranked, 0.30, 0.02,
+                            ["unloading keeps 37 % of the strain reached, lab 67 %"])
+    assert lines[0].startswith("verdict: unexplained - the baseline misses the lab by 30.00%, "
+                               "15.0 x its noise floor")
+    assert "where it fails: unloading keeps 37 %" in lines[1]
+    assert "nearest candidates: apparatus_compliance (30.00% -> 2.00%" in lines[2]
+    assert "contradicts" in lines[2]
+    assert no_effect_lines("none", ranked, 0.03, 0.02, [])[0].startswith(
+        "verdict: none - the baseline is within its noise floor")
 
 
 def test_judge_returns_new_candidates_and_leaves_the_given_ones_as_they_were():

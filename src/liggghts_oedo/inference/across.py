@@ -60,6 +60,7 @@ from liggghts_oedo.inference.calibrate import tidy
 from liggghts_oedo.inference.diagnose import (
     E_KEY,
     FEATURE_Z,
+    NO_EFFECT,
     VIEWS,
     BaselineRuns,
     Candidate,
@@ -71,7 +72,9 @@ from liggghts_oedo.inference.diagnose import (
     add_effect_command,
     diagnose_with_runs,
     judge,
+    no_effect_lines,
     scaled_comparison,
+    verdict_of,
     view_error,
 )
 from liggghts_oedo.lab.compare import plot_comparison
@@ -144,7 +147,7 @@ def specimen_modulus(spec: SpecimenDiagnosis, view: str) -> tuple[float, int]:
     run). One model packing against the lab's is a difference of two packings; the
     mean over k model packings leaves sigma^2 (1 + 1/k)."""
     d, runs = spec.diagnosis, spec.baseline
-    if d.verdict != "none" and d.ranking:
+    if d.verdict not in NO_EFFECT and d.ranking:
         best = d.ranking[0]
         fit = best.fit.fits.get(view)
         parameters = fit.parameters if fit else best.parameters
@@ -349,8 +352,9 @@ class SpecimensDiagnosis:
         return lines
 
     def verdict_lines(self) -> list[str]:
-        if self.verdict == "none":
-            return ["verdict: none - no candidate explains the residual beyond the noise"]
+        if self.verdict in NO_EFFECT:
+            return no_effect_lines(self.verdict, self.ranking, self.baseline["error"],
+                                   self.noise["floor"], [])
         best = self.ranking[0]
         lines = [f"verdict: {self.verdict} - the RMS error over the specimens falls from "
                  f"{best.error_before:.2%} to {best.error_after:.2%} "
@@ -465,7 +469,7 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
     joint = joint_candidates(diags, names, floors, n_eff)
     ranking = sorted(judge_across(cands, e0s, floors, n_eff) + joint,
                      key=lambda c: (not c.significant, c.aic))
-    verdict = ranking[0].effect if ranking and ranking[0].significant else "none"
+    verdict = verdict_of(ranking, e0s, floors)
     E_shared = shared["measured"][0]
     baseline = material_baseline(shared, names, specs, labs)
     noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},

@@ -33,6 +33,7 @@ from liggghts_oedo.inference.diagnose.floor import NoiseFloor
 from liggghts_oedo.inference.diagnose.report import (
     Diagnosis,
     add_effect_command,
+    no_effect_lines,
     plot_diagnosis,
 )
 from liggghts_oedo.inference.diagnose.run import (
@@ -50,7 +51,13 @@ from liggghts_oedo.inference.diagnose.strength import (
     strength_parameter,
     with_strain_limit,
 )
-from liggghts_oedo.inference.diagnose.verdict import FEATURE_Z, SIGNATURE_VETO, judge
+from liggghts_oedo.inference.diagnose.verdict import (
+    FEATURE_Z,
+    NO_EFFECT,
+    SIGNATURE_VETO,
+    judge,
+    verdict_of,
+)
 from liggghts_oedo.inference.diagnose.views import (
     E_KEY,
     E_SPAN,
@@ -98,6 +105,9 @@ __all__ = [
     "fit_effect",
     "grid_values",
     "judge",
+    "no_effect_lines",
+    "verdict_of",
+    "NO_EFFECT",
     "lab_as_model",
     "lab_noise",
     "merged",

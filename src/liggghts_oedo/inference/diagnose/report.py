@@ -8,6 +8,7 @@ from liggghts_oedo.case.effect_table import format_param
 from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.diagnose.candidate import Candidate
+from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT
 from liggghts_oedo.inference.diagnose.views import E_KEY
 from liggghts_oedo.lab.compare import Comparison, plot_comparison
 
@@ -41,7 +42,7 @@ def ranking_line(c: Candidate) -> str:
 class Diagnosis:
     """Which effect the model lacks for one lab, with the evidence: the baseline, the
     noise floor, the ranked candidates and the baseline's failures in words."""
-    verdict: str                       # effect name or "none"
+    verdict: str                       # effect name, "none" or "unexplained"
     baseline: dict                     # error, parameters
     ranking: list                      # Candidates, best first
     noise: dict
@@ -78,9 +79,9 @@ class Diagnosis:
 
     def verdict_lines(self) -> list[str]:
         """The verdict, and the command that adds it to a case."""
-        if self.verdict == "none":
-            return ["verdict: none - no candidate explains the residual beyond the noise"
-                    + (f" ({self.notes[-1]})" if self.notes else "")]
+        if self.verdict in NO_EFFECT:
+            return no_effect_lines(self.verdict, self.ranking, self.baseline["error"],
+                                   self.noise["floor"], self.failures, self.notes)
         best = self.ranking[0]
         lines = [f"verdict: {self.verdict} - the error falls from {best.error_before:.2%}"
                  f" to {best.error_after:.2%} "
@@ -102,6 +103,26 @@ class Diagnosis:
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)
+
+
+def no_effect_lines(verdict: str, ranking: list, error: float, floor: float,
+                    failures: list, notes: list = ()) -> list[str]:
+    """The words of a verdict that names no effect: "none" (the baseline is within its
+    noise floor) or "unexplained" (it is not, and no candidate closes the gap: where it
+    fails, and the catalogue's nearest candidates)."""
+    if verdict == "none":
+        return ["verdict: none - the baseline is within its noise floor and no candidate "
+                "explains the residual beyond the noise" + (f" ({notes[-1]})" if notes else "")]
+    near = [c for c in ranking if c.error_after is not None and math.isfinite(c.error_after)][:2]
+    lines = [f"verdict: unexplained - the baseline misses the lab by {error:.2%}, "
+             f"{error / floor:.1f} x its noise floor ({floor:.2%}), and no candidate in the "
+             "catalogue closes the gap: the model lacks something it does not offer"]
+    lines += [f"  where it fails: {f}" for f in failures]
+    if near:
+        lines.append("  nearest candidates: " + "; ".join(
+            f"{c.effect} ({c.error_before:.2%} -> {c.error_after:.2%}, {c.view} view: "
+            f"{c.why})" for c in near))
+    return lines
 
 
 def plot_diagnosis(diag: Diagnosis, path, title: str = ""):

@@ -44,7 +44,7 @@ from liggghts_oedo.inference.diagnose.fit import FeatureTarget, Runner, fit_effe
 from liggghts_oedo.inference.diagnose.floor import NoiseFloor, noise_floor
 from liggghts_oedo.inference.diagnose.report import Diagnosis
 from liggghts_oedo.inference.diagnose.strength import grid_values, strength_parameter
-from liggghts_oedo.inference.diagnose.verdict import SIGNATURE_VETO, judge
+from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT, SIGNATURE_VETO, judge
 from liggghts_oedo.inference.diagnose.views import (
     E_KEY,
     E_SPAN,
@@ -292,7 +292,7 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
     seed_done = [e for e in seed_evs if e.result is not None]
     cands = with_packing_baselines(cands, e0s, seed_done, profiles)
     verdict, cands = judge(cands, e0s, floor.floors, floor.n_eff)
-    notes = [cands[0].why] if verdict == "none" and cands else []
+    notes = [cands[0].why] if verdict in NO_EFFECT and cands else []
     baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
                 "run_error": float(base.best.error), "parameters": {
                     **({"packing.friction": base_case["packing.friction"]}

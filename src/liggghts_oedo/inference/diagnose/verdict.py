@@ -12,7 +12,10 @@ above twice that view's noise floor, the candidate's error is at most 3/4 of the
 baseline's and the improvement exceeds twice the noise floor, or a signature feature
 moved by the fit lies beyond FEATURE_Z packing scatters and the curve error falls to 3/4
 of the baseline's (where the baseline is within twice the floor: does not rise by more
-than the floor), and its signature does not contradict the lab. Otherwise: "none".
+than the floor), and its signature does not contradict the lab. Otherwise the answer
+is "none" when the baseline is within twice the noise floor in some view (nothing to
+explain), and "unexplained" when it misses by more in every view: the model lacks
+something no candidate supplies.
 """
 from __future__ import annotations
 
@@ -132,6 +135,19 @@ def judged(c: Candidate, e0s: dict, floors: dict, n_eff: float) -> Candidate:
     return replace(c, judgement=replace(c.judgement, significant=not reasons, why=why))
 
 
+NO_EFFECT = ("none", "unexplained")     # verdicts that name no effect
+
+
+def verdict_of(ranked: list, e0s: dict, floors: dict) -> str:
+    """The best candidate's effect when it counts; else "none" if the baseline is within
+    twice the floor in some view, "unexplained" if it misses by more in every one."""
+    if ranked and ranked[0].significant:
+        return ranked[0].effect
+    within = any(b <= 2 * floors[v] for v, b in e0s.items()
+                 if v in floors and math.isfinite(b))
+    return "none" if within or not e0s else "unexplained"
+
+
 def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
     """Rank the candidates and give the verdict (module doc): (the verdict, new judged
     candidates, best first).
@@ -143,6 +159,5 @@ def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
     floors = floor if isinstance(floor, dict) else {"measured": floor}
     out = sorted((judged(c, e0s, floors, n_eff) for c in cands),
                  key=lambda c: (not c.significant, c.aic))
-    verdict = out[0].effect if out and out[0].significant else "none"
-    return verdict, out
+    return verdict_of(out, e0s, floors), out
 
