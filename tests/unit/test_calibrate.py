@@ -35,6 +35,7 @@ from liggghts_oedo.inference.calibrate import (
     tidy,
 )
 from liggghts_oedo.inference.calibrate.calibration import beyond_noise_note
+from liggghts_oedo.inference.calibrate.identifiability import identifiability
 from liggghts_oedo.inference.calibrate.parameters import bound_side
 from liggghts_oedo.inference.calibrate.report import Calibration
 from liggghts_oedo.lab.compare import compare, toe_reference
@@ -234,3 +235,31 @@ def test_a_misfit_well_above_the_lab_noise_is_said_in_words(tmp_path):
     note = beyond_noise_note(4.5 * noise, noise)
     assert note and "4.5 x the lab's own noise" in note and "beyond noise" in note
     assert beyond_noise_note(0.05, 0.0) is None
+
+
+def test_a_valley_the_search_walks_is_reported_as_not_identifiable():
+    """A lab that fixes only E x friction-ish (a valley in ln E + 2 mu): the Nelder-Mead
+    runs themselves show the flat direction and the correlation; a round bowl shows
+    none."""
+    params = [Parameter("particle.friction", 0.1, 1.0), Parameter(KEY, 10e9, 80e9, log=True)]
+
+    def search(across, along):
+        class Surface:
+            def evaluate_many(self, batch):
+                return [self.evaluate(v) for v in batch]
+
+            def evaluate(self, v):
+                a = math.log(v[KEY] / 31e9) + 2 * (v["particle.friction"] - 0.42)
+                b = 2 * (v["particle.friction"] - 0.42) - math.log(v[KEY] / 31e9)
+                err = math.sqrt(0.01 ** 2 + across * a * a + along * b * b)
+                return Evaluation(dict(v), err, None, None, Path("."), Path("."), True, 0.0)
+
+        res = nelder_mead(Surface(), params, {"particle.friction": 0.6, KEY: 25e9},
+                          max_runs=25, log=lambda *a: None)
+        return identifiability([e.values for e in res.evaluations],
+                               [e.error for e in res.evaluations], params, 0.004)
+
+    valley = search(1.0, 1e-5)
+    assert len(valley.flat) == 1
+    bowl = search(1.0, 1.0)
+    assert bowl.flat == [] and abs(bowl.correlations[0][1]) < 0.5

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.inference.calibrate.general import NMResult, nelder_mead
+from liggghts_oedo.inference.calibrate.identifiability import identifiability
 from liggghts_oedo.inference.calibrate.interval import (
     interval_seeds,
     modulus_interval,
@@ -47,6 +48,7 @@ class _Progress:
     general: NMResult | None = None
     at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper"
     intervals: dict = field(default_factory=dict)  # key -> Interval
+    identifiability: object = None      # identifiability.Identifiability of the general search
 
 
 def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profile=None,
@@ -89,8 +91,12 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         objective.pack_ahead(interval_seeds(current, packings))   # idle workers pack them
         _modulus_step(run, mod_keys[0], bounds.get(mod_keys[0]), max_runs, rel_tol, log)
         _interval_step(run, mod_keys[0], bounds.get(mod_keys[0]), packings, log)
+    noise = lab_noise(lab)[0]
     if [k for k in keys if k not in run.values]:
-        _general_step(run, current, keys, bounds, max_runs, log)
+        ps = _general_step(run, current, keys, bounds, max_runs, log)
+        evs = run.general.evaluations
+        run.identifiability = identifiability([e.values for e in evs], [e.error for e in evs],
+                                              ps, noise)
     values = run.values
     if run.packing is not None:
         values = {"packing.friction": run.packing.value, **values}
@@ -99,7 +105,6 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     if rose:
         run.notes.append(rose)
     sensitivity = _sensitivity(objective, run.after, values, run.modulus, sensitivity_runs)
-    noise = lab_noise(lab)[0]
     beyond = beyond_noise_note(run.after.error, noise)
     if beyond:
         run.notes.append(beyond)
@@ -110,7 +115,8 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
         executed=objective.executed, liggghts_wall_s=objective.liggghts_wall_s,
         wall_s=time.time() - t0, sensitivity=sensitivity, modulus=run.modulus,
         packing=run.packing, general=run.general, notes=run.notes,
-        at_bound=run.at_bound, lab_noise=noise, intervals=run.intervals)
+        at_bound=run.at_bound, lab_noise=noise, intervals=run.intervals,
+        identifiability=run.identifiability)
 
 
 def _packing_step(run: _Progress, case: Case, tol: float, max_packings: int, log):
@@ -164,8 +170,8 @@ def _interval_step(run: _Progress, key: str, bounds, packings: int, log):
 
 
 def _general_step(run: _Progress, current: Case, keys: list, bounds: dict, max_runs: int,
-                  log):
-    """Nelder-Mead over every key, from the values found so far."""
+                  log) -> list:
+    """Nelder-Mead over every key, from the values found so far; returns its Parameters."""
     objective = run.objective
     objective.rebase(current.with_values(run.values) if run.values else current,
                      objective.pack_dir)
@@ -176,6 +182,7 @@ def _general_step(run: _Progress, current: Case, keys: list, bounds: dict, max_r
     run.values.update(general.values)
     if general.error < run.after.error:
         run.after = next(e for e in general.evaluations if e.values == general.values)
+    return ps
 
 
 def rise_note(before: Evaluation, after: Evaluation) -> str | None:

@@ -54,6 +54,7 @@ class Calibration:
     at_bound: dict = field(default_factory=dict)   # key -> "lower" | "upper": a bound
     lab_noise: float | None = None   # the lab's misfit against itself smoothed (lab.noise)
     intervals: dict = field(default_factory=dict)  # key -> interval.Interval
+    identifiability: object = None   # identifiability.Identifiability (two or more searched)
 
 
     def to_json(self) -> dict:
@@ -73,6 +74,8 @@ class Calibration:
             "wall_s": self.wall_s,
             "sensitivity": {k: s.to_json() for k, s in self.sensitivity.items()},
             "notes": self.notes, "at_bound": dict(self.at_bound), "lab_noise": self.lab_noise,
+            "identifiability": (self.identifiability.to_json() if self.identifiability
+                                else None),
             "before": _run_json(self.before),
             "after": _run_json(self.after)})
         if self.modulus:
@@ -114,6 +117,9 @@ class Calibration:
                          + ("the interval above holds the packings' scatter)"
                             if key in self.intervals else
                             "the packing-to-packing and fabric scatter is not in it)"))
+        if self.identifiability is not None:
+            lines += ["  " + x for x in self.identifiability.describe(
+                lambda k, v: quantity(k, v, digits=3))]
         if self.packing:
             p = self.packing
             lines.append(f"  initial porosity {p.porosity:.4f} (lab {p.target:.4f}) with packing "
