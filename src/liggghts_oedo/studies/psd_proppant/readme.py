@@ -260,7 +260,11 @@ def why_section(inp: ReadmeInputs, main: pd.DataFrame) -> dict:
     d_mm = {p: float(STUDY_PSD[p].d.max()) / MM for p in UNIFORM}
     ratios = [STUDY_CELL_MM[0] / d for d in d_mm.values()]
     n_weight = n_s if np.isfinite(n_s) else STUDY_LAB_POROSITY
+    keys = [f"main/hertz/{p}" for p in UNIFORM]
+    speeds = [g(k, "plate_speed_mm_s") for k in keys]
     return {"cell": STUDY_CELL_MM, "ratios": ", ".join(f"{x:.0f}" for x in ratios),
+            "i_ratio": max(d_mm.values()) / min(d_mm.values()),
+            "speeds": ", ".join(number(x, ".3g") for x in speeds),
             "sizes": ", ".join(f"{d:g}" for d in d_mm.values()),
             "ratio_range": (min(ratios), max(ratios)),
             "ratio_u": g("main/hertz/0p7mm", "cell_ratio"),
