@@ -13,6 +13,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from types import SimpleNamespace as NS
 
 import numpy as np
@@ -23,6 +24,8 @@ from helpers.labs import stand_in_curve, stand_in_lab
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli.lab import match_porosity
+from liggghts_oedo.core.errors import InvalidRunError
+from liggghts_oedo.engine.runner import RunStore
 from liggghts_oedo.inference.calibrate import (
     Evaluation,
     Parameter,
@@ -34,6 +37,7 @@ from liggghts_oedo.inference.calibrate import (
     search_packing_friction,
     tidy,
 )
+from liggghts_oedo.inference.calibrate import objective as obj_mod
 from liggghts_oedo.inference.calibrate.calibration import beyond_noise_note
 from liggghts_oedo.inference.calibrate.identifiability import identifiability
 from liggghts_oedo.inference.calibrate.parameters import bound_side
@@ -263,3 +267,31 @@ def test_a_valley_the_search_walks_is_reported_as_not_identifiable():
     assert len(valley.flat) == 1
     bowl = search(1.0, 1.0)
     assert bowl.flat == [] and abs(bowl.correlations[0][1]) < 0.5
+
+
+def test_a_porosity_probe_is_not_refused_by_the_energy_gate_but_a_compression_is(
+        monkeypatch, tmp_path):
+    """A probe reads only the porosity at the seating point; a fast plate may fail the
+    energy gate later in its short stage (seen: KE/W 0.05 at 0.11 MPa on the small case at
+    200 mm/s), which must not stop the packing-friction search. A compression is judged."""
+    class Invalid:
+        summary = {"initial_porosity": 0.41}
+
+        def require_valid(self):
+            raise InvalidRunError(["energy: sustained kinetic energy 0.053"], tmp_path)
+
+    class Executor:
+        jobs = 1
+
+        def run(self, jobs, priority=0):
+            return [SimpleNamespace(pack_dir=str(tmp_path), pack_executed=True,
+                                    liggghts_wall_s=0.0, run_dir=str(tmp_path), executed=True)
+                    for _ in jobs]
+
+    monkeypatch.setattr(obj_mod, "analyse", lambda case, run_dir, pack_dir: Invalid())
+    o = obj_mod.LabObjective(Case.load(SMALL_CASE), None, RunStore(tmp_path / "runs"),
+                             executor=Executor(), pack_dir=tmp_path)
+    [probe] = o.evaluate_many([{"packing.friction": 0.3}], kind="probe")
+    assert probe.result.summary["initial_porosity"] == 0.41
+    with pytest.raises(InvalidRunError):
+        o.evaluate_many([{"packing.friction": 0.3}])

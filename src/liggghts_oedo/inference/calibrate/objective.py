@@ -140,7 +140,11 @@ class LabObjective:
         """A finished job analysed and, for a compression, compared with the lab."""
         self.packings.setdefault(res.pack_dir, res.pack_executed)
         self.liggghts_wall_s += res.liggghts_wall_s
-        result = analyse(case, Path(res.run_dir), Path(res.pack_dir)).require_valid()
+        result = analyse(case, Path(res.run_dir), Path(res.pack_dir))
+        if kind == "compression":
+            # a probe only reads the porosity at the seating point, which a plate fast
+            # enough to fail the energy gate later in the probe's short stage leaves as it is
+            result = result.require_valid()
         cmp = (compare(result, self.lab, modulus_range=self.modulus_range)
                if kind == "compression" else None)
         return Evaluation(vals, cmp.error if cmp else float("nan"), cmp, result,
