@@ -7,7 +7,8 @@ import copy
 import pytest
 from helpers import SMALL_CASE, base_case
 
-from liggghts_oedo.case.schema import Case, Stage, parse_stage
+from liggghts_oedo.case.geometry import geometry
+from liggghts_oedo.case.schema import DEFAULT_STRAIN_RATE, Case, Stage, parse_stage
 from liggghts_oedo.core.errors import CaseError
 
 
@@ -51,6 +52,24 @@ def test_base_case_is_valid(write_case):
     assert case["test.plate_speed"] == pytest.approx(0.2)
     assert case.stages == [Stage("load", 5e6, "stress"), Stage("unload", 1e6, "stress"),
                            Stage("load", 10e6, "stress")]
+
+
+def test_default_loading_rate_is_a_strain_rate(write_case):
+    """Without plate_speed or strain_rate the plate moves at 8 /s x the fill height, so a
+    short and a tall specimen are tested at one inertial number (the study's 200 mm/s is
+    8 /s on its 25 mm); a given speed or rate is used as given."""
+    short = Case.load(write_case(edited(test={"plate_speed": None})))
+    tall = Case.load(write_case(edited(test={"plate_speed": None},
+                                       specimen={"particle_count": 2000})))
+    assert DEFAULT_STRAIN_RATE == pytest.approx(0.2 / 0.025)
+    for case in (short, tall):
+        assert case.plate_speed == pytest.approx(8.0 * geometry(case).fill_height_estimate)
+    assert tall.plate_speed == pytest.approx(4 * short.plate_speed, rel=0.01)
+    assert short.plate_speed < 0.05    # a 5 mm specimen: not the study's 200 mm/s
+    given = Case.load(write_case(edited(test={"plate_speed": "50 mm/s"})))
+    assert given.plate_speed == pytest.approx(0.05)
+    rate = Case.load(write_case(edited(test={"plate_speed": None, "strain_rate": "2 1/s"})))
+    assert rate.plate_speed == pytest.approx(2.0 * geometry(rate).fill_height_estimate)
 
 
 # ---- unknown names ----------------------------------------------------------

@@ -104,9 +104,10 @@ SCHEMA: dict[str, dict[str, Field]] = {
                             doc="strain origin, initial height and porosity are taken here",
                             bounds=(0.0, 1e9)),
         "plate_speed": F("velocity", None, bounds=(1e-6, MAX_PLATE_SPEED),
-                         doc="top-plate speed (default 200 mm/s); or give strain_rate"),
+                         doc="top-plate speed; or give strain_rate (default: strain rate 8 /s)"),
         "strain_rate": F("rate", None, bounds=(1e-6, MAX_STRAIN_RATE),
-                         doc="axial strain rate; plate speed = rate x estimated fill height"),
+                         doc="axial strain rate (default 8 /s, the study's); plate speed = "
+                             "rate x estimated fill height"),
         "stages": F("stages", ["load to 20 MPa"],
                     doc='e.g. ["load to 10 MPa", "unload to 1 MPa", "load to strain 0.03"]'),
         "output_strain_interval": F("float", 1e-4, doc="axial strain between output rows",
@@ -131,7 +132,10 @@ SCHEMA: dict[str, dict[str, Field]] = {
     },
 }
 
-DEFAULT_PLATE_SPEED = 0.2   # m/s, the study's 200 mm/s
+# 1/s: the study's 200 mm/s on its 25 mm high specimen. The default is a strain rate, not a
+# speed: whether a test is quasi-static goes by its inertial number, strain rate x d x
+# sqrt(rho / p), so 200 mm/s on a 5 mm specimen is a test 5 times faster than the study's.
+DEFAULT_STRAIN_RATE = 8.0
 
 # Keys that exclude each other: setting one clears the other.
 EXCLUSIVE = {"test.plate_speed": "test.strain_rate", "test.strain_rate": "test.plate_speed",
@@ -421,11 +425,13 @@ class Case:
 
     @property
     def plate_speed(self) -> float:
-        """Top-plate speed (m/s): given, or strain_rate x the estimated fill height."""
+        """Top-plate speed (m/s): given, or the strain rate (given, else
+        DEFAULT_STRAIN_RATE) x the estimated fill height."""
         v = self.values
-        if v["test.strain_rate"] is not None:
-            return v["test.strain_rate"] * geometry(self).fill_height_estimate
-        return v["test.plate_speed"] if v["test.plate_speed"] is not None else DEFAULT_PLATE_SPEED
+        if v["test.plate_speed"] is not None:
+            return v["test.plate_speed"]
+        rate = v["test.strain_rate"] if v["test.strain_rate"] is not None else DEFAULT_STRAIN_RATE
+        return rate * geometry(self).fill_height_estimate
 
     def wall_value(self, key: str) -> float:
         """Wall property, defaulting to the particle's (the documented default)."""

@@ -623,8 +623,9 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
     recorded in ``notes`` (and in the case description). What the lab does not
     give (modulus, packing, timestep, plate speed...) comes from
     ``template_case`` or the case defaults; the lab's loading rate is not used,
-    since a DEM test runs far faster than a lab (the template's plate speed
-    is kept and the quasi-static indicators of each run say whether it is slow enough).
+    since a DEM test runs far faster than a lab (the template's plate speed or strain
+    rate is kept, without a template the default strain rate, 8 /s; the energy gate of
+    each run says whether it is slow enough).
     """
     notes = notes if notes is not None else []
     src = str(lab.path or lab.name)
@@ -637,7 +638,7 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
     cell = _cell(psd, sp, max_particles, notes)
     if "loading_rate_m_s" in lab.test:
         notes.append(f"lab loading rate {lab.test['loading_rate_m_s'] * 1e3:g} mm/s not used: "
-                     f"the DEM plate moves at the case's plate speed")
+                     f"the DEM plate moves at the case's plate speed or strain rate")
     values = _lab_values(lab, name or f"lab_{lab.name}", cell)
     source = f"case-from-lab {src}"
     check_file_name(values["case.name"], source, "name")
