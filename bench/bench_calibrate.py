@@ -27,13 +27,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from liggghts_oedo.inference.calibrate import calibrate, parse_grid  # noqa: E402
 from liggghts_oedo.case.schema import Case  # noqa: E402
-from liggghts_oedo.lab.compare import compare  # noqa: E402
+from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
-from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.engine.runner import RunStore  # noqa: E402
 from liggghts_oedo.engine.simulation import run_case  # noqa: E402
+from liggghts_oedo.inference.calibrate import calibrate, parse_grid  # noqa: E402
+from liggghts_oedo.lab.compare import compare  # noqa: E402
+from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.lab.synth import synth  # noqa: E402
 
 KEY = "particle.youngs_modulus"
@@ -54,14 +55,14 @@ def main(argv=None):
     ap.add_argument("--truth", default="32GPa")
     ap.add_argument("--start", default="25GPa")
     ap.add_argument("--grid", default="20GPa:44GPa:10")
-    ap.add_argument("--noise", default="0.4%")
+    ap.add_argument("--noise", type=noise_option, default="0.4%")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
     args = ap.parse_args(argv)
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_calibrate_"))
     base = Case.load(args.case)
-    noise = float(args.noise.rstrip("%")) / (100 if args.noise.endswith("%") else 1)
+    noise = args.noise
     truth_case = base.with_values({KEY: args.truth})
     start_case = base.with_values({KEY: args.start})
     _, grid = parse_grid(base, f"youngs_modulus={args.grid}")

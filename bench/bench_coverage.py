@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import RunStore  # noqa: E402
 from liggghts_oedo.inference.calibrate import calibrate, matches_porosity  # noqa: E402
@@ -48,7 +49,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--case", default=str(ROOT / "tests/data/small_case.toml"))
     ap.add_argument("--labs", type=int, default=12)
-    ap.add_argument("--noise", default="0.4%")
+    ap.add_argument("--noise", type=noise_option, default="0.4%")
     ap.add_argument("--start", default="25GPa")
     ap.add_argument("--packings", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=2)
@@ -57,7 +58,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_coverage_"))
     base = Case.load(args.case)
-    noise = float(args.noise.rstrip("%")) / (100 if args.noise.endswith("%") else 1)
+    noise = args.noise
     rng = np.random.default_rng(args.seed)
     store = RunStore(work / "runs")
     print(f"specimen {base.name} ({base.source}); {args.labs} labs, noise {noise:.2%}, "

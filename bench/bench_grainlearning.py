@@ -50,6 +50,7 @@ sys.path.insert(0, str(ROOT / "src"))
 from grainlearning import BayesianCalibration  # noqa: E402
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
 from liggghts_oedo.core.columns import STRAIN, STRESS, branch_ranges  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import RunStore  # noqa: E402
@@ -110,8 +111,8 @@ def run_ours(base: Case, lab, store, jobs: int) -> dict:
             "notes": cal.notes}
 
 
-def run_grainlearning(base: Case, lab, store, jobs: int, samples: int, iterations: int,
-                      work: Path) -> dict:
+def run_grainlearning(base: Case, lab, store, jobs: int, samples: int,
+                      iterations: int) -> dict:
     t0 = time.time()
     y_obs = lab.curve[STRESS].to_numpy(float)
     keys = [E_KEY, MU_KEY]
@@ -182,14 +183,14 @@ def main(argv=None):
     ap.add_argument("--labs", type=int, default=2)
     ap.add_argument("--samples", type=int, default=12, help="GrainLearning's ensemble size")
     ap.add_argument("--iterations", type=int, default=4, help="GrainLearning's at most")
-    ap.add_argument("--noise", default="0.4%")
+    ap.add_argument("--noise", type=noise_option, default="0.4%")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=2027)
     ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
     args = ap.parse_args(argv)
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_gl_"))
     base = Case.load(args.case)
-    noise = float(args.noise.rstrip("%")) / (100 if args.noise.endswith("%") else 1)
+    noise = args.noise
     rng = np.random.default_rng(args.seed)
     print(f"specimen {base.name} ({base.source}); {args.labs} labs, noise {noise:.2%}; "
           f"GrainLearning {args.samples} samples x at most {args.iterations} iterations; "
@@ -206,7 +207,7 @@ def main(argv=None):
         gl_base = base.with_values({"packing.friction": ours["packing_friction"]}
                                    if ours["packing_friction"] is not None else {})
         gl = run_grainlearning(gl_base, lab, RunStore(work / f"gl_{k:02d}"), args.jobs,
-                               args.samples, args.iterations, work / f"gl_{k:02d}")
+                               args.samples, args.iterations)
         rows.append({"truth": truth, "ours": ours, "gl": gl})
         print(f"lab {k} ({variant}): truth E {truth[E_KEY] / 1e9:.2f} GPa, friction "
               f"{truth[MU_KEY]:.3f}", flush=True)
