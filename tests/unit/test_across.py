@@ -75,7 +75,7 @@ def test_a_modulus_falling_with_size_beyond_its_scatter_is_the_verdict():
     # the material modulus is the one at d_ref: 30 GPa brought from 0.7 mm to d_ref
     assert p[E_KEY] == pytest.approx(30e9 * (math.sqrt(1.4) / 0.7) ** -0.4, rel=1e-3)
     [judged] = judge_across([c], {"measured": 0.07, "toe": 0.07},
-                            {"measured": 0.012, "toe": 0.012}, n_eff=400)
+                            {"measured": 0.012, "toe": 0.012}, dofs=8)
     assert judged.significant, judged.why
 
 
@@ -83,7 +83,7 @@ def test_moduli_within_their_scatter_are_no_verdict_even_where_the_curve_gains()
     # two packings of one material: 30 and 28.5 GPa, 3 % each: 1.2 standard errors
     c = candidate([30e9, 28.5e9], [0.03, 0.03], 0.04, 0.015)
     [judged] = judge_across([c], {"measured": 0.04, "toe": 0.04},
-                            {"measured": 0.012, "toe": 0.012}, n_eff=400)
+                            {"measured": 0.012, "toe": 0.012}, dofs=8)
     assert not judged.significant
     assert "standard errors, under" in judged.why
 
@@ -94,7 +94,7 @@ def test_larger_grains_stiffer_is_outside_the_effect():
     assert c.parameters[f"effects.{ACROSS}.exponent"] == CATALOGUE[ACROSS].parameters[
         "exponent"].lo
     [judged] = judge_across([c], {"measured": 0.07, "toe": 0.07},
-                            {"measured": 0.012, "toe": 0.012}, n_eff=400)
+                            {"measured": 0.012, "toe": 0.012}, dofs=8)
     assert not judged.significant and "larger grains are the stiffer" in judged.why
 
 
@@ -116,7 +116,7 @@ def test_each_view_is_judged_on_its_own_and_the_significant_one_is_kept():
     c = across_candidate(sizes, {"measured": [30e9, 25e9], "toe": [30e9, 17e9]},
                          {"measured": [0.09] * 2, "toe": [0.04] * 2}, e0s,
                          lambda E_of_size, v: 0.05 if v == "measured" else 0.012)
-    [judged] = judge_across([c], e0s, floors, n_eff=400)
+    [judged] = judge_across([c], e0s, floors, dofs=8)
     assert judged.significant and judged.view == "toe", judged.why
     assert judged.parameters[f"effects.{ACROSS}.exponent"] == pytest.approx(
         math.log(30 / 17) / math.log(2 / 0.7), rel=1e-3)
@@ -130,18 +130,22 @@ def test_specimens_of_one_size_give_no_trend():
 
 def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_all():
     floors = {"measured": 0.015, "toe": 0.015}
+    dofs = {"measured": 2.0, "toe": 2.0}       # one independent shape per specimen
     # named in both, 6 -> 1.5 % in each: the material's effect
     [j] = joint_candidates([specimen("contact_plasticity", 0.06, 0.015),
-                            specimen("contact_plasticity", 0.05, 0.015)], ["a", "b"], floors, 400)
+                            specimen("contact_plasticity", 0.05, 0.015)], ["a", "b"], floors, dofs)
     assert j.significant and j.views["measured"] == pytest.approx(
         (math.sqrt((0.06 ** 2 + 0.05 ** 2) / 2), 0.015)), j.why
-    # named in one only, the other without gain: over both no clear fall
+    # named in one only, the other spoiled by it: RMS 3.48 -> 2.69 %, IC
+    # 2 (3.22 - 5.38) + 4 = -0.3, not the material's effect
     [j] = joint_candidates([specimen("contact_plasticity", 0.045, 0.015),
-                            specimen("none", 0.02, 0.02)], ["a", "b"], floors, 400)
+                            specimen("none", 0.02, 0.035)], ["a", "b"], floors, dofs)
     assert not j.significant and "the verdict of 1 of 2 specimens" in j.why
+    assert j.aic == pytest.approx(2 * ((0.0269 / 0.015) ** 2 - (0.0348 / 0.015) ** 2) + 4,
+                                  abs=0.1)
     # a clear fall over both, named by neither (each specimen found it within its noise)
     [j] = joint_candidates([specimen("none", 0.06, 0.015), specimen("none", 0.05, 0.015)],
-                           ["a", "b"], floors, 400)
+                           ["a", "b"], floors, dofs)
     assert not j.significant
 
 

@@ -17,6 +17,7 @@ import shlex
 import shutil
 from types import SimpleNamespace
 
+import numpy as np
 import pandas as pd
 import pytest
 from helpers import ROOT, SMALL_CASE
@@ -36,38 +37,44 @@ from liggghts_oedo.inference.calibrate import (
 from liggghts_oedo.inference.diagnose import (
     E_KEY,
     GRID,
+    LEVEL,
     Candidate,
     DiagnosisError,
     Evidence,
     Fit,
+    NullModel,
     Profiles,
     ViewFit,
     add_effect_command,
     curve_as_lab,
     diagnose,
+    false_positive_rate,
     feature_evidence,
     feature_misfit,
     grid_values,
     judge,
     lab_noise,
     merged,
+    misfit_dof,
     modulus_at_bound,
     next_strength,
     no_effect_lines,
     porosity_unmatched,
+    realisation_shapes,
     strength_parameter,
     with_strain_limit,
 )
+from liggghts_oedo.inference.diagnose.pairs import fit_pair
 from liggghts_oedo.lab.compare import compare
 
 DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
 
 
 def cand(name, after, sig=0.5, evidence=0.0, note="", parameters=None, added=1, views=None,
-         fits=None, baseline_views=None):
+         fits=None, baseline_views=None, chi2=None):
     return Candidate(name, Fit(0.0, after, parameters or {}, added, views or {}, fits or {}),
                      Evidence(signature_score=sig, feature_evidence=evidence, feature_note=note,
-                              baseline_views=baseline_views or {}))
+                              feature_chi2=chi2 or {}, baseline_views=baseline_views or {}))
 
 
 def viewed(name, measured, toe, **kw):
@@ -100,19 +107,24 @@ def test_a_model_curve_posing_as_lab_compares_to_zero_with_itself(tmp_path):
 
 def test_verdict_none_when_the_baseline_fits_to_noise():
     verdict, ranked = judge([cand("wall_friction", 0.035), cand("contact_plasticity", 0.03)],
-                            e0=0.04, floor=0.03, n_eff=200)
+                            e0=0.04, floor=0.03, dof=5)
     assert verdict == "none"
-    assert "noise floor" in ranked[0].why
+    assert "not below" in ranked[0].why and "floor of 3.00%" in ranked[0].why
+    assert "of controls like this" in ranked[0].why
 
 
-def test_verdict_names_a_clear_improvement_and_prefers_fewer_parameters_on_a_tie():
+def test_verdict_names_the_lowest_ic_and_prefers_fewer_parameters_on_a_tie():
+    """IC = nu (error / floor)^2 + chi2_features + 2 k against the baseline's: equal
+    errors, the effect with fewer parameters ranks first."""
     a = cand("wall_friction", 0.02)
     b = cand("particle_crushing", 0.02, added=3)
     verdict, ranked = judge([b, a, cand("apparatus_compliance", 0.25)], e0=0.30, floor=0.02,
-                            n_eff=200)
+                            dof=5)
     assert verdict == "wall_friction"
-    assert [c.effect for c in ranked][:2] == ["wall_friction", "particle_crushing"]
-    assert not ranked[-1].significant          # 0.25 of 0.30: not enough
+    assert [c.effect for c in ranked] == ["wall_friction", "particle_crushing",
+                                          "apparatus_compliance"]
+    assert ranked[0].aic == pytest.approx(5 * (1 - 15 ** 2) + 2)
+    assert ranked[1].aic - ranked[0].aic == pytest.approx(4.0)
 
 
 def test_a_contradicting_signature_is_not_a_verdict_and_the_miss_is_unexplained():
@@ -121,7 +133,7 @@ def test_a_contradicting_signature_is_not_a_verdict_and_the_miss_is_unexplained(
     wrong: the answer is "unexplained", with where the baseline fails and the nearest
     candidate in words."""
     verdict, ranked = judge([cand("apparatus_compliance", 0.02, sig=-0.9)], e0=0.30,
-                            floor=0.02, n_eff=200)
+                            floor=0.02, dof=5)
     assert verdict == "unexplained" and "contradicts" in ranked[0].why
     lines = no_effect_lines(verdict, ranked, 0.30, 0.02,
                             ["unloading keeps 37 % of the strain reached, lab 67 %"])
@@ -137,7 +149,7 @@ def test_a_contradicting_signature_is_not_a_verdict_and_the_miss_is_unexplained(
 def test_judge_returns_new_candidates_and_leaves_the_given_ones_as_they_were():
     given = viewed("wall_friction", 0.02, 0.03)
     verdict, [judged] = judge([given], {"measured": 0.30, "toe": 0.30},
-                              {"measured": 0.02, "toe": 0.02}, n_eff=200)
+                              {"measured": 0.02, "toe": 0.02}, dof=3)
     assert verdict == "wall_friction" and judged is not given
     assert given.judgement is None and not given.significant and given.why == ""
     assert math.isnan(given.views["measured"][0]) and given.error_before == 0.0
@@ -152,10 +164,10 @@ def test_a_candidate_that_repacks_is_judged_against_the_best_of_the_baselines_pa
     e0, floor = {"measured": 0.0624, "toe": 0.0154}, {"measured": 0.0176, "toe": 0.0166}
     params = {"effects.rolling_resistance.coefficient": 0.0206}
     rolling = viewed("rolling_resistance", 0.0164, 0.0090, parameters=params)
-    assert judge([rolling], e0, floor, n_eff=200)[0] == "rolling_resistance"
+    assert judge([rolling], e0, floor, dof=3)[0] == "rolling_resistance"
     rolling = viewed("rolling_resistance", 0.0164, 0.0090,
                      baseline_views={"measured": 0.0143, "toe": 0.0154})
-    verdict, [judged] = judge([rolling], e0, floor, n_eff=200)
+    verdict, [judged] = judge([rolling], e0, floor, dof=3)
     assert verdict == "none"
     assert judged.views["measured"] == (0.0143, 0.0164)
 
@@ -169,7 +181,7 @@ def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
     plastic = viewed("contact_plasticity", 0.044, 0.030,
                      fits={"measured": ViewFit({key: 0.2}), "toe": ViewFit({key: 0.5})})
     verdict, ranked = judge([plastic, viewed("wall_friction", 0.057, 0.044)], e0, floor,
-                            n_eff=200)
+                            dof=3)
     assert verdict == "contact_plasticity"
     best = ranked[0]
     assert best.view == "toe" and best.views["toe"] == (0.053, 0.030)
@@ -178,13 +190,13 @@ def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
     assert best.to_json()["parameters_by_view"]["measured"] == {key: 0.2}
     assert best.views["measured"] == (0.050, 0.044)
     assert "toe view" in best.why
-    assert not ranked[1].significant
+    assert ranked[1].effect == "wall_friction" and ranked[1].aic > best.aic
 
 
-def test_no_view_clear_means_none_and_each_view_says_why():
+def test_a_fall_noise_often_gives_means_none_and_each_view_says_why():
     e0 = {"measured": 0.050, "toe": 0.030}
     floor = {"measured": 0.026, "toe": 0.0105}
-    verdict, ranked = judge([viewed("apparatus_compliance", 0.030, 0.024)], e0, floor, n_eff=200)
+    verdict, ranked = judge([viewed("apparatus_compliance", 0.045, 0.027)], e0, floor, dof=3)
     assert verdict == "none"
     why = ranked[0].why
     assert "measured view" in why and "toe view" in why
@@ -192,20 +204,58 @@ def test_no_view_clear_means_none_and_each_view_says_why():
 
 def test_a_feature_match_counts_on_a_curve_at_its_noise_if_the_curve_stays_there():
     """A baseline curve within twice its floors, its pack denser than the lab's by about
-    5 packing scatters: a rolling resistance that matches the porosity and leaves the
-    curve within a floor of where it was counts."""
+    5 packing scatters: a rolling resistance that matches the porosity (feature chi2
+    -24.5) and leaves the curve near where it was is named; the same feature match with
+    the curve spoiled costs its IC back, and it is not."""
     e0 = {"measured": 0.0143, "toe": 0.0181}
     floor = {"measured": 0.0173, "toe": 0.0103}
-    rolling = viewed("rolling_resistance", 0.0171, 0.0187, evidence=4.95,
-                     note="initial_porosity: 5.0 x")
+    chi2 = {"measured": -24.5, "toe": -24.5}
+    null = NullModel({"measured": 3, "toe": 3}, {"measured": 1.0, "toe": 1.0}, n_features=5)
+    rolling = viewed("rolling_resistance", 0.0171, 0.0187, chi2=chi2)
     verdict, ranked = judge([rolling, viewed("particle_crushing", 0.0132, 0.0154)], e0, floor,
-                            n_eff=200)
+                            3, null)
     assert verdict == "rolling_resistance"
-    # the same feature, but the curve spoiled by more than the floor: no verdict, and why
-    worse = viewed("rolling_resistance", 0.0400, 0.0320, evidence=4.95,
-                   note="initial_porosity: 5.0 x")
-    verdict, ranked = judge([worse], e0, floor, n_eff=200)
-    assert verdict == "none" and "but the curve error went" in ranked[0].why
+    assert "features -24.5" in ranked[0].why
+    worse = viewed("rolling_resistance", 0.0400, 0.0320, chi2=chi2)
+    verdict, ranked = judge([worse], e0, floor, 3, null)
+    assert verdict == "none" and "not below" in ranked[0].why
+
+
+def test_a_realisation_has_the_shapes_its_pair_misfits_spread_by():
+    """m = 2 mean(d^2)^2 / var(d^2): misfits drawn as sigma chi2_m / m give back m; nu
+    is floor^2 over sigma_pack^2 / m + sigma_lab^2 / n_eff."""
+    rng = np.random.default_rng(3)
+    for m in (1, 4, 12):
+        d = 0.01 * np.sqrt(rng.chisquare(m, size=4000) / m)
+        assert realisation_shapes(d, 500) == pytest.approx(m, rel=0.15)
+    assert realisation_shapes(d, 5) == 5                # at most the lab's points
+    assert realisation_shapes(d[:2], 500) == 1.0        # too few pairs: one shape
+    assert misfit_dof(4, 0.01, 0.0, 500) == pytest.approx(4)          # packing alone
+    assert misfit_dof(4, 0.0, 0.01, 500) == pytest.approx(500)        # lab noise alone
+    assert misfit_dof(4, 0.01, 0.01, 400) == pytest.approx(2e-4 / (0.25e-4 + 0.25e-6))
+
+
+def test_the_rule_names_an_effect_on_controls_at_its_stated_false_positive_rate():
+    """Controls drawn from the null the rule assumes (nu (error / floor)^2 ~ chi2_nu for
+    the baseline and for each of three one-parameter candidates), judged by judge: an
+    effect is named in LEVEL of them within sampling error, and false_positive_rate says
+    so; a fall far beyond the null's is named, with how rare it is."""
+    rng = np.random.default_rng(11)
+    nu, floor, n = 4.0, 0.02, 1500
+    names = ("wall_friction", "contact_plasticity", "particle_crushing")
+    named = 0
+    for _ in range(n):
+        e0 = floor * math.sqrt(rng.chisquare(nu) / nu)
+        cands = [cand(name, floor * math.sqrt(rng.chisquare(nu) / nu)) for name in names]
+        named += judge(cands, e0, floor, nu)[0] not in ("none", "unexplained")
+    se = math.sqrt(LEVEL * (1 - LEVEL) / n)
+    assert named / n == pytest.approx(LEVEL, abs=4 * se)
+    null = NullModel({"measured": nu}, {"measured": 1.0})
+    cands = [cand(name, 0.02) for name in names]
+    assert false_positive_rate(cands, null) == pytest.approx(LEVEL, abs=0.005)
+    verdict, ranked = judge([cand("wall_friction", 0.005)] + cands[1:], 0.06, floor, nu)
+    assert verdict == "wall_friction" and ranked[0].judgement.p < 0.001
+    assert "noise alone falls this far in 0.0% of controls" in ranked[0].why
 
 
 def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
@@ -265,11 +315,11 @@ def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
     floor = {"measured": 0.0113, "toe": 0.0098}
     wall = viewed("wall_friction", 0.0282, 0.0209,
                   parameters={"effects.wall_friction.friction": 0.0})
-    verdict, ranked = judge([wall], e0, floor, n_eff=200)
+    verdict, ranked = judge([wall], e0, floor, dof=3)
     assert verdict == "none" and "off value" in ranked[0].why
     wall = viewed("wall_friction", 0.0282, 0.0209,
                   parameters={"effects.wall_friction.friction": 0.2755})
-    assert judge([wall], e0, floor, n_eff=200)[0] == "wall_friction"
+    assert judge([wall], e0, floor, dof=3)[0] == "wall_friction"
 
 
 def test_a_judged_profile_stays_near_its_run_and_says_when_it_hits_the_edge():
@@ -405,3 +455,45 @@ def test_the_add_effect_command_of_a_verdict_writes_its_fitted_parameters(tmp_pa
     eff = Case.load(case).effects["size_dependent_stiffness"]
     assert eff["exponent"] == pytest.approx(0.7542)
     assert eff["reference_size"] == pytest.approx(1.183e-3)
+
+
+def test_a_pair_counts_only_where_it_beats_its_first_effect_by_the_rules_margin():
+    """A+B against A alone: the same rule, A the baseline; a pair that gains little over
+    A is no verdict, and A is."""
+    e0, floor = {"measured": 0.08, "toe": 0.08}, {"measured": 0.01, "toe": 0.01}
+    single = viewed("wall_friction", 0.030, 0.030)
+    close = viewed("wall_friction+bedding", 0.0295, 0.0295, added=2)
+    verdict, ranked = judge([single, close], e0, floor, 3)
+    assert verdict == "wall_friction"
+    pair = next(c for c in ranked if c.effect == "wall_friction+bedding")
+    assert not pair.significant and "below wall_friction alone" in pair.why
+    far = viewed("wall_friction+bedding", 0.010, 0.010, added=2)
+    assert judge([single, far], e0, floor, 3)[0] == "wall_friction+bedding"
+    assert add_effect_command("wall_friction+bedding", {
+        "effects.wall_friction.friction": 0.3, "effects.bedding.strain": 2e-3}) == (
+        "liggghts-oedo add-effect CASE wall_friction --set friction=0.3 && "
+        "liggghts-oedo add-effect CASE bedding --set strain=0.002")
+
+
+def test_a_pair_of_curve_effects_is_fitted_on_the_runs_without_a_compression(tmp_path):
+    """A lab with a compliant frame and bedding both: apparatus compliance at its own fit,
+    bedding fitted on top of it on the baseline's run, recovers the bedding strain and
+    takes the error to about zero, with no run."""
+    case = Case.load(SMALL_CASE)
+    like = stand_in_lab(tmp_path)
+    bare = stand_in_curve(30e9)
+    on = case.with_effect("apparatus_compliance", {"modulus": 4e8}).with_effect(
+        "bedding", {"strain": 2e-3})
+    truth = CATALOGUE["bedding"].postprocess(CATALOGUE["apparatus_compliance"].postprocess(
+        bare, on, on.effects["apparatus_compliance"]), on, on.effects["bedding"])
+    lab = curve_as_lab(truth, like, "lab")
+    run = SimpleNamespace(values={E_KEY: 30e9}, result=SimpleNamespace(curve=bare),
+                          comparison=None, run_dir=tmp_path / "run")
+    key = "effects.apparatus_compliance.modulus"
+    a = viewed("apparatus_compliance", 0.02, 0.02, fits={
+        v: ViewFit({E_KEY: 30e9, key: 4e8}) for v in ("measured", "toe")})
+    fit = fit_pair(a, "bedding", case.with_values({E_KEY: 30e9}), lab, None, [run], 0.05, 30e9)
+    assert fit.runs == 0 and fit.added_parameters == 2
+    assert fit.error_after < 0.003
+    assert fit.parameters["effects.bedding.strain"] == pytest.approx(2e-3, rel=0.1)
+    assert fit.parameters[key] == 4e8

@@ -36,6 +36,7 @@ from liggghts_oedo.effects import (
     register,
 )
 from liggghts_oedo.effects.apparatus_compliance import frame_strain
+from liggghts_oedo.effects.bedding import closure_strain
 from liggghts_oedo.effects.particle_crushing import SCRIPT
 from liggghts_oedo.effects.signatures import branch_labels, residual_features
 from liggghts_oedo.engine.simulation import (
@@ -43,7 +44,7 @@ from liggghts_oedo.engine.simulation import (
 )
 
 NAMES = {"contact_plasticity", "particle_crushing", "wall_friction", "rolling_resistance",
-         "apparatus_compliance", "size_dependent_stiffness"}
+         "apparatus_compliance", "size_dependent_stiffness", "bedding"}
 
 
 MM = 1e-3
@@ -372,6 +373,27 @@ def test_compliance_adds_exactly_the_frame_strain(case):
     np.testing.assert_array_equal(out["porosity"], curve["porosity"])
     np.testing.assert_array_equal(out["specimen_axial_strain"], curve["axial_strain"])
     assert frame_strain(10e6, 50e3, M) == pytest.approx(9.95e6 / M)
+
+
+def test_bedding_closes_with_the_largest_stress_so_far_and_stays_closed(case):
+    """Zero at the seating stress, 1 - 1/e of its strain at one closure stress above it,
+    unchanged on unloading and on reloading below the peak: the permanent strain grows by
+    the strain it added, and the specimen's own strain and porosity are kept."""
+    stress = np.array([0.05, 1.05, 5.0, 2.0, 1.0, 10.0])
+    curve = pd.DataFrame({"axial_strain": np.linspace(0, 0.03, 6), "axial_stress_MPa": stress,
+                          "porosity": np.linspace(0.43, 0.40, 6)})
+    on = case.with_effect("bedding", {"strain": 2e-3, "closure_stress": 1e6})
+    out = CATALOGUE["bedding"].postprocess(curve, on, on.effects["bedding"])
+    added = (out["axial_strain"] - curve["axial_strain"]).to_numpy()
+    assert added[0] == 0.0
+    assert added[1] == pytest.approx(2e-3 * (1 - math.exp(-1)))
+    assert added[3] == pytest.approx(added[2]) and added[4] == pytest.approx(added[2])
+    assert added[5] == pytest.approx(2e-3, rel=1e-4)      # beyond the peak: saturated
+    np.testing.assert_array_equal(out["porosity"], curve["porosity"])
+    np.testing.assert_array_equal(out["specimen_axial_strain"], curve["axial_strain"])
+    assert closure_strain([0.05e6, 0.01e6], 0.05e6, 1e-3, 1e6).tolist() == [0.0, 0.0]
+    assert not CATALOGUE["bedding"].needs_dem
+    assert render_test(on).files == render_test(case).files
 
 
 def test_a_crushing_strength_is_searched_where_the_lab_load_can_reveal_it():

@@ -31,7 +31,8 @@ modulus has from packing to packing.
    error is the RMS of each specimen's error at E (d_s / d_ref)^-alpha. It is
    judged by the single-specimen rule (:func:`diagnose.judge`) on these RMS
    errors against the RMS of the floors, with the modulus trend as its
-   signature feature: alpha / se(alpha) must reach FEATURE_Z, and alpha must
+   signature feature (its z^2 the feature chi2 it explains): alpha / se(alpha)
+   must reach FEATURE_Z, and alpha must
    lie within the effect's bounds (positive: smaller grains stiffer);
 4. an effect each specimen's diagnosis fitted is ranked with the RMS over
    specimens of its errors before (each specimen's baseline at its own
@@ -39,8 +40,8 @@ modulus has from packing to packing.
    specimen and, judged by the same rule on those RMS errors against the RMS
    floors, significant over them all (one specimen's lucky packing is not the
    material's effect);
-5. the verdict is the first significant candidate by AIC (on the RMS errors,
-   n_eff the specimens' summed), else "none".
+5. the verdict is the first significant candidate by the single-specimen rule's IC (on
+   the RMS errors, nu the specimens' summed), else "none".
 """
 from __future__ import annotations
 
@@ -222,15 +223,17 @@ def trend_reasons(t: dict, spec) -> list[str]:
     return out
 
 
-def judge_view(c: AcrossCandidate, v: str, e0s, floors, n_eff) -> AcrossCandidate:
+def judge_view(c: AcrossCandidate, v: str, e0s, floors, dofs) -> AcrossCandidate:
     """The across candidate judged in view v alone, its modulus trend the signature."""
     t = c.trend[v]
     one = replace(c, fit=replace(c.fit, views={v: c.fit.views[v]}, fits={v: c.fit.fits[v]}),
                   evidence=Evidence(
                       signature_score=1.0 if t["alpha"] > 0 else -1.0, feature_evidence=t["z"],
                       feature_note=(f"modulus trend: alpha = {t['alpha']:.3g} +- "
-                                    f"{t['alpha_se']:.2g}, {t['z']:.1f} standard errors")))
-    one = judge([one], {v: e0s[v]}, {v: floors[v]}, n_eff)[1][0]
+                                    f"{t['alpha_se']:.2g}, {t['z']:.1f} standard errors"),
+                      # the trend, in its standard errors, is the chi2 it explains
+                      feature_chi2={v: -float(t["z"]) ** 2 if t["alpha"] > 0 else 0.0}))
+    one = judge([one], {v: e0s[v]}, {v: floors[v]}, {v: dofs[v]})[1][0]
     j = one.judgement
     extra = trend_reasons(t, CATALOGUE[ACROSS].parameters["exponent"])
     if extra:
@@ -241,17 +244,18 @@ def judge_view(c: AcrossCandidate, v: str, e0s, floors, n_eff) -> AcrossCandidat
     return replace(one, judgement=j)
 
 
-def judge_across(cands, e0s, floors, n_eff) -> list:
+def judge_across(cands, e0s, floors, dofs) -> list:
     """Each view on its own: :func:`diagnose.judge` on that view's RMS errors, with the
     modulus trend as the signature feature, which must besides reach FEATURE_Z standard
     errors with an exponent within the effect's bounds; the candidate keeps its best
     view (a significant one first, then by AIC). New candidates, unsorted."""
+    dofs = dofs if isinstance(dofs, dict) else {v: dofs for v in e0s}
     out = []
     for c in cands:
         if c.fit.skipped:
-            out += judge([c], e0s, floors, n_eff)[1]
+            out += judge([c], e0s, floors, dofs)[1]
             continue
-        per_view = [judge_view(c, v, e0s, floors, n_eff) for v in c.fit.views]
+        per_view = [judge_view(c, v, e0s, floors, dofs) for v in c.fit.views]
         best = min(per_view, key=lambda x: (not x.significant, x.aic))
         j = replace(best.judgement, views=dict(c.fit.views))
         if not best.significant:
@@ -260,7 +264,7 @@ def judge_across(cands, e0s, floors, n_eff) -> list:
     return out
 
 
-def joint_candidate(name: str, pairs: list, names: list, floors: dict, n_eff: float):
+def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dict):
     """One effect the specimens' own diagnoses fitted, judged over them all: pairs of
     (a specimen's Diagnosis, its candidate)."""
     views, baseline_views = {}, {}
@@ -280,7 +284,7 @@ def joint_candidate(name: str, pairs: list, names: list, floors: dict, n_eff: fl
                         feature_note="; ".join(c.evidence.feature_note for c in named
                                                if c.evidence.feature_note),
                         baseline_views=baseline_views)
-    [j] = judge([Candidate(name, fit, evidence)], baseline_views, floors, n_eff)[1]
+    [j] = judge([Candidate(name, fit, evidence)], baseline_views, floors, dofs)[1]
     # judged on the specimens' RMS errors against their RMS floors, and named alone in
     # at least one of them: one lucky specimen is not the material's effect
     verdict = j.judgement
@@ -290,7 +294,7 @@ def joint_candidate(name: str, pairs: list, names: list, floors: dict, n_eff: fl
         f"the verdict of {len(named)} of {len(pairs)} specimens; RMS over them: " + verdict.why)))
 
 
-def joint_candidates(diags, names, floors: dict, n_eff: float) -> list:
+def joint_candidates(diags, names, floors: dict, dofs: dict) -> list:
     """The effects the specimens' own diagnoses (Diagnosis each) fitted, over all
     specimens (module doc, step 4): RMS errors before (each specimen's own baseline, as
     its judgement had it) and after, judged against the RMS floors, and counted only
@@ -300,7 +304,7 @@ def joint_candidates(diags, names, floors: dict, n_eff: float) -> list:
         for c in d.ranking:
             if c.effect != ACROSS:      # across the specimens it is the candidate above
                 own.setdefault(c.effect, []).append((d, c))
-    return [joint_candidate(name, pairs, names, floors, n_eff) for name, pairs in own.items()
+    return [joint_candidate(name, pairs, names, floors, dofs) for name, pairs in own.items()
             if len(pairs) >= len(diags) and not all(c.fit.skipped for _, c in pairs)]
 
 
@@ -445,6 +449,9 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
     cases = [s.baseline.case for s in specs]
     floors = {v: rms([d.noise["views"][v]["floor"] for d in diags]) for v in VIEWS}
     n_eff = float(sum(d.noise["n_eff"] for d in diags))
+    # the degrees of freedom of the RMS errors: the specimens' summed (verdict.per_view)
+    dofs = {v: float(sum(d.noise.get("dof", {}).get(v, d.noise["n_eff"]) for d in diags))
+            for v in VIEWS}
 
     # 2. the material's baseline: one modulus
     fitted = {v: [specimen_modulus(s, v) for s in specs] for v in VIEWS}
@@ -466,14 +473,14 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
         cands.append(c)
 
     # 4. the specimens' own candidates; 5. the verdict
-    joint = joint_candidates(diags, names, floors, n_eff)
-    ranking = sorted(judge_across(cands, e0s, floors, n_eff) + joint,
+    joint = joint_candidates(diags, names, floors, dofs)
+    ranking = sorted(judge_across(cands, e0s, floors, dofs) + joint,
                      key=lambda c: (not c.significant, c.aic))
     verdict = verdict_of(ranking, e0s, floors)
     E_shared = shared["measured"][0]
     baseline = material_baseline(shared, names, specs, labs)
     noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},
-             "n_eff": n_eff}
+             "n_eff": n_eff, "dof": dofs}
     log(f"across {len(diags)} specimens: one modulus {E_shared / 1e9:.4g} GPa, RMS error "
         f"{e0s['measured']:.2%}; verdict {verdict}")
     return SpecimensDiagnosis(verdict, baseline, ranking, noise, specs, names, labs, trend,

@@ -29,7 +29,12 @@ from liggghts_oedo.inference.diagnose.fit import (
     Runner,
     fit_effect,
 )
-from liggghts_oedo.inference.diagnose.floor import NoiseFloor
+from liggghts_oedo.inference.diagnose.floor import (
+    NoiseFloor,
+    NullModel,
+    misfit_dof,
+    realisation_shapes,
+)
 from liggghts_oedo.inference.diagnose.report import (
     Diagnosis,
     add_effect_command,
@@ -53,8 +58,10 @@ from liggghts_oedo.inference.diagnose.strength import (
 )
 from liggghts_oedo.inference.diagnose.verdict import (
     FEATURE_Z,
+    LEVEL,
     NO_EFFECT,
     SIGNATURE_VETO,
+    false_positive_rate,
     judge,
     verdict_of,
 )
@@ -79,6 +86,8 @@ __all__ = [
     "GRID",
     "PROFILE_LOCAL",
     "SIGNATURE_VETO",
+    "LEVEL",
+    "NullModel",
     "VIEWS",
     "BaselineRuns",
     "Candidate",
@@ -101,6 +110,7 @@ __all__ = [
     "feature_evidence",
     "feature_misfit",
     "feature_misses",
+    "false_positive_rate",
     "feature_z",
     "fit_effect",
     "grid_values",
@@ -111,6 +121,8 @@ __all__ = [
     "lab_as_model",
     "lab_noise",
     "merged",
+    "misfit_dof",
+    "realisation_shapes",
     "modulus_at_bound",
     "next_strength",
     "plot_diagnosis",

@@ -10,6 +10,13 @@ from dataclasses import dataclass, field
 
 from liggghts_oedo.lab.compare import Comparison
 
+PAIR = "+"             # a pair's name: "A+B" (:mod:`.pairs`)
+
+
+def effects_of(name: str) -> list[str]:
+    """The catalogue effects a candidate's name stands for (one, or the two of a pair)."""
+    return name.split(PAIR)
+
 
 @dataclass(frozen=True)
 class ViewFit:
@@ -60,6 +67,7 @@ class Judgement:
     error_after: float
     parameters: dict
     comparison: Comparison | None = None
+    p: float = float("nan")             # how often noise alone lowers the IC this far
 
 
 @dataclass(frozen=True)
@@ -120,6 +128,7 @@ class Candidate:
                 "views": {k: {"error_before": a, "error_after": b}
                           for k, (a, b) in self.views.items()}, "scored_in_view": self.view,
                 "added_parameters": f.added_parameters, "aic": self.aic,
+                "p_noise": None if self.judgement is None else self.judgement.p,
                 "signature_score": ev.signature_score, "significant": self.significant,
                 "feature_evidence": ev.feature_evidence, "feature_note": ev.feature_note,
                 "feature_chi2_change": ev.feature_chi2,

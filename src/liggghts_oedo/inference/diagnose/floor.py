@@ -12,10 +12,12 @@ strain over the lab stress range), each measured in both views:
   cost); the misfit left between two realisations' curves is sqrt(2) sigma_pack.
 
 The floor is ``sqrt(sigma_lab^2 + sigma_pack^2)``. The same packings give the scatter
-of each curve feature, the scale a signature residual is measured in.
+of each curve feature, the scale a signature residual is measured in, and the spread of
+the pair misfits gives the degrees of freedom a curve error holds (:func:`misfit_dof`).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -61,6 +63,26 @@ def pair_rms(misfits) -> float:
     return float(np.sqrt(np.mean(np.square(misfits))) / math.sqrt(2)) if misfits else 0.0
 
 
+def realisation_shapes(misfits, n_eff: float) -> float:
+    """m: the independent shapes a realisation's misfit takes. A realisation misfit
+    squared is sigma_pack^2 chi2_m / m, so m = 2 mean(d^2)^2 / var(d^2) over the pair
+    misfits d; 1 with fewer than three, at most n_eff (the lab's independent points)."""
+    d2 = np.square(np.asarray(misfits, dtype=float))
+    m = 1.0
+    if len(d2) >= 3 and np.var(d2, ddof=1) > 0:
+        m = 2 * float(np.mean(d2)) ** 2 / float(np.var(d2, ddof=1))
+    return float(min(max(m, 1.0), n_eff))
+
+
+def misfit_dof(shapes: float, packing: float, lab: float, n_eff: float) -> float:
+    """nu: the pieces of independent evidence a curve error holds, nu = floor^2 / s^2 with
+    s^2 = sigma_pack^2 / m + sigma_lab^2 / n_eff, the variance of one piece: the packing's
+    part of the misfit comes in m shapes, the lab noise's in n_eff points. The change of
+    nu (error / floor)^2 between two models is then the change of a chi2."""
+    s2 = packing ** 2 / shapes + lab ** 2 / n_eff
+    return float((packing ** 2 + lab ** 2) / s2) if s2 > 0 else float(n_eff)
+
+
 def feature_scales(curves) -> dict:
     """{feature: its scatter between the packings' curves}, at least half its default
     scale (the default alone with fewer than two curves showing it)."""
@@ -71,6 +93,43 @@ def feature_scales(curves) -> dict:
         spread = float(np.std(vals, ddof=1)) if len(vals) >= 2 else default
         scales[f] = max(spread, 0.5 * default)
     return scales
+
+
+@dataclass(frozen=True)
+class NullModel:
+    """What noise alone does to the information criterion of a model without the effect:
+    in each view the curve term nu (error / floor)^2 of two realisations differs by
+    w (X - X'), X ~ chi2_m (m realisation shapes, w their share of the evidence), a
+    fit's k extra parameters absorb (1 - w) chi2_k of lab noise, and the feature term
+    of each realisation is chi2 with one degree per feature shown."""
+    shapes: dict                # view -> m
+    weight: dict                # view -> w = (sigma_pack^2 / m) / s^2, in [0, 1]
+    n_features: int = 0
+
+    def falls(self, added: list, draws: int = 20000, seed: int = 0) -> np.ndarray:
+        """The lowest IC change against the baseline over candidates adding ``added``
+        parameters each and over the views, in ``draws`` controls (each view drawn on
+        its own: the view chosen after the fact counts against the rule)."""
+        views = tuple((float(self.shapes[v]), float(self.weight[v])) for v in self.shapes)
+        return null_falls(views, int(self.n_features), tuple(added), draws, seed)
+
+
+@functools.lru_cache(maxsize=64)
+def null_falls(views: tuple, nf: int, added: tuple, draws: int, seed: int) -> np.ndarray:
+    """:meth:`NullModel.falls` for views ((m, w), ...) (cached: a diagnosis and its
+    report ask for the same draws)."""
+    rng = np.random.default_rng(seed)
+    k = np.asarray(added, dtype=float)
+    best = np.full(draws, np.inf)
+    if len(k):
+        for m, w in views:
+            curve = w * (rng.chisquare(m, (draws, len(k))) - rng.chisquare(m, (draws, 1)))
+            feats = (rng.chisquare(nf, (draws, len(k))) - rng.chisquare(nf, (draws, 1))
+                     if nf else 0.0)
+            gain = (1 - w) * rng.chisquare(k, (draws, len(k)))
+            best = np.minimum(best, (curve + feats - gain + 2 * k).min(axis=1))
+    best.setflags(write=False)
+    return best
 
 
 @dataclass(frozen=True)
@@ -87,6 +146,14 @@ class NoiseFloor:
     seeds: int
     n_eff: float                # lab points, reduced for the noise's autocorrelation
     scales: dict                # feature -> its packing scatter
+    shapes: dict                # m: a realisation's independent shapes (realisation_shapes)
+    dof: dict                   # nu: the evidence a curve error holds (misfit_dof)
+
+    def null(self, n_features: int) -> NullModel:
+        """The null model of this floor, with ``n_features`` curve features shown."""
+        weight = {v: min(1.0, (self.packing[v] ** 2 / self.shapes[v]) * self.dof[v]
+                         / max(self.floors[v] ** 2, 1e-30)) for v in self.dof}
+        return NullModel(dict(self.shapes), weight, n_features)
 
     def to_json(self, baseline_errors: dict, baseline_run_error: float,
                 seed_errors: list) -> dict:
@@ -99,7 +166,8 @@ class NoiseFloor:
                               "modulus_scatter": self.modulus_scatter[v]}
                           for v in VIEWS},
                 "rerun_pairs": self.rerun_pairs, "baseline_run_error": baseline_run_error,
-                "seed_errors": seed_errors, "n_eff": self.n_eff,
+                "seed_errors": seed_errors, "n_eff": self.n_eff, "dof": self.dof,
+                "realisation_shapes": self.shapes,
                 "lab_noise_autocorrelation": self.autocorrelation}
 
 
@@ -114,7 +182,7 @@ def noise_floor(lab: LabTest, best_run, baseline_runs: list, seed_runs: list, ex
     ref_lab = curve_as_lab(best_run.result.curve, lab, "baseline packing")
     reruns = realisation_scatter([e for e in baseline_runs if e.result is not None], lab,
                                  exponent)
-    packs, floors, seeds, rerun, lnE = {}, {}, {}, {}, {}
+    packs, floors, seeds, rerun, lnE, pairs = {}, {}, {}, {}, {}, {}
     for v in VIEWS:
         fits = [profile_run(e, ref_lab, exponent, E0, toe=(v == "toe"),
                             span=(E0 / PROFILE_LOCAL, E0 * PROFILE_LOCAL)) for e in seed_runs]
@@ -124,9 +192,12 @@ def noise_floor(lab: LabTest, best_run, baseline_runs: list, seed_runs: list, ex
         # scatter of a calibrated modulus (what specimens of one material are compared by)
         lnE[v] = pair_rms([math.log(E / E0) for E, _ in fits]) if exponent else 0.0
         packs[v] = pair_rms(d + reruns[v])
+        pairs[v] = d + reruns[v]
         floors[v] = math.hypot(sigma_lab, packs[v])
     n = len(lab.curve)
     n_eff = max(10.0, n * (1 - max(rho, 0.0)) / (1 + max(rho, 0.0)))
     scales = feature_scales([e.result.curve for e in [best_run] + list(seed_runs)])
+    shapes = {v: realisation_shapes(pairs[v], n_eff) for v in VIEWS}
+    dof = {v: misfit_dof(shapes[v], packs[v], sigma_lab, n_eff) for v in VIEWS}
     return NoiseFloor(sigma_lab, rho, packs, floors, seeds, rerun, lnE,
-                      len(reruns["measured"]) // 2, len(seed_runs), n_eff, scales)
+                      len(reruns["measured"]) // 2, len(seed_runs), n_eff, scales, shapes, dof)

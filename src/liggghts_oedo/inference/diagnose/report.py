@@ -7,21 +7,25 @@ from dataclasses import dataclass, field
 from liggghts_oedo.case.effect_table import format_param
 from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE
-from liggghts_oedo.inference.diagnose.candidate import Candidate
+from liggghts_oedo.inference.diagnose.candidate import Candidate, effects_of
 from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT
 from liggghts_oedo.inference.diagnose.views import E_KEY
 from liggghts_oedo.lab.compare import Comparison, plot_comparison
 
 
 def add_effect_command(effect: str, parameters: dict) -> str:
-    """The command that writes the verdict, with its fitted parameters, into a case."""
-    spec = CATALOGUE[effect].parameters
-    sets = []
-    for k, v in parameters.items():
-        p = k.rsplit(".", 1)[1]
-        if k.startswith(f"effects.{effect}.") and p in spec:
-            sets.append(f"--set {p}={format_param(spec[p], v)}")   # "26.68 MPa": shell-quoted
-    return " ".join(["liggghts-oedo add-effect CASE", effect] + sets)
+    """The command that writes the verdict, with its fitted parameters, into a case (one
+    command per effect of a pair, joined by &&)."""
+    commands = []
+    for one in effects_of(effect):
+        spec = CATALOGUE[one].parameters
+        sets = []
+        for k, v in parameters.items():
+            p = k.rsplit(".", 1)[1]
+            if k.startswith(f"effects.{one}.") and p in spec:
+                sets.append(f"--set {p}={format_param(spec[p], v)}")   # "26.68 MPa": quoted
+        commands.append(" ".join(["liggghts-oedo add-effect CASE", one] + sets))
+    return " && ".join(commands)
 
 
 def error_cell(c: Candidate, view: str, width: int) -> str:
@@ -52,9 +56,11 @@ class Diagnosis:
     wall_s: float
     baseline_comparison: Comparison | None = None
     notes: list = field(default_factory=list)
+    false_positive_rate: float | None = None   # verdict.false_positive_rate on controls like it
 
     def to_json(self) -> dict:
-        return {"verdict": self.verdict, "baseline": self.baseline,
+        return {"verdict": self.verdict, "false_positive_rate": self.false_positive_rate,
+                "baseline": self.baseline,
                 "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
                 "failures": self.failures, "runs": self.runs, "packings": self.packings,
                 "minutes": self.wall_s / 60, "notes": self.notes}
@@ -96,10 +102,14 @@ class Diagnosis:
 
     def describe(self) -> str:
         lines = self.header_lines()
-        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'AIC':>10}{'signature':>11}"
+        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'IC change':>10}{'signature':>11}"
                      f"  parameters")
         lines += [ranking_line(c) for c in self.ranking]
         lines += self.verdict_lines()
+        if self.false_positive_rate is not None:
+            lines.append(f"  on controls like this (its own packings' scatter, no effect), "
+                         f"this rule names an effect wrongly in "
+                         f"{self.false_positive_rate:.1%} of cases")
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)

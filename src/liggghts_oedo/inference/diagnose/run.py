@@ -38,13 +38,20 @@ from liggghts_oedo.inference.diagnose.features import (
     failures_in_words,
     feature_chi2,
     feature_evidence,
+    feature_misses,
     porosity_unmatched,
 )
 from liggghts_oedo.inference.diagnose.fit import FeatureTarget, Runner, fit_effect
 from liggghts_oedo.inference.diagnose.floor import NoiseFloor, noise_floor
+from liggghts_oedo.inference.diagnose.pairs import needs_pairs, pair_candidates
 from liggghts_oedo.inference.diagnose.report import Diagnosis
 from liggghts_oedo.inference.diagnose.strength import grid_values, strength_parameter
-from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT, SIGNATURE_VETO, judge
+from liggghts_oedo.inference.diagnose.verdict import (
+    NO_EFFECT,
+    SIGNATURE_VETO,
+    false_positive_rate,
+    judge,
+)
 from liggghts_oedo.inference.diagnose.views import (
     E_KEY,
     E_SPAN,
@@ -152,6 +159,8 @@ class CandidateFitter:
                              else self.lab_feats[k] - self.base_feats[k])
                          for k in self.lab_feats}
         self.chi2_base = feature_chi2(self.lab_feats, floor.scales, base.best.result.curve)
+        self.n_features = len(feature_misses(self.lab_feats, floor.scales,
+                                             base.best.result.curve))
 
     def skip(self, name: str) -> Candidate | None:
         """The candidate left unfitted, and why, or None to fit it."""
@@ -291,7 +300,13 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
     packs |= {str(p) for c in cands for p in c.fit.packings}   # rolling resistance packs its own
     seed_done = [e for e in seed_evs if e.result is not None]
     cands = with_packing_baselines(cands, e0s, seed_done, profiles)
-    verdict, cands = judge(cands, e0s, floor.floors, floor.n_eff)
+    null = floor.null(fitter.n_features)
+    verdict, cands = judge(cands, e0s, floor.floors, floor.dof, null)
+    if needs_pairs(cands, floor.floors):
+        log("the best single candidate leaves the residual above twice its floor: pairs")
+        pairs = pair_candidates(cands, names, fitter, runner, log)
+        verdict, cands = judge(cands + pairs, e0s, floor.floors, floor.dof, null)
+    fp = false_positive_rate(cands, null)
     notes = [cands[0].why] if verdict in NO_EFFECT and cands else []
     baseline = {"error": e0s["measured"], "error_toe_view": e0s["toe"],
                 "run_error": float(base.best.error), "parameters": {
@@ -300,6 +315,6 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
                     E_KEY: tidy(profiles(best_m, "measured")[0])},
                 "runs_at_modulus": base_case[E_KEY]}
     diag = Diagnosis(verdict, baseline, cands, noise, failures, runs, len(packs),
-                     time.time() - t0, base_cmp, notes)
+                     time.time() - t0, base_cmp, notes, fp)
     return diag, BaselineRuns([e for e in base.runs if e.result is not None], seed_done,
                               profiles, base_case)

@@ -1,33 +1,47 @@
 """Ranking and verdict: which candidate, if any, explains the residual.
 
-**Ranking.** By AIC = n_eff ln(error^2) + 2 k + chi2_features, k the parameters the
-effect adds, n_eff the number of lab points reduced for the correlation of the lab noise
-(AR(1): n (1 - rho)/(1 + rho)), chi2_features the sum over every curve feature the lab
-shows of ((lab - model) / packing scatter)^2 (the same features for every candidate),
-relative to the baseline's AIC in the same view; a candidate is scored in the view most
-favourable to it.
+**The rule, in one sentence.** An effect is named when its fit lowers the information
+criterion IC = nu (error / noise floor)^2 + chi2_features + 2 k below the baseline's by
+more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its
+signature does not contradict the lab and it is not fitted to the value at which it does
+nothing; otherwise the answer is "none" when the baseline is within twice its noise floor
+in some view and "unexplained" when it is not.
 
-**Verdict.** The best-ranked candidate counts when, in one view, the baseline error is
-above twice that view's noise floor, the candidate's error is at most 3/4 of the
-baseline's and the improvement exceeds twice the noise floor, or a signature feature
-moved by the fit lies beyond FEATURE_Z packing scatters and the curve error falls to 3/4
-of the baseline's (where the baseline is within twice the floor: does not rise by more
-than the floor), and its signature does not contradict the lab. Otherwise the answer
-is "none" when the baseline is within twice the noise floor in some view (nothing to
-explain), and "unexplained" when it misses by more in every view: the model lacks
-something no candidate supplies.
+- nu is the independent evidence a curve error holds (:func:`.floor.misfit_dof`,
+  measured from the scatter between the diagnosis' own packings): a realisation of the
+  packing is one correlated curve of a few shapes, not n independent points;
+- chi2_features is the sum over every curve feature the lab shows of
+  ((lab - model) / packing scatter)^2, the same features for every candidate; k the
+  parameters the effect adds; a candidate is scored in the view most favourable to it;
+- "diagnoses like this one" are controls drawn from the floor's
+  :class:`.floor.NullModel`: the baseline and each fitted candidate independent
+  realisations of the effect-free model, scored by the same rule over the same
+  candidates and views;
+- a pair of effects (:mod:`.pairs`) must besides lower the IC below its first effect's
+  alone by the same margin. The rule's false-positive rate on them is LEVEL by construction,
+  and each candidate's p says how often noise alone falls as far as it did.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import replace
 
+import numpy as np
+
 from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE
-from liggghts_oedo.inference.diagnose.candidate import Candidate, Judgement
+from liggghts_oedo.inference.diagnose.candidate import (
+    PAIR,
+    Candidate,
+    Judgement,
+    effects_of,
+)
+from liggghts_oedo.inference.diagnose.floor import NullModel
 
-FEATURE_Z = 4.0                          # a feature residual this many packing scatters is clear
-SIGNATURE_VETO = -0.2                    # a signature score below this contradicts the lab
+LEVEL = 0.05            # the false-positive rate the rule allows on controls
+FEATURE_Z = 4.0         # a feature trend this many standard errors is clear (across specimens)
+SIGNATURE_VETO = -0.2   # a signature score below this contradicts the lab
+NO_EFFECT = ("none", "unexplained")     # verdicts that name no effect
 
 
 def fitted_off(c: Candidate) -> str | None:
@@ -51,91 +65,75 @@ def fitted_off(c: Candidate) -> str | None:
             "at another modulus, and what it gains is another realisation of the same model")
 
 
-def per_view(c: Candidate, e0s: dict, floors: dict, n_eff: float) -> dict:
-    """view -> {before, after, floor, aic, clear} for each view with finite errors."""
+def as_views(x, views) -> dict:
+    """A number for every view, or the dict given."""
+    return x if isinstance(x, dict) else {v: x for v in views}
+
+
+def per_view(c: Candidate, e0s: dict, floors: dict, dofs: dict) -> dict:
+    """view -> {before, after, floor, dof, curve, features, aic}: the IC change against
+    the baseline and its parts, for each view with finite errors."""
     out = {}
     for v, b in e0s.items():
         b = c.evidence.baseline_views.get(v, b)
         a = c.error_in(v)
         if a is None or not math.isfinite(a) or not math.isfinite(b):
             continue
-        f = floors[v]
-        aic = n_eff * math.log(max(a, 1e-12) ** 2) + 2 * c.fit.added_parameters \
-            - n_eff * math.log(max(b, 1e-12) ** 2) + c.evidence.feature_chi2.get(v, 0.0)
-        out[v] = {"before": b, "after": a, "floor": f, "aic": aic,
-                  "clear": b > 2 * f and b - a > 2 * f and a <= 0.75 * b}
+        f, nu = floors[v], dofs[v]
+        curve = nu * ((a / f) ** 2 - (b / f) ** 2)
+        feats = c.evidence.feature_chi2.get(v, 0.0)
+        out[v] = {"before": b, "after": a, "floor": f, "dof": nu, "curve": curve,
+                  "features": feats, "aic": curve + feats + 2 * c.fit.added_parameters}
     return out
 
 
-def reasons_against(c: Candidate, views: dict, view: str) -> list[str]:
-    """Why the candidate does not count (none when it does), ``views`` from
-    :func:`per_view`, ``view`` the one it is scored in."""
-    d = views[view]
-    # a feature the baseline cannot reach, matched by the fit without spoiling the curve
-    # beyond its noise floor: where the baseline's curve is already within the noise, a
-    # fall of the curve error asked besides would ask for a lucky realisation
-    curve_kept = d["after"] <= (0.75 * d["before"] if d["before"] > 2 * d["floor"]
-                                else d["before"] + d["floor"])
-    ev = c.evidence
-    by_features = ev.feature_evidence >= FEATURE_Z and curve_kept
-    reasons = []
-    if not (any(x["clear"] for x in views.values()) or by_features):
-        reasons += [view_reason(v, x) for v, x in views.items()]
-        if ev.feature_evidence >= FEATURE_Z:
-            reasons.append(f"its signature feature moved ({ev.feature_note}), but the curve "
-                           f"error went {d['before']:.2%} -> {d['after']:.2%} "
-                           f"({view} view)")
-        else:
-            reasons.append(f"no signature feature beyond {FEATURE_Z:g} x its packing "
-                           "scatter" + (f" ({ev.feature_note})" if ev.feature_note else ""))
-    if ev.signature_score < SIGNATURE_VETO:
-        reasons.append(f"its signature contradicts the lab (score {ev.signature_score:+.2f})")
-    return reasons
+def view_reason(v: str, d: dict, threshold: float) -> str:
+    """Why one view does not name the candidate: its IC change and parts."""
+    return (f"{v} view: IC {d['aic']:+.1f}, not below {threshold:+.1f} (curve {d['curve']:+.1f} "
+            f"at nu = {d['dof']:.3g}: {d['before']:.2%} -> {d['after']:.2%} against a floor "
+            f"of {d['floor']:.2%}; features {d['features']:+.1f})")
 
 
-def view_reason(v: str, d: dict) -> str:
-    """Why one view is not clear."""
-    if d["before"] <= 2 * d["floor"]:
-        return (f"{v} view: baseline already within twice the noise floor "
-                f"({d['before']:.2%} <= 2 x {d['floor']:.2%})")
-    if d["after"] > 0.75 * d["before"]:
-        return f"{v} view: error falls only to {d['after'] / d['before']:.0%} of the baseline's"
-    return (f"{v} view: improvement {d['before'] - d['after']:.2%} not "
-            f"beyond twice the noise floor ({2 * d['floor']:.2%})")
-
-
-def judged(c: Candidate, e0s: dict, floors: dict, n_eff: float) -> Candidate:
-    """The candidate with its :class:`Judgement` (a new object; ``c`` is left as it is)."""
+def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
+           threshold: float) -> Candidate:
+    """The candidate with its :class:`Judgement` (a new object; ``c`` is left as it is);
+    ``falls`` the null's lowest IC changes, ``threshold`` the IC change that names."""
     unjudged = Judgement(float("inf"), False, "", "measured", dict(c.fit.views),
                          c.fit.error_before, c.fit.error_after, c.fit.parameters,
                          c.fit.comparison)
     if c.fit.skipped:
         return replace(c, judgement=replace(unjudged, why=c.fit.skipped))
-    views = per_view(c, e0s, floors, n_eff)
+    views = per_view(c, e0s, floors, dofs)
     if not views:
         return replace(c, judgement=replace(unjudged, why="no error could be measured"))
-    clear = [v for v, d in views.items() if d["clear"]]
-    # the view it is scored in: a clear one if any, else the most favourable; its errors,
-    # parameters and curve are those of that view (both views are kept in ``views``): a
-    # fit judged with the toe mapped may leave another toe
-    view = min(clear or views, key=lambda v: views[v]["aic"])
+    # the view it is scored in: the most favourable; its errors, parameters and curve are
+    # that view's (both are kept in ``views``): a fit judged with the toe mapped may
+    # leave another toe
+    view = min(views, key=lambda v: views[v]["aic"])
     d = views[view]
+    p = float(np.mean(falls <= d["aic"]))
     fit_v = c.fit.fits.get(view)
     c = replace(c, judgement=Judgement(
         d["aic"], False, "", view, {**c.fit.views, **{v: (x["before"], x["after"])
                                                     for v, x in views.items()}},
         d["before"], d["after"],
         dict(fit_v.parameters) if fit_v else c.fit.parameters,
-        (fit_v.comparison or c.fit.comparison) if fit_v else c.fit.comparison))
-    reasons = reasons_against(c, views, view)
+        (fit_v.comparison or c.fit.comparison) if fit_v else c.fit.comparison, p))
+    reasons = [] if d["aic"] < threshold else [view_reason(v, x, threshold)
+                                               for v, x in views.items()]
+    if reasons:
+        reasons.append(f"noise alone falls this far in {p:.0%} of controls like this")
+    if c.evidence.signature_score < SIGNATURE_VETO:
+        reasons.append(f"its signature contradicts the lab (score "
+                       f"{c.evidence.signature_score:+.2f})")
     off = fitted_off(c)
     if off:
         reasons.append(off)
-    why = "; ".join(reasons) if reasons else f"significant in the {view} view"
+    why = "; ".join(reasons) if reasons else (
+        f"IC {d['aic']:+.1f} in the {view} view (curve {d['curve']:+.1f}, features "
+        f"{d['features']:+.1f}, {c.fit.added_parameters} parameter(s)), below "
+        f"{threshold:+.1f}: noise alone falls this far in {p:.1%} of controls like this")
     return replace(c, judgement=replace(c.judgement, significant=not reasons, why=why))
-
-
-NO_EFFECT = ("none", "unexplained")     # verdicts that name no effect
 
 
 def verdict_of(ranked: list, e0s: dict, floors: dict) -> str:
@@ -148,16 +146,49 @@ def verdict_of(ranked: list, e0s: dict, floors: dict) -> str:
     return "none" if within or not e0s else "unexplained"
 
 
-def judge(cands: list, e0, floor, n_eff: float) -> tuple[str, list]:
+def rule_threshold(cands: list, null: NullModel) -> tuple[float, np.ndarray]:
+    """(the IC change below which a candidate is named, the null's lowest IC changes):
+    the LEVEL quantile of the lowest change noise alone gives over these fitted
+    candidates, and never above 0 (an effect must lower the IC)."""
+    falls = null.falls([c.fit.added_parameters for c in cands if not c.fit.skipped])
+    finite = falls[np.isfinite(falls)]
+    q = float(np.quantile(finite, LEVEL)) if len(finite) else 0.0
+    return min(q, 0.0), falls
+
+
+def false_positive_rate(cands: list, null: NullModel) -> float:
+    """How often the rule names an effect on controls like this one (module doc)."""
+    threshold, falls = rule_threshold(cands, null)
+    return float(np.mean(falls < threshold))
+
+
+def judge(cands: list, e0, floor, dof, null: NullModel | None = None) -> tuple[str, list]:
     """Rank the candidates and give the verdict (module doc): (the verdict, new judged
     candidates, best first).
 
-    e0 and floor are the baseline error and noise floor, each a number (one view)
-    or a dict view -> number; a candidate's error in a view is ``c.views[view][1]``
-    (``c.error_after`` for the measured view when it has no views)."""
+    e0, floor and dof (nu) are the baseline error, noise floor and evidence, each a number
+    (one view) or a dict view -> number; ``null`` the floor's null model (default: the
+    whole floor one realisation of nu shapes, no features). A candidate's error in a view
+    is ``c.views[view][1]`` (``c.error_after`` for the measured view when it has none)."""
     e0s = e0 if isinstance(e0, dict) else {"measured": e0}
-    floors = floor if isinstance(floor, dict) else {"measured": floor}
-    out = sorted((judged(c, e0s, floors, n_eff) for c in cands),
+    floors, dofs = as_views(floor, e0s), as_views(dof, e0s)
+    null = null or NullModel(dict(dofs), {v: 1.0 for v in dofs}, 0)
+    threshold, falls = rule_threshold(cands, null)
+    out = [judged(c, e0s, floors, dofs, falls, threshold) for c in cands]
+    out = sorted((beyond_its_single(c, out, threshold) for c in out),
                  key=lambda c: (not c.significant, c.aic))
     return verdict_of(out, e0s, floors), out
 
+
+def beyond_its_single(c: Candidate, judged_all: list, threshold: float) -> Candidate:
+    """A pair A+B counts only where it lowers the IC below A's alone by the rule's
+    margin as well: B must earn its parameter as a single effect must."""
+    if PAIR not in c.effect or not c.significant:
+        return c
+    first = effects_of(c.effect)[0]
+    single = next((s for s in judged_all if s.effect == first), None)
+    if single is None or not math.isfinite(single.aic) or c.aic - single.aic < threshold:
+        return c
+    why = (f"IC {c.aic:+.1f}, only {single.aic - c.aic:.1f} below {first} alone "
+           f"({single.aic:+.1f}; the rule asks {-threshold:.1f})")
+    return replace(c, judgement=replace(c.judgement, significant=False, why=why))
