@@ -136,3 +136,30 @@ def test_apparatus_compliance_on_a_real_curve_needs_no_rerun(engine_run):
     np.testing.assert_array_equal(res.curve["porosity"], base["porosity"])
     score, moved, wrong = declared_signature_holds("apparatus_compliance", res, engine_run.result)
     assert not wrong and score > 0.3, moved
+
+
+@pytest.mark.liggghts
+def test_preloading_starts_the_record_on_a_reload(engine_run):
+    """A preload to 8 MPa before a record of 5 / 1 / 10 MPa on the same packing: the
+    record starts at zero strain at the seating stress with the record's stages, denser,
+    its first loading to 5 MPa a reload (stiffer than virgin loading), less of the strain
+    reached kept after the first unload, and the whole run, preload included, passes the
+    energy gate. Measured: secant to 5 MPa 1.25 x, permanent strain ratio 0.56 -> 0.47,
+    initial porosity 0.4554 -> 0.4518."""
+    base = engine_run.result
+    on = run(engine_run, engine_run.case.with_effect("preloading", {"stress": 8e6}))
+    c, b = on.curve, base.curve
+    assert c["axial_strain"].iloc[0] == 0.0 and c["stage"].iloc[0] == 0
+    assert sorted(set(c["stage"])) == sorted(set(b["stage"]))
+    assert on.summary["valid"], on.summary["validity"]
+
+    def secant(curve):
+        first = curve[curve["stage"] <= 1]
+        return float(first["axial_stress_MPa"].iloc[-1] / first["axial_strain"].iloc[-1])
+
+    assert secant(c) > 1.1 * secant(b)
+    assert on.summary["initial_porosity"] < base.summary["initial_porosity"] - 0.002
+    fb, fe = curve_features(b), curve_features(c)
+    assert fe["permanent_strain_ratio"] < fb["permanent_strain_ratio"] - 0.05
+    score, moved, wrong = declared_signature_holds("preloading", on, base)
+    assert not wrong and score > 0.3, moved

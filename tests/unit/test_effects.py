@@ -44,7 +44,7 @@ from liggghts_oedo.engine.simulation import (
 )
 
 NAMES = {"contact_plasticity", "particle_crushing", "wall_friction", "rolling_resistance",
-         "apparatus_compliance", "size_dependent_stiffness", "bedding"}
+         "apparatus_compliance", "size_dependent_stiffness", "bedding", "preloading"}
 
 
 MM = 1e-3
@@ -129,7 +129,7 @@ EFFECT = register(Effect(name="tiny_effect", models="m", signature="s",
 '''
 
 
-def test_catalogue_holds_the_six_effects_by_their_names():
+def test_catalogue_holds_its_effects_by_their_names():
     assert set(CATALOGUE) == NAMES
 
 
@@ -394,6 +394,30 @@ def test_bedding_closes_with_the_largest_stress_so_far_and_stays_closed(case):
     assert closure_strain([0.05e6, 0.01e6], 0.05e6, 1e-3, 1e6).tolist() == [0.0, 0.0]
     assert not CATALOGUE["bedding"].needs_dem
     assert render_test(on).files == render_test(case).files
+
+
+def test_preloading_runs_its_history_before_the_record_and_cuts_it(case):
+    """The deck loads to the preload and back to seating before the case's stages; the
+    curve keeps the record alone, from the end of that unload, its strain zeroed there,
+    its stages and branches the record's."""
+    on = case.with_effect("preloading", {"stress": 8e6})
+    assert [s.label() for s in on.run_stages] == (
+        ["load to 8 MPa", "unload to 0.05 MPa"] + [s.label() for s in case.stages])
+    deck = test_deck(on)
+    assert "8000000" in deck and deck.count("label") > test_deck(case).count("label")
+    # seating (0), preload (1, 2), then the record: load 5 (3), unload 1 (4), load 10 (5)
+    stage = np.array([0, 1, 1, 2, 2, 3, 3, 4, 5, 5])
+    strain = np.array([0, .01, .02, .018, .017, .019, .021, .020, .022, .03])
+    curve = pd.DataFrame({"axial_strain": strain, "axial_stress_MPa": np.linspace(.05, 9, 10),
+                          "stage": stage, "branch": ["load"] * 10})
+    out = CATALOGUE["preloading"].postprocess(curve, on, on.effects["preloading"])
+    assert out["stage"].tolist() == [0, 1, 1, 2, 3, 3]
+    assert out["branch"].tolist() == ["load", "load", "load", "unload", "reload", "reload"]
+    np.testing.assert_allclose(out["axial_strain"], strain[4:] - 0.017)
+    assert len(CATALOGUE["preloading"].postprocess(curve[stage <= 2], on,
+                                                   on.effects["preloading"])) == 0
+    with pytest.raises(CaseError, match="effects.preloading.stress"):
+        case.with_effect("preloading", {"stress": 0.08e6}).run_stages
 
 
 def test_a_crushing_strength_is_searched_where_the_lab_load_can_reveal_it():

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from liggghts_oedo.analysis.permeability import kozeny_carman, void_ratio
+from liggghts_oedo.core.columns import branch_labels  # noqa: F401  (re-exported)
 
 
 def seating_index(stress, seating_stress, first_loading_rows: int | None = None) -> float:
@@ -50,21 +51,6 @@ def _interp_at(values, frac_index: float) -> float:
     return float(values[i] * (1 - f) + values[i + 1] * f)
 
 
-def branch_labels(stage_dirs: dict, stages) -> np.ndarray:
-    """'load' for virgin loading, 'unload', and 'reload' for loading after an unload."""
-    out = []
-    seen_unload = False
-    labels = {}
-    for s in sorted(stage_dirs):
-        d = stage_dirs[s]
-        if d == "unload":
-            seen_unload = True
-            labels[s] = "unload"
-        else:
-            labels[s] = "reload" if seen_unload else "load"
-    for s in stages:
-        out.append(labels.get(int(s), "load"))
-    return np.array(out, dtype=object)
 
 
 OPTIONAL_COLUMNS = ("ring_radial_force_N", "spin_energy_J")

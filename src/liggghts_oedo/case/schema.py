@@ -421,7 +421,23 @@ class Case:
 
     @property
     def stages(self) -> list[Stage]:
+        """The stages of the record (what a lab curve of this test shows)."""
         return [Stage(**s) for s in self.values["test.stages"]]
+
+    @property
+    def prelude_stages(self) -> list[Stage]:
+        """The stages the effects run before the record (Effect.prelude), in order."""
+        out = []
+        for name, params in self.effects.items():
+            eff = CATALOGUE.get(name)
+            if eff is not None and eff.prelude is not None:
+                out += [parse_stage(t) for t in eff.prelude(self, params)]
+        return out
+
+    @property
+    def run_stages(self) -> list[Stage]:
+        """The stages the deck runs after seating: the effects' prelude, then the record's."""
+        return self.prelude_stages + self.stages
 
     @property
     def plate_speed(self) -> float:

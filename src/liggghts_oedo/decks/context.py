@@ -395,7 +395,7 @@ def _stages(case: Case, H: float, chunk: int, max_chunks: int,
             loop_lines: list) -> tuple[list[dict], float]:
     """The deck's stages (seating first) and the plate travel they ask for (m, a rough
     figure from ``estimated_strain``, for the step estimate); ``H`` the fill height."""
-    stages = [Stage("load", case["test.seating_stress"], "stress")] + case.stages
+    stages = [Stage("load", case["test.seating_stress"], "stress")] + case.run_stages
     out, travel, prev = [], 0.0, 0.0
     for i, s in enumerate(stages):
         if s.kind == "stress":

@@ -74,6 +74,8 @@ class EffectContext:
 DeckHook = Callable[[EffectContext, Any, dict], None]
 # (curve, case, params) -> curve: acts on the parsed curve of a finished run
 PostprocessHook = Callable[[Any, Any, dict], Any]
+# (case, params) -> stage texts ("load to 20 MPa"): a stress history run before the record
+PreludeHook = Callable[[Any, dict], list]
 
 
 @dataclass(frozen=True)
@@ -82,7 +84,10 @@ class Effect:
 
     - ``materials``: a :data:`DeckHook`, called for the test deck, and for the
       packing deck too when ``affects_packing``; it decides by ``ctx.phase``;
-    - ``postprocess``: a :data:`PostprocessHook`, called on the parsed curve.
+    - ``postprocess``: a :data:`PostprocessHook`, called on the parsed curve;
+    - ``prelude``: a :data:`PreludeHook`, stages the deck runs after seating and before
+      the case's own (the specimen's history before its record starts); the effect's
+      postprocess cuts them from the curve (``Case.run_stages`` lists them all).
 
     ``engine_scripts``: files a rendered deck runs mid-run (``shell``); their bytes
     define a run as the templates do (they enter engine.simulation.templates_version).
@@ -96,6 +101,7 @@ class Effect:
     min_sizes: int = 1              # size classes a specimen needs for the effect to act
     materials: DeckHook | None = None
     postprocess: PostprocessHook | None = None
+    prelude: PreludeHook | None = None
     # feature name (signatures.FEATURES) -> +1 / -1: direction against the baseline
     signature_features: dict = field(default_factory=dict)
     engine_scripts: tuple[Path, ...] = ()

@@ -51,7 +51,7 @@ def cost_estimate(case: Case, profile=None) -> CostEstimate:
     t = test_context(case)
     # settling usually ends well before its limit: count a third of it
     pack_steps = p.max_settle_steps / 3
-    peak = max([s.target for s in case.stages if s.kind == "stress"], default=0.0)
+    peak = max([s.target for s in case.run_stages if s.kind == "stress"], default=0.0)
     return CostEstimate(p.geometry.n_particles, pack_steps, t.steps_estimate,
                         getattr(profile, "np", 1) or 1, peak, predicted_p99(case, peak))
 

@@ -247,7 +247,7 @@ class Result:
 
 def stage_directions(case: Case) -> dict:
     dirs = {0: "load"}
-    for i, s in enumerate(case.stages, start=1):
+    for i, s in enumerate(case.run_stages, start=1):
         dirs[i] = s.direction
     return dirs
 
@@ -291,6 +291,7 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
         seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
         kc_constant=C, ring_radius=geo.radius)
     curve.attrs["run_dir"] = str(run_dir)   # effects' postprocess may read their own outputs
+    whole = curve      # the whole run, a prelude included: what the energy gate checks
     for name, params in case.effects.items():
         eff = CATALOGUE[name]
         if eff.postprocess is not None:
@@ -301,7 +302,7 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
                                              left=np.nan, right=np.nan)
         curve["permeability_window_m2"] = kozeny_carman(void_ratio(curve["porosity_window"]), S0, C)
     summary = summarise(case, curve, seating, win, atoms, done, pack_dir)
-    energy = energy_balance(curve, area=geo.area, specimen_mass=summary["pack_weight_N"] / 9.81,
+    energy = energy_balance(whole, area=geo.area, specimen_mass=summary["pack_weight_N"] / 9.81,
                             plate_speed=case.plate_speed, stage_labels=stage_labels(case))
     overlap = stage_end_overlaps(case, run_dir, table)
     summary.update({"energy": energy.to_dict(), "overlap": overlap,
@@ -334,7 +335,7 @@ def quasi_static(case: Case, curve: pd.DataFrame) -> dict:
 def stage_labels(case: Case) -> dict:
     """Stage number -> its words, as the deck numbers them (0 is the seating stage)."""
     return {0: "seating: " + Stage("load", case["test.seating_stress"], "stress").label(),
-            **{i: s.label() for i, s in enumerate(case.stages, start=1)}}
+            **{i: s.label() for i, s in enumerate(case.run_stages, start=1)}}
 
 
 def stage_end_overlaps(case: Case, run_dir: Path, table: pd.DataFrame) -> dict:

@@ -2,8 +2,8 @@
 
 The baseline (no effect) is calibrated to the lab, its noise floor measured (lab noise
 and packing scatter, :mod:`.floor`), each effect of the catalogue fitted together with
-the modulus (:mod:`.fit`), and the candidates ranked and judged against the floor
-(:mod:`.verdict`); every error is a run's error at its best modulus at fixed fabric, in
+the modulus (:mod:`.fit`), pairs tried where no single one is enough (:mod:`.pairs`),
+and the candidates ranked and judged by one rule (:mod:`.verdict`); every error is a run's error at its best modulus at fixed fabric, in
 two views of the curve (:mod:`.views`). :func:`diagnose` runs it all (:mod:`.run`).
 """
 from liggghts_oedo.inference.calibrate.parameters import modulus_at_bound

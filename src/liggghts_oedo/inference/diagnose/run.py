@@ -10,7 +10,10 @@
    one that needs more size classes than the specimen has (``Effect.min_sizes``: a
    size-dependent modulus on a one-size pack is another modulus; across specimens of
    several sizes it is judged by ``across.py``).
-4. **Ranking and verdict** (:mod:`.verdict`).
+4. **Pairs** where the best single leaves the residual above twice its floor: each fitted
+   candidate with each effect that acts on the curve alone, on its runs (:mod:`.pairs`).
+5. **Ranking and verdict** by one rule (:mod:`.verdict`), with its false-positive rate
+   on controls drawn from this floor.
 """
 from __future__ import annotations
 

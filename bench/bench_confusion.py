@@ -1,0 +1,198 @@
+#!/usr/bin/env python
+"""The diagnosis on labs it never saw: a confusion matrix, truth x verdict.
+
+    .venv/bin/python bench/bench_confusion.py [--case tests/data/diagnosis_case.toml]
+        [--only none,wall_friction:strong,...] [--jobs 2] [--noise 0.4%] [--work DIR]
+
+Each lab is made by `synth` from ``--case`` at E = 30 GPa on a packing the diagnosis
+never uses (lab.synth.unseen_case: another seed, and in turn the case's own insertion,
+a sparse insertion, a cell 1.25 times wider), with 0.4 % noise:
+
+- controls: no effect (three, one per packing variant);
+- every catalogue effect a one-size pack shows, at a weak and a strong strength;
+- a pair: apparatus compliance with contact plasticity;
+- physics outside the catalogue: linear (Hooke) contacts where the diagnosis assumes
+  Hertz (the right answer is "unexplained", or none; naming an effect is wrong).
+
+`diagnose` then runs on each lab from the case (25 GPa, the whole catalogue), all labs
+sharing one run store (the baseline's packings are the case's, the same for every lab).
+A lab whose diagnosis.json is in the work directory is not diagnosed again.
+
+Printed: the confusion matrix (rows truth, columns verdict), the false-positive rate on
+controls (an effect named where there is none), the share of labs whose verdict is
+right, the median error fall of the named verdicts (error before / after), and the
+median compressions and minutes per diagnosis.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
+from liggghts_oedo.engine.executors import make_executor  # noqa: E402
+from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.inference.diagnose import NO_EFFECT, diagnose, timed_log  # noqa: E402
+from liggghts_oedo.lab.format import read_lab  # noqa: E402
+from liggghts_oedo.lab.synth import synth, unseen_case  # noqa: E402
+
+E_TRUE = "30 GPa"
+# effect -> (weak, strong) parameters, as a user would write them
+STRENGTHS = {
+    "wall_friction": ({"friction": 0.15}, {"friction": 0.4}),
+    "apparatus_compliance": ({"modulus": "1 GPa"}, {"modulus": "300 MPa"}),
+    "contact_plasticity": ({"plasticity_ratio": 0.2}, {"plasticity_ratio": 0.5}),
+    "particle_crushing": ({"strength": "30 MPa"}, {"strength": "15 MPa"}),
+    "rolling_resistance": ({"coefficient": 0.1}, {"coefficient": 0.3}),
+    "bedding": ({"strain": 5e-4, "closure_stress": "0.5 MPa"},
+                {"strain": 2e-3, "closure_stress": "2 MPa"}),
+    "preloading": ({"stress": "3 MPa"}, {"stress": "8 MPa"}),
+}
+PAIR = {"apparatus_compliance": {"modulus": "500 MPa"},
+        "contact_plasticity": {"plasticity_ratio": 0.4}}
+OUTSIDE = "linear_contacts"      # not in the catalogue: Hooke contacts under a Hertz model
+
+
+def plan() -> list[tuple[str, dict]]:
+    """(label, {effect: params}) of every lab, in order; label "effect:strength"."""
+    labs = [(f"none:{k}", {}) for k in range(3)]
+    for name, (weak, strong) in STRENGTHS.items():
+        labs += [(f"{name}:weak", {name: weak}), (f"{name}:strong", {name: strong})]
+    labs.append(("apparatus_compliance+contact_plasticity", dict(PAIR)))
+    labs.append((f"{OUTSIDE}", {}))
+    return labs
+
+
+def truth_of(label: str) -> str:
+    """The verdict a lab should get: its effect(s), "none" for a control, "unexplained"
+    (or none) for physics outside the catalogue."""
+    name = label.split(":")[0]
+    return "outside" if name == OUTSIDE else name
+
+
+def right(truth: str, verdict: str) -> bool:
+    if truth == "outside":
+        return verdict in NO_EFFECT
+    if "+" in truth:
+        return set(verdict.split("+")) == set(truth.split("+")) or verdict in truth.split("+")
+    return verdict == truth
+
+
+def lab_case(case: Case, k: int, label: str, effects: dict) -> tuple[Case, str]:
+    """The truth's case: an unseen packing (k-th), E_TRUE, the effects or the outside
+    physics."""
+    c, variant = unseen_case(case.with_values({"particle.youngs_modulus": E_TRUE}), k)
+    if label == OUTSIDE:
+        # Hooke contacts with the effective modulus that gives the Hertz pack's
+        # constrained modulus at mid stress, near enough for a calibration to start from
+        c = c.with_values({"contact.model": "linear", "contact.effective_modulus": "1.9 GPa"})
+    for name, params in effects.items():
+        c = c.with_effect(name, params)
+    return c, variant
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default=str(ROOT / "tests/data/diagnosis_case.toml"))
+    ap.add_argument("--only", help="comma-separated labels of the plan to run (default all)")
+    ap.add_argument("--noise", type=noise_option, default="0.4%")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
+    args = ap.parse_args(argv)
+    work = Path(args.work or tempfile.mkdtemp(prefix="bench_confusion_"))
+    work.mkdir(parents=True, exist_ok=True)
+    case = Case.load(args.case)
+    store = RunStore(work / "store")
+    todo = plan()
+    if args.only:
+        want = set(args.only.split(","))
+        unknown = want - {lab for lab, _ in todo}
+        if unknown:
+            ap.error(f"--only: unknown labels {sorted(unknown)}; the plan has: "
+                     + ", ".join(lab for lab, _ in todo))
+        todo = [(lab, e) for lab, e in todo if lab in want]
+    print(f"$ {' '.join(shlex.quote(a) for a in sys.argv)}")
+    print(f"case {case.name} ({args.case}); {len(todo)} labs; noise {args.noise:.2%}; "
+          f"work in {work}")
+    rows = []
+    for k, (label, effects) in enumerate(plan()):
+        if (label, effects) not in todo:
+            continue
+        folder = work / label.replace(":", "_").replace("+", "_and_")
+        out = folder / "diagnosis.json"
+        truth_case, variant = lab_case(case, k, label, effects)
+        if not out.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            lab_dir = folder / "lab"
+            if not lab_dir.exists():
+                synth(truth_case, lab_dir, noise=args.noise, seed=3 + k, store=store,
+                      progress=False)
+            executor = make_executor(args.jobs)
+            t0 = time.time()
+            try:
+                with open(folder / "diagnosis.log", "w") as fh:
+                    diag = diagnose(read_lab(lab_dir), case, store=store, profile=Profile(),
+                                    executor=executor, log=timed_log(fh, t0))
+            finally:
+                executor.close()
+            record = diag.to_json()
+            record["variant"] = variant
+            out.write_text(json.dumps(record, indent=1, default=float) + "\n")
+            (folder / "diagnosis.txt").write_text(diag.describe() + "\n")
+        d = json.loads(out.read_text())
+        best = d["ranking"][0] if d["ranking"] else None
+        fall = (best["error_before"] / best["error_after"]
+                if best and d["verdict"] not in NO_EFFECT and best["error_after"] else None)
+        rows.append({"label": label, "truth": truth_of(label), "verdict": d["verdict"],
+                     "variant": d.get("variant", variant), "runs": d["runs"],
+                     "minutes": d["minutes"], "fall": fall,
+                     "fp_rate": d.get("false_positive_rate")})
+        r = rows[-1]
+        print(f"  {label:<42} {r['variant']:<16} verdict {r['verdict']:<30} "
+              f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  "
+              f"{r['runs']} compressions, {r['minutes']:.1f} min", flush=True)
+    report(rows)
+    return 0
+
+
+def report(rows: list) -> None:
+    """The confusion matrix and the summary figures."""
+    if not rows:
+        print("no lab diagnosed")
+        return
+    truths = sorted({r["truth"] for r in rows})
+    verdicts = sorted({r["verdict"] for r in rows})
+    corner = "truth \\ verdict"
+    w = max(len(t) for t in truths + [corner]) + 2
+    cw = [max(len(v), 3) + 2 for v in verdicts]
+    print("\nconfusion matrix (rows: truth, columns: verdict)")
+    print(f"{corner:<{w}}" + "".join(f"{v:>{c}}" for v, c in zip(verdicts, cw)))
+    for t in truths:
+        print(f"{t:<{w}}" + "".join(
+            f"{sum(r['truth'] == t and r['verdict'] == v for r in rows):>{c}}"
+            for v, c in zip(verdicts, cw)))
+    controls = [r for r in rows if r["truth"] == "none"]
+    if controls:
+        wrong = sum(r["verdict"] not in NO_EFFECT for r in controls)
+        print(f"false positives on controls: {wrong} of {len(controls)} "
+              f"(the rule states {statistics.median(r['fp_rate'] or 0 for r in controls):.0%})")
+    n_right = sum(right(r["truth"], r["verdict"]) for r in rows)
+    print(f"right: {n_right} of {len(rows)}")
+    falls = [r["fall"] for r in rows if r["fall"]]
+    if falls:
+        print(f"median error fall of the named verdicts: {statistics.median(falls):.2f}-fold")
+    print(f"per diagnosis: median {statistics.median(r['runs'] for r in rows):.0f} compressions, "
+          f"{statistics.median(r['minutes'] for r in rows):.1f} min")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
