@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import re
 import shutil
+import sys
+from pathlib import Path
 
 import jinja2
 import meshio
@@ -265,3 +267,25 @@ def test_the_processor_grid_is_not_part_of_a_runs_hash():
     deck = "units si\nprocessors      {}\nread_data packed.data\n"
     assert _files_hash({"d.in": deck.format("* * 1")}) == _files_hash({"d.in": deck.format("1 1 *")})
     assert _files_hash({"d.in": deck.format("* * 1")}) != _files_hash({"d.in": deck.format("* * 1") + "run 1\n"})
+
+
+def test_where_the_install_keeps_python_and_the_crushing_script_is_not_part_of_a_runs_hash(
+        hertz_case, monkeypatch):
+    """A crushing deck names this install's Python and crushing_step.py by absolute path;
+    the same run from another checkout or venv must find the same run in the store (a
+    run store made from one checkout was redone from another: the paths keyed it)."""
+    from liggghts_oedo.effects import particle_crushing
+    from liggghts_oedo.engine import simulation
+
+    on = hertz_case.with_effect("particle_crushing", {"strength": 30e6})
+    here = _files_hash(render_test(on).files)
+    assert sys.executable in render_test(on).files["oedometer.in"]
+    moved = Path("/elsewhere/src/liggghts_oedo/effects/crushing_step.py")
+    monkeypatch.setattr(sys, "executable", "/other/venv/bin/python")
+    monkeypatch.setattr(particle_crushing, "SCRIPT", moved)
+    monkeypatch.setattr(simulation.effects, "ENGINE_SCRIPTS", (moved,))
+    deck = render_test(on).files["oedometer.in"]
+    assert "/other/venv/bin/python" in deck and str(moved) in deck
+    assert _files_hash(render_test(on).files) == here
+    assert _files_hash(render_test(hertz_case.with_effect(
+        "particle_crushing", {"strength": 31e6})).files) != here

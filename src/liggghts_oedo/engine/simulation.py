@@ -67,16 +67,29 @@ def templates_version() -> str:
     return h.hexdigest()[:12]
 
 
+def machine_paths() -> dict:
+    """Where this install keeps what a deck runs (the Python, the engine scripts) -> a
+    token: the same run made from another checkout or venv is the same run (the scripts'
+    bytes key it through templates_version)."""
+    paths = {str(p): p.name for p in effects.ENGINE_SCRIPTS}
+    paths[sys.executable] = "<python>"
+    return dict(sorted(paths.items(), key=lambda kv: -len(kv[0])))
+
+
 def _files_hash(files: dict) -> str:
     """Hash of deck files as LIGGGHTS reads them: comment lines (which name the case)
     do not count, so two cases with one packing share it; nor does the processor grid,
     which like the number of ranks (not in the hash either) changes how the work is
-    split, not the run."""
+    split, not the run; nor where this install keeps the Python and scripts a deck runs
+    (:func:`machine_paths`)."""
     h = hashlib.sha256()
+    paths = machine_paths()
     for name in sorted(files):
         text = files[name]
         if isinstance(text, bytes):
             text = text.decode("utf-8", errors="replace")
+        for path, token in paths.items():
+            text = text.replace(path, token)
         body = "\n".join(l for l in text.splitlines()
                          if not l.lstrip().startswith(("#", "processors ")))
         h.update(name.encode())
