@@ -18,7 +18,7 @@ M_c reads directly against the constrained modulus M (in series:
 """
 from __future__ import annotations
 
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, Param, register, with_gauge_strain
 
 
 def frame_strain(stress_Pa, seating_stress_Pa, modulus_Pa):
@@ -27,12 +27,8 @@ def frame_strain(stress_Pa, seating_stress_Pa, modulus_Pa):
 
 
 def postprocess(curve, case, params):
-    curve = curve.copy()
-    if "specimen_axial_strain" not in curve:
-        curve["specimen_axial_strain"] = curve["axial_strain"]
-    curve["axial_strain"] = curve["axial_strain"] + frame_strain(
-        curve["axial_stress_MPa"] * 1e6, case["test.seating_stress"], params["modulus"])
-    return curve
+    return with_gauge_strain(curve, frame_strain(
+        curve["axial_stress_MPa"] * 1e6, case["test.seating_stress"], params["modulus"]))
 
 
 EFFECT = register(Effect(

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from liggghts_oedo.effects.catalogue import Effect, Param, register
+from liggghts_oedo.effects.catalogue import Effect, Param, register, with_gauge_strain
 
 
 def closure_strain(stress_Pa, seating_stress_Pa, strain, closure_stress_Pa):
@@ -29,13 +29,9 @@ def closure_strain(stress_Pa, seating_stress_Pa, strain, closure_stress_Pa):
 
 
 def postprocess(curve, case, params):
-    curve = curve.copy()
-    if "specimen_axial_strain" not in curve:
-        curve["specimen_axial_strain"] = curve["axial_strain"]
-    curve["axial_strain"] = curve["axial_strain"] + closure_strain(
+    return with_gauge_strain(curve, closure_strain(
         curve["axial_stress_MPa"].to_numpy() * 1e6, case["test.seating_stress"],
-        params["strain"], params["closure_stress"])
-    return curve
+        params["strain"], params["closure_stress"]))
 
 
 EFFECT = register(Effect(

@@ -148,6 +148,16 @@ def register(effect: Effect) -> Effect:
     return effect
 
 
+def with_gauge_strain(curve, extra):
+    """The curve with ``extra`` axial strain the gauge reads beside the specimen's (the
+    frame, the bedding): the specimen's own strain kept as ``specimen_axial_strain``."""
+    curve = curve.copy()
+    if "specimen_axial_strain" not in curve:
+        curve["specimen_axial_strain"] = curve["axial_strain"]
+    curve["axial_strain"] = curve["axial_strain"] + extra
+    return curve
+
+
 def packing_relevant(effects: dict) -> dict:
     return {k: v for k, v in sorted(effects.items())
             if k in CATALOGUE and CATALOGUE[k].affects_packing}

@@ -96,6 +96,14 @@ def evaluate_batch(obj: LabObjective, batch: list[dict], log=print,
         return out
 
 
+def candidate_objective(name: str, case: Case, lab: LabTest, runner: Runner) -> LabObjective:
+    """The objective a DEM candidate's runs go through: its case stopped at the lab's
+    strain limit, on the baseline's packing unless the effect packs anew."""
+    return LabObjective(with_strain_limit(case, lab), lab, runner.store, runner.profile,
+                        runner.executor,
+                        pack_dir=None if CATALOGUE[name].affects_packing else runner.pack_dir)
+
+
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, runner: Runner,
                *, E_start: float | None = None, features: FeatureTarget | None = None,
                profiles: Profiles | None = None, log=print) -> Fit:
@@ -223,9 +231,7 @@ class StrengthSearch:
             runner: Runner, log) -> Fit:
         """Run the search (class doc) and give the fit."""
         eff, name, key, pname = self.eff, self.name, self.key, self.pname
-        obj = LabObjective(with_strain_limit(case, lab), lab, runner.store, runner.profile,
-                           runner.executor,
-                           pack_dir=None if eff.affects_packing else runner.pack_dir)
+        obj = candidate_objective(name, case, lab, runner)
         # the pool runs the longest chain first: a candidate that packs anew for every run
         # (rolling resistance) goes ahead of the others' runs of the same stage
         lead = 1 if eff.affects_packing else 0
@@ -304,6 +310,14 @@ class PostprocessedFit:
             E, err = self.error_at(ev, theta, view, judged)
         return err, theta, tidy(E), ev
 
+    def judged_fit(self, view: str, pool: list):
+        """(error, strength, modulus, run, comparison): the judged fit in a view and the
+        comparison of its curve with the lab."""
+        err, th, E_v, ev = self.fit(view, pool, judged=True)
+        c = compare(self.postprocess(th)(scaled_curve(
+            ev.result.curve, E_v / ev.values[E_KEY], self.exponent)), self.lab)
+        return err, th, E_v, ev, c
+
     def extra_runs(self, baseline_evs: list, runner: Runner, log) -> tuple[list, float, object]:
         """(the runs at the fitted modulus, that modulus, their objective): one run of the
         bare model there, and one more where its best modulus is on its span's edge."""
@@ -330,9 +344,7 @@ class PostprocessedFit:
         run_cmp = compare(self.postprocess(theta)(got[0].result.curve), lab) if got else None
         fits = {}
         for v in VIEWS:
-            err, th, E_v, ev = self.fit(v, pool, judged=True)
-            c = compare(self.postprocess(th)(scaled_curve(
-                ev.result.curve, E_v / ev.values[E_KEY], self.exponent)), lab)
+            err, th, E_v, _, c = self.judged_fit(v, pool)
             fits[v] = ViewFit({E_KEY: E_v, key: th}, c, err, view_error(run_cmp, v), E)
         m, t = fits["measured"], fits["toe"]
         log(f"  {self.name}: {pname} = {m.parameters[key]:.4g}, E = {m.parameters[E_KEY]:.4g}: "

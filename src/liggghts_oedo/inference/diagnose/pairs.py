@@ -16,9 +16,7 @@ from dataclasses import replace
 
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.calibrate import (
-    LabObjective,
     modulus_exponent,
-    scaled_curve,
 )
 from liggghts_oedo.inference.diagnose.candidate import (
     PAIR,
@@ -28,10 +26,13 @@ from liggghts_oedo.inference.diagnose.candidate import (
     ViewFit,
 )
 from liggghts_oedo.inference.diagnose.features import feature_chi2
-from liggghts_oedo.inference.diagnose.fit import PostprocessedFit, Runner
+from liggghts_oedo.inference.diagnose.fit import (
+    PostprocessedFit,
+    Runner,
+    candidate_objective,
+)
 from liggghts_oedo.inference.diagnose.strength import (
     strength_parameter,
-    with_strain_limit,
 )
 from liggghts_oedo.inference.diagnose.views import (
     E_KEY,
@@ -40,7 +41,6 @@ from liggghts_oedo.inference.diagnose.views import (
     VIEWS,
     view_error,
 )
-from liggghts_oedo.lab.compare import compare
 from liggghts_oedo.lab.format import LabTest
 
 
@@ -76,9 +76,7 @@ def first_runs(a: Candidate, base_case, lab: LabTest, runner: Runner, baseline_r
     if vf is None or vf.run_modulus is None:
         return []
     case, key, _ = strength_parameter(a.effect, base_case, lab)
-    obj = LabObjective(with_strain_limit(case, lab), lab, runner.store, runner.profile,
-                       runner.executor, pack_dir=None if eff.affects_packing else runner.pack_dir)
-    ev = obj.evaluate({E_KEY: vf.run_modulus, key: vf.parameters[key]})
+    ev = candidate_objective(a.effect, case, lab, runner).evaluate({E_KEY: vf.run_modulus, key: vf.parameters[key]})
     return [ev] if ev.result is not None else []
 
 
@@ -102,9 +100,7 @@ def fit_pair(a: Candidate, b_name: str, base_case, lab: LabTest, runner: Runner,
                         **{k.rsplit(".", 1)[1]: x for k, x in a_params.items()}}
         fitter = PairFit(None if first.needs_dem else first, first_params, b_name, case_b,
                          key_b, par_b, lab, span, exponent, PROFILE_LOCAL)
-        err, th, E_v, ev = fitter.fit(v, pool, judged=True)
-        c = compare(fitter.postprocess(th)(scaled_curve(
-            ev.result.curve, E_v / ev.values[E_KEY], exponent)), lab)
+        err, th, E_v, ev, c = fitter.judged_fit(v, pool)
         fits[v] = ViewFit({E_KEY: E_v, **a_params, key_b: th}, c, err,
                           view_error(ev.comparison, v), ev.values[E_KEY])
     if "measured" not in fits:
