@@ -39,6 +39,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
+from liggghts_oedo.effects import family_of  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
 from liggghts_oedo.inference.diagnose import NO_EFFECT, diagnose, timed_log  # noqa: E402
@@ -80,11 +81,12 @@ def truth_of(label: str) -> str:
 
 
 def right(truth: str, verdict: str) -> bool:
+    """The verdict names the truth's effect, or another law of its family (the
+    contact-plasticity laws), or one effect of a pair."""
     if truth == "outside":
         return verdict in NO_EFFECT
-    if "+" in truth:
-        return set(verdict.split("+")) == set(truth.split("+")) or verdict in truth.split("+")
-    return verdict == truth
+    t, v = ({family_of(n) for n in x.split("+")} for x in (truth, verdict))
+    return v == t or ("+" in truth and len(v) == 1 and v <= t)
 
 
 def lab_case(case: Case, k: int, label: str, effects: dict) -> tuple[Case, str]:

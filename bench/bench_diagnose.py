@@ -31,10 +31,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
-from liggghts_oedo.inference.diagnose import diagnose, timed_log  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
-from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.inference.diagnose import diagnose, timed_log  # noqa: E402
+from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.lab.synth import synth  # noqa: E402
 
 TARGET_MIN = 20.0
@@ -93,7 +93,7 @@ def main(argv=None):
     (work / "diagnosis.json").write_text(json.dumps(diag.to_json(), indent=1, default=float))
     (work / "diagnosis.txt").write_text(diag.describe() + "\n")
     liggghts_s, tests, packs = store_seconds(store_root)
-    print(f"command: .venv/bin/python bench/bench_diagnose.py "
+    print("command: .venv/bin/python bench/bench_diagnose.py "
           + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])))
     print(f"specimen: {args.particles} spheres, hidden {args.effect} {params}, "
           f"{len(CANDIDATES)} candidates, {args.jobs} jobs")

@@ -39,9 +39,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from liggghts_oedo.analysis.parse import iter_dump, parse_table  # noqa: E402
 from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.decks.context import render_pack, render_test  # noqa: E402
-from liggghts_oedo.analysis.parse import iter_dump, parse_table  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
 from liggghts_oedo.engine.simulation import compress, pack  # noqa: E402
 

@@ -50,6 +50,30 @@ def test_contact_plasticity_leaves_more_permanent_strain_than_hertz(engine_run):
 
 
 @pytest.mark.liggghts
+def test_hysteretic_plasticity_yields_linearly_and_keeps_a_permanent_strain(engine_run):
+    """The family's second law (Walton-Braun, edinburgh/stiffness) on the same packing:
+    a valid run (energy gate) whose unloading keeps more strain and is stiffer than
+    Hertz's, and whose virgin loading stiffens less with stress (linear contacts): the
+    secant modulus from 1 to 5 MPa over that from 0.2 to 1 MPa is smaller than Hertz's."""
+    base = engine_run.result
+    on = run(engine_run, engine_run.case.with_effect("hysteretic_plasticity",
+                                                     {"plasticity_ratio": 0.6}))
+    assert on.valid, on.summary["validity"]
+    fb, fe = curve_features(base.curve), curve_features(on.curve)
+    assert fe["permanent_strain_ratio"] > fb["permanent_strain_ratio"] + 0.1
+    assert fe["unload_stiffness_ratio"] > 1.4 * fb["unload_stiffness_ratio"]
+    score, moved, wrong = declared_signature_holds("hysteretic_plasticity", on, base)
+    assert not wrong and score > 0.5, moved
+
+    def hardening(curve):
+        c = curve[curve["branch"] == "load"]            # seating and the first loading
+        s, e = c["axial_stress_MPa"].to_numpy(), c["axial_strain"].to_numpy()
+        eps = [e[np.argmax(s >= x)] for x in (0.2, 1.0, 4.5)]   # first crossings
+        return ((4.5 - 1.0) / (eps[2] - eps[1])) / ((1.0 - 0.2) / (eps[1] - eps[0]))
+    assert hardening(on.curve) < hardening(base.curve)
+
+
+@pytest.mark.liggghts
 def test_wall_friction_makes_the_top_stress_exceed_the_bottom_stress(engine_run):
     """Measured: bottom/top 1.000 -> 0.54 with mu_w = 0.5; the ring carries the rest
     (the particles drag it down: ring_force_N is negative while loading)."""

@@ -44,7 +44,8 @@ from liggghts_oedo.engine.simulation import (
 )
 
 NAMES = {"contact_plasticity", "particle_crushing", "wall_friction", "rolling_resistance",
-         "apparatus_compliance", "size_dependent_stiffness", "bedding", "preloading"}
+         "apparatus_compliance", "size_dependent_stiffness", "bedding", "preloading",
+         "hysteretic_plasticity"}
 
 
 MM = 1e-3
@@ -187,6 +188,55 @@ def test_contact_plasticity_needs_the_hertz_model(case):
     linear = case.with_values({"contact.model": "linear", "contact.effective_modulus": "1.9 GPa"})
     with pytest.raises(CaseError, match=r"effects\.contact_plasticity.*hertz"):
         render_test(linear.with_effect("contact_plasticity"))
+
+
+def timestep_of(deck: str) -> float:
+    return float(re.search(r"^timestep\s+(\S+)$", deck, re.M).group(1))
+
+
+def rayleigh(case) -> float:
+    """The Rayleigh time of the small case's 0.7 mm spheres, by hand."""
+    G = 25e9 / (2 * 1.2)
+    return math.pi * 0.35e-3 * math.sqrt(2023 / G) / (0.1631 * 0.2 + 0.8766)
+
+
+def test_hysteretic_plasticity_renders_walton_braun_meeting_hertz_at_the_mean_force(case):
+    """edinburgh/stiffness with exponent 1; k1 equals the Hertz tangent stiffness at the
+    test's mean contact force at 25 GPa and is proportional to the modulus (the fixed-fabric
+    scaling holds); the timestep follows the stiffer unloading branch."""
+    from liggghts_oedo.effects.contact_plasticity import reference_force
+    on = case.with_effect("hysteretic_plasticity", {"plasticity_ratio": 0.75})
+    deck = test_deck(on)
+    assert line_with(deck, "pair_style").startswith(
+        "pair_style gran model edinburgh/stiffness tangential history")
+    assert property_values(deck, "overlapExponent").tolist() == [1.0]
+    np.testing.assert_allclose(property_values(deck, "UnloadingStiffness"), 4.0)  # 1/(1-0.75)
+    k1 = property_values(deck, "LoadingStiffness")
+    # Hertz by hand, two 0.7 mm spheres of 25 GPa, nu 0.2, at F = sigma_ref d^2
+    F, d = reference_force(on)
+    assert F == pytest.approx(math.sqrt(50e3 * 10e6) * d * d)
+    e_star, r_star = 25e9 / (2 * (1 - 0.2 ** 2)), d / 4
+    delta = (3 * F / (4 * e_star * math.sqrt(r_star))) ** (2 / 3)
+    assert k1[0, 0] == pytest.approx(2 * e_star * math.sqrt(r_star * delta), rel=1e-4)
+    stiff = test_deck(on.with_values({"particle.youngs_modulus": "50 GPa"}))
+    np.testing.assert_allclose(property_values(stiff, "LoadingStiffness")[:1, :1],
+                               2 * k1[:1, :1], rtol=1e-4)
+    # the critical time of the k2 branch, sqrt(m*/k2), is below Hertz's Rayleigh time here
+    m = 2023 * math.pi / 6 * (0.7e-3) ** 3
+    t_k2 = math.sqrt(m / 2 / (4 * k1[0, 0]))
+    dt_on, dt_off = timestep_of(deck), timestep_of(test_deck(case))
+    assert dt_on == pytest.approx(min(dt_off, dt_off * t_k2 / rayleigh(case)), rel=0.02)
+    assert render_pack(on).files == render_pack(case).files
+
+
+def test_the_plasticity_family_is_tried_whole():
+    from liggghts_oedo.effects import family_members, family_of
+    from liggghts_oedo.inference.diagnose.run import checked_effects
+    assert family_of("hysteretic_plasticity") == family_of("contact_plasticity")
+    assert family_members("contact_plasticity") == ["contact_plasticity", "hysteretic_plasticity"]
+    assert checked_effects(["wall_friction", "contact_plasticity"]) == [
+        "wall_friction", "contact_plasticity", "hysteretic_plasticity"]
+    assert checked_effects(["wall_friction"]) == ["wall_friction"]
 
 
 def test_wall_friction_edits_the_wall_row_and_column_only(case):

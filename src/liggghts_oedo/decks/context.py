@@ -112,7 +112,8 @@ def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> 
 
     Hertz: the Rayleigh time of the smallest particle (the check LIGGGHTS
     itself applies). Linear: sqrt(m_eff/k_n), minimum over type pairs.
-    Effects that change per-class moduli are honoured through ``ctx_materials``.
+    Effects that change per-class moduli are honoured through ``ctx_materials``, and so
+    is an effect's stiffer linear branch (``critical``: per type pair ``kn``, ``meff``).
     """
     psd = case.psd
     rho, nu = case["particle.density"], case["particle.poisson_ratio"]
@@ -127,7 +128,13 @@ def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> 
         return shrink * float(np.sqrt(meff / kn).min())
     moduli = ((ctx_materials or {}).get("class_moduli")
               or [case["particle.youngs_modulus"]] * psd.n_classes)
-    return min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
+    t = min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
+    stiff = (ctx_materials or {}).get("critical")
+    if stiff:
+        # an effect's law with a stiffer branch than Hertz's (a linear unloading)
+        t = min(t, shrink * float(np.sqrt(np.asarray(stiff["meff"]) /
+                                          np.asarray(stiff["kn"])).min()))
+    return t
 
 
 # ----------------------------------------------------------------------------
@@ -160,7 +167,7 @@ def materials(case: Case, phase: str) -> dict:
         "n_classes": n, "n_types": nt, "wall_type": nt,
         "youngsModulus": list(E), "poissonsRatio": list(nu),
         "coefficientRestitution": e, "coefficientFriction": mu,
-        "class_moduli": list(E[:n]), "extra": {}, "linear": None,
+        "class_moduli": list(E[:n]), "extra": {}, "linear": None, "critical": None,
     }
 
 

@@ -10,14 +10,16 @@ import importlib
 import pkgutil
 
 from liggghts_oedo.effects.catalogue import (  # noqa: F401
-               CATALOGUE,
-               DeckHook,
-               Effect,
-               EffectContext,
-               EffectModule,
-               Param,
-               packing_relevant,
-               register,
+    CATALOGUE,
+    DeckHook,
+    Effect,
+    EffectContext,
+    EffectModule,
+    Param,
+    family_members,
+    family_of,
+    packing_relevant,
+    register,
 )
 from liggghts_oedo.effects.signatures import FEATURES, curve_features, residual_features  # noqa: F401
 

@@ -105,6 +105,9 @@ class Effect:
     # feature name (signatures.FEATURES) -> +1 / -1: direction against the baseline
     signature_features: dict = field(default_factory=dict)
     engine_scripts: tuple[Path, ...] = ()
+    # effects that model one mechanism by different laws share a family (the name of
+    # its first law): a diagnosis asked for one law tries them all (family_members)
+    family: str = ""
 
     def fit_parameters(self) -> dict:
         """The parameters a calibration should vary (``fit=True``)."""
@@ -146,6 +149,19 @@ def register(effect: Effect) -> Effect:
                          f"known: {', '.join(FEATURES)}")
     CATALOGUE[effect.name] = effect
     return effect
+
+
+def family_of(name: str) -> str:
+    """The family of a catalogue effect (its own name when it has none); a name outside
+    the catalogue (a pair "A+B", "none") is its own family."""
+    eff = CATALOGUE.get(name)
+    return (eff.family or eff.name) if eff is not None else name
+
+
+def family_members(name: str) -> list[str]:
+    """Every catalogue effect of the family of ``name``, ``name`` first."""
+    fam = family_of(name)
+    return [name] + [n for n in CATALOGUE if n != name and family_of(n) == fam]
 
 
 def with_gauge_strain(curve, extra):

@@ -34,13 +34,20 @@ from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, regist
 OVERLAP_EXPONENT = 1.5      # Hertz: loading is the baseline's curve
 
 
-def reference_overlap(case) -> float:
-    """Hertz overlap (m) of two typical particles at the mean contact force of the test."""
+def reference_force(case) -> tuple[float, float]:
+    """(the mean contact force (N) of the test, at sigma_ref = the geometric mean of the
+    seating and the peak stress: sigma_ref d^2, the diameter d (m) of a typical particle,
+    the PSD's weighted geometric mean)."""
     psd = case.psd
     d = float(np.exp(np.sum(psd.w * np.log(psd.d))))
     peak = max([s.target for s in case.stages if s.kind == "stress"] or [10e6])
     sigma = math.sqrt(max(case["test.seating_stress"], 1e3) * peak)
-    force = sigma * d * d
+    return sigma * d * d, d
+
+
+def reference_overlap(case) -> float:
+    """Hertz overlap (m) of two typical particles at the mean contact force of the test."""
+    force, d = reference_force(case)
     E, nu = case["particle.youngs_modulus"], case["particle.poisson_ratio"]
     e_star = E / (2 * (1 - nu ** 2))
     r_star = d / 4
@@ -102,4 +109,5 @@ EFFECT = register(Effect(
     materials=apply,
     # loop_width is left out: on another packing of the same case it moved the other way
     signature_features={"permanent_strain_ratio": +1, "unload_stiffness_ratio": +1},
+    family="contact_plasticity",     # its other law: hysteretic_plasticity
 ))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from liggghts_oedo.effects import family_of
 from liggghts_oedo.lab.compare import Comparison
 
 PAIR = "+"             # a pair's name: "A+B" (:mod:`.pairs`)
@@ -122,7 +123,8 @@ class Candidate:
 
     def to_json(self) -> dict:
         f, ev = self.fit, self.evidence
-        return {"effect": self.effect, "error_before": self.error_before,
+        return {"effect": self.effect, "family": family_of(self.effect),
+                "error_before": self.error_before,
                 "error_after": self.error_after, "parameters": self.parameters,
                 "parameters_by_view": {k: v.parameters for k, v in f.fits.items()},
                 "views": {k: {"error_before": a, "error_after": b}

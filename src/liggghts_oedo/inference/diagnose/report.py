@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 from liggghts_oedo.case.effect_table import format_param
 from liggghts_oedo.core.format import quantity
-from liggghts_oedo.effects import CATALOGUE
-from liggghts_oedo.inference.diagnose.candidate import Candidate, effects_of
+from liggghts_oedo.effects import CATALOGUE, family_of
+from liggghts_oedo.inference.diagnose.candidate import PAIR, Candidate, effects_of
 from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT
 from liggghts_oedo.inference.diagnose.views import E_KEY
 from liggghts_oedo.lab.compare import Comparison, plot_comparison
@@ -95,6 +95,11 @@ class Diagnosis:
         m = best.views.get("measured")
         if best.view != "measured" and m:
             lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
+        kin = [c for c in self.ranking if c.effect != best.effect and PAIR not in c.effect
+               and family_of(c.effect) == family_of(best.effect) and math.isfinite(c.aic)]
+        if kin:
+            lines.append(f"  the other laws of its family ({family_of(best.effect)}): " + "; ".join(
+                f"{c.effect} {c.error_after:.2%} (IC change {c.aic:+.1f})" for c in kin))
         E = best.parameters.get(E_KEY)
         lines.append(f"  add it: {add_effect_command(best.effect, best.parameters)}"
                      + (f" (and particle.youngs_modulus = {quantity(E_KEY, E)})" if E else ""))

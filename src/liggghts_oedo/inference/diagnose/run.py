@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.core.errors import OedoError
-from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.effects import CATALOGUE, family_members
 from liggghts_oedo.effects.signatures import curve_features
 from liggghts_oedo.engine.runner import RunStore
 from liggghts_oedo.inference.calibrate import (
@@ -106,8 +106,9 @@ class Baseline:
 
 
 def checked_effects(effects) -> list[str]:
-    """The candidates' names (default: the whole catalogue); an unknown one is an error
-    that names the closest."""
+    """The candidates' names (default: the whole catalogue), each with every other law of
+    its family (an effect asked for is tried in every law the catalogue has for it); an
+    unknown one is an error that names the closest."""
     names = list(effects) if effects else list(CATALOGUE)
     unknown = [n for n in names if n not in CATALOGUE]
     if unknown:
@@ -115,7 +116,7 @@ def checked_effects(effects) -> list[str]:
         raise DiagnosisError("unknown effect(s) " + ", ".join(
             f"{n!r}" + (f" (did you mean {h[0]!r}?)" if h else "") for n, h in hints.items())
             + f"; the catalogue has: {', '.join(CATALOGUE)}")
-    return names
+    return list(dict.fromkeys(m for n in names for m in family_members(n)))
 
 
 def calibrate_baseline(case: Case, lab: LabTest, names: list, runner: Runner, seeds: int,
