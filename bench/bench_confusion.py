@@ -57,6 +57,8 @@ STRENGTHS = {
     "bedding": ({"strain": 5e-4, "closure_stress": "0.5 MPa"},
                 {"strain": 2e-3, "closure_stress": "2 MPa"}),
     "preloading": ({"stress": "3 MPa"}, {"stress": "8 MPa"}),
+    # the plasticity family's other law: a lab whose grains do not yield as EEPA's
+    "hysteretic_plasticity": ({"plasticity_ratio": 0.2}, {"plasticity_ratio": 0.5}),
 }
 PAIR = {"apparatus_compliance": {"modulus": "500 MPa"},
         "contact_plasticity": {"plasticity_ratio": 0.4}}
