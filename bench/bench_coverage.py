@@ -9,9 +9,11 @@ Each lab is made by `synth` from the case at a true modulus drawn log-uniformly 
 turn the case's own procedure, another insertion (a sparse cloud, insertion volume
 fraction 0.10 instead of the case's), or another specimen (the cell 1.25 times wider).
 `calibrate` starts from the case at 25 GPa with the lab's stated porosity matched first
-and three packings for the interval. Printed: one line per lab, then the coverage with
-its binomial sampling error, the median interval width (high/low), the median error
-after, and compressions and minutes per calibration. The run store of the work folder
+and three packings for the interval, and one packing made another way
+(interval.other_procedure). Printed: one line per lab, then the coverage with its
+binomial sampling error, the median interval width (high/low), the median error after,
+and compressions and minutes per calibration; beside it the same figures of the
+interval over the seeds alone, computed from the same runs (what the procedure adds). The run store of the work folder
 is reused on a rerun.
 """
 from __future__ import annotations
@@ -34,6 +36,7 @@ from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import RunStore  # noqa: E402
 from liggghts_oedo.inference.calibrate import calibrate, matches_porosity  # noqa: E402
+from liggghts_oedo.inference.calibrate.interval import make_interval  # noqa: E402
 from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.lab.synth import UNSEEN_VARIANTS, synth, unseen_case  # noqa: E402
 
@@ -80,13 +83,21 @@ def main(argv=None):
         lo, hi = (iv.low, iv.high) if iv else (float("nan"), float("nan"))
         bound = cal.at_bound.get(KEY)
         inside = bool(iv) and lo <= E <= hi
+        seeds = [p for p in iv.packings if p.procedure == "the case's"] if iv else []
+        sv = make_interval(KEY, seeds) if len(seeds) >= 2 else None
         rows.append(dict(E=E, value=cal.parameters.get(KEY, float("nan")), lo=lo, hi=hi,
                          inside=inside, bound=bound, error=cal.error_after, runs=cal.runs,
-                         minutes=minutes, variant=variant))
+                         minutes=minutes, variant=variant,
+                         seeds_lo=sv.low if sv else float("nan"),
+                         seeds_hi=sv.high if sv else float("nan"),
+                         seeds_inside=bool(sv) and sv.low <= E <= sv.high))
         print(f"lab {k:2d} ({variant:15s}) truth {E / 1e9:6.2f} GPa  calibrated "
               f"{rows[-1]['value'] / 1e9:6.2f}  90 % interval "
               + (f"{lo / 1e9:6.2f}-{hi / 1e9:6.2f}" if iv else f"none ({bound or 'one packing'})")
-              + f"  {'inside' if inside else 'OUTSIDE'}  error {cal.error_after:.2%}  "
+              + f"  {'inside' if inside else 'OUTSIDE'}"
+              + (f" (seeds alone {sv.low / 1e9:.2f}-{sv.high / 1e9:.2f}: "
+                 f"{'inside' if rows[-1]['seeds_inside'] else 'OUTSIDE'})" if sv else "")
+              + f"  error {cal.error_after:.2%}  "
               f"{cal.runs} compressions  {minutes:.1f} min", flush=True)
     n = len(rows)
     hits = sum(r["inside"] for r in rows)
@@ -99,6 +110,11 @@ def main(argv=None):
         sub = [r for r in rows if r["variant"] == v]
         if sub:
             print(f"  {v:15s} {sum(r['inside'] for r in sub)}/{len(sub)}")
+    s_hits = sum(r["seeds_inside"] for r in rows)
+    s_widths = [r["seeds_hi"] / r["seeds_lo"] for r in rows if math.isfinite(r["seeds_lo"])]
+    if s_widths:
+        print(f"the seeds alone (the same runs, without the other procedure): coverage "
+              f"{s_hits}/{n} = {s_hits / n:.0%}, median width {np.median(s_widths):.2f}")
     print(f"median interval width (high/low) {np.median(widths):.2f}; median error after "
           f"{np.median([r['error'] for r in rows]):.2%}; per calibration "
           f"{np.median([r['runs'] for r in rows]):.0f} compressions, "

@@ -44,13 +44,18 @@ def test_calibrate_recovers_the_modulus_of_a_synthetic_specimen(engine_run, tmp_
                         "noise_floor", "runs", "packings"}
     E = doc["parameters"][KEY]
     assert E == pytest.approx(32e9, rel=0.15)
-    assert doc["runs"] <= 5 + 2 and doc["packings"] == 3
-    iv = doc["intervals"][KEY]
-    assert iv["level"] == 0.9 and len(iv["packings"]) == 3
-    assert iv["low"] <= 32e9 <= iv["high"] and iv["high"] / iv["low"] < 4
-    assert len({p["seed"] for p in iv["packings"]}) == 3
-    assert doc["error_after"] < doc["error_before"]
     report = json.loads((tmp_path / "res" / "calibration.json").read_text())
+    print(json.dumps(doc, indent=1, default=str))
+    iv = doc["intervals"][KEY]
+    # two more seeds and the grains packed another way, at the lab's porosity again
+    assert iv["level"] == 0.9 and len(iv["packings"]) == 4
+    assert [p["procedure"] for p in iv["packings"]] == ["the case's"] * 3 + ["insertion 0.15"]
+    assert abs(iv["packings"][3]["initial_porosity"] - iv["packings"][0]["initial_porosity"]) \
+        <= 2 * 0.003
+    assert iv["low"] <= 32e9 <= iv["high"] and iv["high"] / iv["low"] < 4
+    assert len({p["seed"] for p in iv["packings"]}) == 4
+    assert doc["error_after"] < doc["error_before"]
     est = report["modulus_search"]["per_run_estimates"]
-    assert len(est) == doc["runs"] - 2
+    probes = doc["runs"] - len(est) - 3       # the interval's 3 runs, then the porosity probes
+    assert 1 <= probes <= 2 * 4 and doc["packings"] >= 4
     assert (tmp_path / "res" / "calibration.png").stat().st_size > 10_000

@@ -139,6 +139,15 @@ def test_packing_friction_search_on_a_monotone_porosity(tmp_path):
     assert len(obj.history) <= 3
     assert ps.case["packing.friction"] == ps.value
 
+    # another way of packing: every trial carries it, and the first is run, not assumed
+    obj.history = []
+    other = {"packing.insertion_volume_fraction": 0.15, "packing.seed": 10507}
+    ps = search_packing_friction(obj, 0.4600, tol=0.002, first_porosity=porosity(0.2),
+                                 values=other, log=lambda *a: None)
+    assert abs(ps.porosity - 0.46) <= 0.002
+    assert all(e.values.items() >= other.items() for e in obj.history)
+    assert ps.case["packing.insertion_volume_fraction"] == 0.15 and ps.case["packing.seed"] == 10507
+
 
 def test_nelder_mead_on_two_scaled_parameters():
     target = {"particle.friction": 0.42, KEY: 31e9}

@@ -10,6 +10,7 @@ from liggghts_oedo.inference.calibrate.interval import (
     PackingEstimate,
     interval_seeds,
     make_interval,
+    other_procedure,
 )
 
 
@@ -51,3 +52,26 @@ def test_other_packings_use_the_diagnosis_seeds():
     assert interval_seeds(C({"packing.seed": 10007}), 3) == [{"packing.seed": 11007},
                                                              {"packing.seed": 12007}]
     assert interval_seeds(C({"packing.seed": 10007}), 1) == []
+
+
+def test_the_second_procedure_packs_a_sparser_cloud_on_a_seed_of_its_own():
+    class C(dict):
+        pass
+    case = C({"packing.seed": 10007, "packing.insertion_volume_fraction": 0.3})
+    other = other_procedure(case)
+    assert other["packing.insertion_volume_fraction"] == pytest.approx(0.15)
+    assert other["packing.seed"] not in {s["packing.seed"] for s in interval_seeds(case, 9)}
+    assert other["packing.seed"] != case["packing.seed"]
+
+
+def test_an_interval_over_two_procedures_says_so():
+    ests = estimates([30e9, 32e9, 34e9])
+    ests.append(PackingEstimate(10507, 0.41, 28e9, 0.01, "insertion 0.15"))
+    iv = make_interval("particle.youngs_modulus", ests)
+    assert iv.procedures == 2
+    assert "another packing procedure" in iv.to_json()["holds"]
+    assert iv.to_json()["packings"][-1]["procedure"] == "insertion 0.15"
+    text = iv.describe(lambda x: f"{x / 1e9:.1f} GPa")
+    assert "packed 2 ways" in text and "28.0 GPa (insertion 0.15)" in text
+    assert iv.low < make_interval("particle.youngs_modulus", ests[:3]).low
+    assert "another" not in make_interval("k", ests[:3]).to_json()["holds"]

@@ -156,7 +156,7 @@ def cmd_calibrate(args):
                         executor=ex, packing_friction=match_porosity(lab, args.packing_friction),
                         porosity_tol=args.porosity_tol, max_runs=args.max_runs,
                         bounds=bounds, sensitivity_runs=args.sensitivity_runs,
-                        packings=args.packings)
+                        packings=args.packings, procedures=args.other_procedure)
     print(cal.describe())
     out = folder.target
     with folder as d:
@@ -287,6 +287,9 @@ def _add_calibrate(sub, common):
     p.add_argument("--packings", type=options.positive_int, default=3,
                    help="packings (seeds) the calibrated modulus is run on for its 90 %% "
                         "interval, the first included (default 3; 1: no interval)")
+    p.add_argument("--no-other-procedure", dest="other_procedure", action="store_false",
+                   help="leave out of the interval the packing made another way (an "
+                        "insertion cloud half as dense, the lab's porosity matched again)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a case value first")
     p.add_argument("--use-lab-stages", action="store_true",
                    help="run the case with the lab's stages and seating stress")

@@ -11,6 +11,7 @@ from liggghts_oedo.inference.calibrate.identifiability import identifiability
 from liggghts_oedo.inference.calibrate.interval import (
     interval_seeds,
     modulus_interval,
+    other_procedure,
 )
 from liggghts_oedo.inference.calibrate.modulus import (
     SearchResult,
@@ -55,7 +56,7 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
               executor=None, packing_friction: bool = False, porosity_tol: float = 0.003,
               max_runs: int = 5, max_packings: int = 4, bounds: dict | None = None,
               rel_tol: float = 0.003, sensitivity_runs: bool = False, packings: int = 3,
-              log=print) -> Calibration:
+              procedures: bool = True, log=print) -> Calibration:
     """Calibrate ``params`` of ``case`` against ``lab``.
 
     params: names (aliases, dotted keys, effects.<name>.<param>). A single
@@ -67,7 +68,8 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     +-5 % of each value with real runs (otherwise the modulus's comes from the
     fixed-fabric surrogate and the others are not given). packings: the calibrated
     modulus is rerun on this many packings in all (other seeds) for its interval
-    (interval.py); 1: no interval.
+    (interval.py); 1: no interval. procedures: and on the grains packed another way
+    (interval.other_procedure), the lab's porosity matched again when it was matched.
     """
     t0 = time.time()
     if not same_stress_path(case, lab):
@@ -90,7 +92,8 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     if mod_keys:
         objective.pack_ahead(interval_seeds(current, packings))   # idle workers pack them
         _modulus_step(run, mod_keys[0], bounds.get(mod_keys[0]), max_runs, rel_tol, log)
-        _interval_step(run, mod_keys[0], bounds.get(mod_keys[0]), packings, log)
+        _interval_step(run, mod_keys[0], bounds.get(mod_keys[0]), packings,
+                       procedures and packings >= 2, porosity_tol, max_packings, log)
     noise = lab_noise(lab)[0]
     if [k for k in keys if k not in run.values]:
         ps = _general_step(run, current, keys, bounds, max_runs, log)
@@ -155,16 +158,32 @@ def _modulus_step(run: _Progress, key: str, bounds, max_runs: int, rel_tol: floa
                          "run nearest the final estimate is reported")
 
 
-def _interval_step(run: _Progress, key: str, bounds, packings: int, log):
+def _interval_step(run: _Progress, key: str, bounds, packings: int, procedures: bool,
+                   porosity_tol: float, max_packings: int, log):
     """The modulus rerun on the other packings: its interval (none on a search bound,
-    where there is no estimate to put one around)."""
+    where there is no estimate to put one around). With ``procedures``, one of them
+    packs the grains another way, at the lab's porosity when the first packing was
+    matched to it."""
     if key in run.at_bound or packings < 2:
         return
     obj = run.objective
     par = make_parameter(obj.case, key, *(bounds or (None, None)))
-    log(f"interval: the calibrated {key} on {packings - 1} more packing(s)")
+    other = {}
+    if procedures:
+        values = other_procedure(obj.case)
+        how = f"insertion {values['packing.insertion_volume_fraction']:g}"
+        if run.packing is not None:
+            log(f"interval: packing friction of the grains packed another way ({how})")
+            ps = search_packing_friction(obj, run.packing.target, tol=porosity_tol,
+                                         max_packings=max_packings, values=values, log=log)
+            values = {**values, "packing.friction": ps.value}
+            if abs(ps.porosity - ps.target) > porosity_tol:
+                run.notes.append(f"the grains packed another way ({how}) reach initial porosity "
+                                 f"{ps.porosity:.4f}, not the lab's {ps.target:.4f}")
+        other = {how: values}
+    log(f"interval: the calibrated {key} on {packings - 1 + len(other)} more packing(s)")
     iv = modulus_interval(obj, key, run.after, modulus_exponent(obj.case, key),
-                          (par.lo, par.hi), packings)
+                          (par.lo, par.hi), packings, other)
     if iv is not None:
         run.intervals[key] = iv
 

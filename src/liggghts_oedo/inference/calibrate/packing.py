@@ -44,8 +44,12 @@ class PackingSearch:
 
 def search_packing_friction(objective: LabObjective, target: float, tol: float = 0.003,
                             max_packings: int = 4, first_porosity: float | None = None,
-                            bounds=(0.0, 1.5), log=print) -> PackingSearch:
+                            bounds=(0.0, 1.5), values: dict | None = None,
+                            log=print) -> PackingSearch:
     """Packing friction whose specimen has the lab's initial porosity ``target``.
+
+    ``values``: held in every trial (another way of packing the grains, e.g. another
+    insertion cloud); ``first_porosity`` then does not apply.
 
     Once the target is bracketed, linear interpolation between the two bracketing
     trials nearest it; before that, a step from the trial nearest the target with the
@@ -54,14 +58,17 @@ def search_packing_friction(objective: LabObjective, target: float, tol: float =
     packing plus a probe compression to just past seating. Returns the trial nearest
     the target.
     """
-    base = objective.case
+    values = dict(values or {})
+    base = objective.case.with_values(values) if values else objective.case
     mu0 = base[KEY]
+    if values:
+        first_porosity = None
     trials: list[PackingTrial] = []
     cases: list[Case] = []       # the case of each trial
 
     def trial(mu):
         mu = tidy(min(max(mu, bounds[0]), bounds[1]))
-        ev = objective.evaluate_many([{KEY: mu}], kind="probe")[0]
+        ev = objective.evaluate_many([{**values, KEY: mu}], kind="probe")[0]
         n = float(ev.result.summary["initial_porosity"])
         trials.append(PackingTrial(mu, n, ev.pack_dir))
         cases.append(base.with_values({KEY: mu}))
