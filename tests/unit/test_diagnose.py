@@ -497,3 +497,20 @@ def test_a_pair_of_curve_effects_is_fitted_on_the_runs_without_a_compression(tmp
     assert fit.error_after < 0.003
     assert fit.parameters["effects.bedding.strain"] == pytest.approx(2e-3, rel=0.1)
     assert fit.parameters[key] == 4e8
+
+
+def test_a_verdict_in_the_plasticity_family_names_its_law_and_the_other_laws_fit():
+    """Both laws of contact plasticity are candidates; the one that fits is named, and the
+    verdict says how the other law did; the JSON carries each candidate's family."""
+    from liggghts_oedo.inference.diagnose import Diagnosis
+    verdict, ranked = judge([cand("contact_plasticity", 0.05), cand("hysteretic_plasticity", 0.02),
+                             cand("wall_friction", 0.2)], e0=0.30, floor=0.02, dof=5)
+    assert verdict == "hysteretic_plasticity"
+    diag = Diagnosis(verdict, {"error": 0.30, "parameters": {}}, ranked, {"floor": 0.02}, [],
+                     0, 0, 0.0)
+    lines = diag.verdict_lines()
+    kin = [x for x in lines if "other laws of its family (contact_plasticity)" in x]
+    assert len(kin) == 1 and "contact_plasticity 5.00%" in kin[0]
+    assert "wall_friction" not in kin[0]
+    assert [c["family"] for c in diag.to_json()["ranking"]] == [
+        "contact_plasticity", "contact_plasticity", "wall_friction"]
