@@ -12,7 +12,8 @@ fraction 0.10 instead of the case's), or another specimen (the cell 1.25 times w
 and three packings for the interval, and one packing made another way
 (interval.other_procedure). Printed: one line per lab, then the coverage with its
 binomial sampling error, the median interval width (high/low), the median error after,
-and compressions and minutes per calibration; beside it the same figures of the
+and compressions and minutes per calibration (a calibration refused because a run
+failed the energy gate counts as outside); beside it the same figures of the
 interval over the seeds alone, computed from the same runs (what the procedure adds). The run store of the work folder
 is reused on a rerun.
 """
@@ -33,6 +34,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
+from liggghts_oedo.core.errors import InvalidRunError  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import RunStore  # noqa: E402
 from liggghts_oedo.inference.calibrate import calibrate, matches_porosity  # noqa: E402
@@ -74,10 +76,22 @@ def main(argv=None):
             synth(truth, lab_dir, noise=noise, seed=k + 1, store=store, progress=False)
         lab = read_lab(lab_dir)
         t0 = time.time()
-        with make_executor(args.jobs) as ex:
-            cal = calibrate(base.with_values({KEY: args.start}), lab, ["youngs_modulus"],
-                            store=store, executor=ex, packings=args.packings,
-                            packing_friction=matches_porosity(lab, None), log=lambda *a: None)
+        try:
+            with make_executor(args.jobs) as ex:
+                cal = calibrate(base.with_values({KEY: args.start}), lab, ["youngs_modulus"],
+                                store=store, executor=ex, packings=args.packings,
+                                packing_friction=matches_porosity(lab, None),
+                                log=lambda *a: None)
+        except InvalidRunError as err:
+            # calibrate refuses to fit with a run that fails the energy gate: the lab
+            # gets no interval, and counts as one the interval did not hold
+            rows.append(dict(E=E, inside=False, seeds_inside=False, refused=str(err),
+                             variant=variant, lo=float("nan"), hi=float("nan"),
+                             seeds_lo=float("nan"), seeds_hi=float("nan"),
+                             minutes=(time.time() - t0) / 60))
+            print(f"lab {k:2d} ({variant:15s}) truth {E / 1e9:6.2f} GPa  REFUSED: "
+                  f"{str(err).splitlines()[0]}", flush=True)
+            continue
         minutes = (time.time() - t0) / 60
         iv = cal.intervals.get(KEY)
         lo, hi = (iv.low, iv.high) if iv else (float("nan"), float("nan"))
@@ -115,10 +129,13 @@ def main(argv=None):
     if s_widths:
         print(f"the seeds alone (the same runs, without the other procedure): coverage "
               f"{s_hits}/{n} = {s_hits / n:.0%}, median width {np.median(s_widths):.2f}")
+    done = [r for r in rows if "refused" not in r]
+    if len(done) < n:
+        print(f"refused (a run failed the energy gate): {n - len(done)} of {n}, counted outside")
     print(f"median interval width (high/low) {np.median(widths):.2f}; median error after "
-          f"{np.median([r['error'] for r in rows]):.2%}; per calibration "
-          f"{np.median([r['runs'] for r in rows]):.0f} compressions, "
-          f"{np.median([r['minutes'] for r in rows]):.1f} min (median)")
+          f"{np.median([r['error'] for r in done]):.2%}; per calibration "
+          f"{np.median([r['runs'] for r in done]):.0f} compressions, "
+          f"{np.median([r['minutes'] for r in done]):.1f} min (median)")
     cmd = " ".join(shlex.quote(a) for a in [".venv/bin/python", "bench/bench_coverage.py",
                                               *(argv if argv is not None else sys.argv[1:])])
     print(f"rerun: {cmd}")

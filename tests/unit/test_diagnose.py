@@ -514,3 +514,25 @@ def test_a_verdict_in_the_plasticity_family_names_its_law_and_the_other_laws_fit
     assert "wall_friction" not in kin[0]
     assert [c["family"] for c in diag.to_json()["ranking"]] == [
         "contact_plasticity", "contact_plasticity", "wall_friction"]
+
+
+def test_the_baselines_features_come_from_its_best_modulus_curve_in_each_view():
+    """The baseline's feature chi2 is taken from the curve its error comes from (its best
+    run at its best modulus, per view), as each candidate's is: not from its best raw run,
+    another realisation whose features would hand every candidate a chi2 fall for nothing."""
+    from liggghts_oedo.inference.diagnose.run import Baseline, baseline_curves
+    runs = [SimpleNamespace(name=n, result=SimpleNamespace(curve=f"raw {n}")) for n in "xyz"]
+    profiled = {("x", "measured"): 0.05, ("y", "measured"): 0.02, ("z", "measured"): 0.03,
+                ("x", "toe"): 0.04, ("y", "toe"): 0.06, ("z", "toe"): 0.01}
+
+    class Prof:
+        def __call__(self, ev, view):
+            return 30e9, profiled[(ev.name, view)]
+
+        def comparison(self, ev, view):
+            return SimpleNamespace(model_curve=f"{ev.name} at its best modulus, {view} view")
+
+    base = Baseline(None, runs, runs[0], None, None, [], [])   # best raw run: x
+    curves = baseline_curves(base, Prof())
+    assert curves == {"measured": "y at its best modulus, measured view",
+                      "toe": "z at its best modulus, toe view"}

@@ -137,8 +137,8 @@ def pair_evidence(a: Candidate, b: str, fit: Fit, fitter) -> Evidence:
     score the mean of its two effects'; A's baseline (the best of the baseline's
     packings where A packs anew)."""
     scales = fitter.floor.scales
-    chi2 = {v: feature_chi2(fitter.lab_feats, scales, f.comparison.model_curve) - fitter.chi2_base
-            for v, f in fit.fits.items()
+    chi2 = {v: feature_chi2(fitter.lab_feats, scales, f.comparison.model_curve)
+            - fitter.chi2_base[v] for v, f in fit.fits.items()
             if f.comparison is not None and f.comparison.model_curve is not None}
     score = 0.5 * (a.evidence.signature_score
                    + float(CATALOGUE[b].signature_score(fitter.residual, scales)))

@@ -149,6 +149,22 @@ def calibrate_baseline(case: Case, lab: LabTest, names: list, runner: Runner, se
     return Baseline(obj, base_evs, best, base_case, ps, seed_vals, prefetch)
 
 
+def baseline_curves(base: Baseline, profiles: Profiles) -> dict:
+    """view -> the baseline's model curve in that view: its best run at its best modulus,
+    the curve its error in that view comes from. A candidate's features are taken from
+    its fitted curve in each view, so the baseline's must be too: the best raw run is
+    another realisation, whose features can miss the lab by many packing scatters more,
+    and every candidate would then gain a feature chi2 for nothing."""
+    out = {}
+    for v in VIEWS:
+        done = [e for e in base.runs if e.result is not None]
+        best = min(done, key=lambda e: profiles(e, v)[1]) if done else None
+        cmp_v = profiles.comparison(best, v) if best is not None else None
+        out[v] = (cmp_v.model_curve if cmp_v is not None and cmp_v.model_curve is not None
+                  else base.best.result.curve)
+    return out
+
+
 class CandidateFitter:
     """Fits each candidate against one baseline and gathers its evidence."""
 
@@ -157,14 +173,16 @@ class CandidateFitter:
         self.lab, self.base, self.e0, self.floor = lab, base, e0, floor
         self.profiles, self.runner, self.E_start, self.log = profiles, runner, E_start, log
         self.lab_feats = curve_features(lab.curve)
-        self.base_feats = curve_features(base.best.result.curve)
+        curves = baseline_curves(base, profiles)
+        self.base_feats = curve_features(curves["measured"])
         self.residual = {k: (None if self.lab_feats.get(k) is None
                              or self.base_feats.get(k) is None
                              else self.lab_feats[k] - self.base_feats[k])
                          for k in self.lab_feats}
-        self.chi2_base = feature_chi2(self.lab_feats, floor.scales, base.best.result.curve)
-        self.n_features = len(feature_misses(self.lab_feats, floor.scales,
-                                             base.best.result.curve))
+        # view -> the baseline's feature chi2 (the same curve as its error in that view)
+        self.chi2_base = {v: feature_chi2(self.lab_feats, floor.scales, c)
+                          for v, c in curves.items()}
+        self.n_features = len(feature_misses(self.lab_feats, floor.scales, curves["measured"]))
 
     def skip(self, name: str) -> Candidate | None:
         """The candidate left unfitted, and why, or None to fit it."""
@@ -210,7 +228,8 @@ class CandidateFitter:
             vf = fit.fits.get(v)
             cmp_v = (vf.comparison if vf else None) or fit.comparison
             if cmp_v is not None and cmp_v.model_curve is not None:
-                chi2[v] = feature_chi2(self.lab_feats, scales, cmp_v.model_curve) - self.chi2_base
+                chi2[v] = (feature_chi2(self.lab_feats, scales, cmp_v.model_curve)
+                           - self.chi2_base[v])
         score = float(CATALOGUE[name].signature_score(self.residual, scales))
         return Evidence(score, z, note, chi2)
 
