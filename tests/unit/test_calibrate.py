@@ -86,6 +86,32 @@ def grid_minimum(obj, lo=30e9, hi=34e9, n=81):
     return min(errs, key=lambda t: t[1])
 
 
+def test_a_search_run_that_fails_the_energy_gate_is_left_out_and_said(tmp_path):
+    """The second run of the search (its first step) fails the energy gate: the search is
+    not fitted to it, steps off it, spends a run of its budget on it and ends on valid runs."""
+    from liggghts_oedo.core.errors import InvalidRunError
+    lab = stand_in_lab(tmp_path, noise=0.004, seed=2)
+
+    class Bursting(StandInObjective):
+        calls = 0
+
+        def evaluate(self, values):
+            self.calls += 1
+            if self.calls == 2:
+                raise InvalidRunError(["INVALID run: energy: sustained kinetic energy ..."])
+            return super().evaluate(values)
+
+    obj = Bursting(lab)
+    logged = []
+    res = search_modulus(obj, KEY, start=25e9, max_runs=5, log=logged.append)
+    assert len(res.invalid) == 1 and res.invalid[0] not in [e.values[KEY] for e in obj.history]
+    assert res.value in [e.values[KEY] for e in obj.history]
+    assert len(obj.history) + len(res.invalid) <= 5
+    assert res.value == pytest.approx(32e9, rel=0.03)
+    assert any("left out" in x and "INVALID" in x for x in logged), logged
+    assert any("energy gate" in s.why for s in res.steps)
+
+
 @pytest.mark.parametrize("plastic", [0.0, 0.3, 0.5])
 def test_modulus_search_reaches_the_fine_grid_minimum_in_at_most_5_runs(tmp_path, plastic):
     lab = stand_in_lab(tmp_path, plastic=plastic, noise=0.004, seed=2)

@@ -153,6 +153,10 @@ def _modulus_step(run: _Progress, key: str, bounds, max_runs: int, rel_tol: floa
     if side is not None:
         run.at_bound[key] = side
         run.notes.append(modulus_at_bound(m.value, par, run.objective.case[key]))
+    if m.invalid:
+        run.notes.append(f"{len(m.invalid)} run(s) of the {key} search failed the energy gate "
+                         "(a dynamic event, not a quasi-static test) and were left out: at "
+                         + ", ".join(f"{v:.4g}" for v in m.invalid))
     if not m.converged:
         run.notes.append(f"the {key} search spent its {max_runs} runs before converging; the "
                          "run nearest the final estimate is reported")

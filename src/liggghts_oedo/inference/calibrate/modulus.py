@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from liggghts_oedo.core.errors import InvalidRunError
 from liggghts_oedo.inference.calibrate.objective import Evaluation, LabObjective
 from liggghts_oedo.inference.calibrate.parameters import (
     CalibrationError,
@@ -147,6 +148,7 @@ class SearchResult:
     estimate_errors: list = field(default_factory=list)   # per run: the error there
     steps: list[Step] = field(default_factory=list)       # proposed values and why
     converged: bool = False
+    invalid: list = field(default_factory=list)   # moduli whose run failed the energy gate
 
 
 def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus",
@@ -223,6 +225,7 @@ class _ModulusSearch:
         self.converged = False
         self.chaotic = False      # set when a run misses the error its local step promised
         self.dithers = 0
+        self.invalid: list[float] = []   # moduli whose run failed the energy gate
 
     def add(self, ev: Evaluation, step: Step):
         self.evs.append(ev)
@@ -282,15 +285,17 @@ class _ModulusSearch:
                 abs(math.log(self.estimates[-1] / self.estimates[-2])) <= STABLE:
             self.converged = True
             return f"converged: the estimate moved less than {STABLE:.0%} with the last run"
-        if len(self.evs) >= self.max_runs:
+        if len(self.evs) + len(self.invalid) >= self.max_runs:
             return "run budget spent"
         return None
 
     def next_run(self, p: Proposal) -> Proposal:
         """The proposal moved off a run it sits on: the runs there disagree (their
-        rearrangement events differ), so another realisation nearby is sampled."""
+        rearrangement events differ), so another realisation nearby is sampled; so too
+        off a run that failed the energy gate."""
         x = tidy(self.clamp(p.value))
-        if self.nearest(x)[1] > self.rel_tol:
+        if self.nearest(x)[1] > self.rel_tol and \
+                all(abs(math.log(x / f)) > self.rel_tol for f in self.invalid):
             return Proposal(p.final, x, p.why, p.promise)
         self.dithers += 1
         x = tidy(p.final * (1 + DITHER * (1 if self.dithers % 2 else -1)))
@@ -317,7 +322,17 @@ class _ModulusSearch:
                 self.steps.append(Step(tidy(p.final), why))
                 break
             p = self.next_run(p)
-            self.add(self.objective.evaluate({self.key: p.value}), Step(p.value, p.why))
+            try:
+                ev = self.objective.evaluate({self.key: p.value})
+            except InvalidRunError as exc:
+                # a dynamic event (a rearrangement burst), not a quasi-static test: the
+                # search is not fitted to it, says so, and spends a run of its budget
+                self.invalid.append(p.value)
+                self.log(f"  {self.key} = {p.value:.4g}: left out, "
+                         f"{str(exc).splitlines()[0]}")
+                self.steps.append(Step(p.value, "its run failed the energy gate: left out"))
+                continue
+            self.add(ev, Step(p.value, p.why))
             self.check_promise(p)
         final = p.final
         answer = min(self.evs, key=lambda e: abs(math.log(final / e.values[self.key])))
@@ -325,7 +340,7 @@ class _ModulusSearch:
                             float(final), float(min(q.global_error for q in self.preds)),
                             [float(q.global_value) for q in self.preds],
                             [float(q.global_error) for q in self.preds], self.steps,
-                            self.converged)
+                            self.converged, list(self.invalid))
 
 
 def _weighted_median(values, weights) -> float:

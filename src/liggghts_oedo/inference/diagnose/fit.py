@@ -24,7 +24,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.core.errors import LiggghtsError
+from liggghts_oedo.core.errors import InvalidRunError, LiggghtsError
 from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.calibrate import (
@@ -80,16 +80,16 @@ class Runner:
 def evaluate_batch(obj: LabObjective, batch: list[dict], log=print,
                    failed: list | None = None) -> list:
     """Evaluate a batch in parallel; a run that fails (a pack that collapses past
-    test.max_strain, say) is left out with a note instead of ending the diagnosis (its
-    values appended to ``failed``)."""
+    test.max_strain, say, or one that fails the energy gate) is left out with a note
+    instead of ending the diagnosis (its values appended to ``failed``)."""
     try:
         return obj.evaluate_many(batch)
-    except LiggghtsError:
+    except (LiggghtsError, InvalidRunError):
         out = []
         for vals in batch:            # the finished ones are found again by hash
             try:
                 out.append(obj.evaluate(vals))
-            except LiggghtsError as exc:
+            except (LiggghtsError, InvalidRunError) as exc:
                 log(f"    run at {vals} failed, left out: {str(exc).splitlines()[0]}")
                 if failed is not None:
                     failed.append(vals)
