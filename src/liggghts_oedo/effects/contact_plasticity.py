@@ -70,6 +70,20 @@ def unloading_stiffness_ratio(plasticity_ratio: float) -> float:
     return 1.0 / (1.0 - plasticity_ratio)
 
 
+def unloading_law(mat: dict, ratio: float, exponent: float) -> None:
+    """The properties every edinburgh law of the family needs: unloading k2/k1 =
+    ``ratio``, the overlap exponent, and no adhesion (its stiffness, pull-off force and
+    surface energy zero)."""
+    nt = mat["n_types"]
+    zero = np.zeros((nt, nt))
+    mat["extra"]["UnloadingStiffness"] = ("peratomtypepair", np.full((nt, nt), ratio))
+    mat["extra"]["coefficientAdhesionStiffness"] = ("peratomtypepair", zero)
+    mat["extra"]["pullOffForce"] = ("peratomtypepair", zero)
+    mat["extra"]["surfaceEnergy"] = ("peratomtypepair", zero)
+    mat["extra"]["overlapExponent"] = ("scalar", f"{exponent:g}")
+    mat["extra"]["adhesionExponent"] = ("scalar", f"{exponent:g}")
+
+
 def apply(ctx: EffectContext, case, params: dict) -> None:
     if ctx.phase != "test":
         return
@@ -80,20 +94,13 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     mat, c = ctx.materials, ctx.contact
     nt = mat["n_types"]
     lam = params["plasticity_ratio"]
-    zero = np.zeros((nt, nt))
     e_matched = matched_restitution(case)
     c["normal"] = "edinburgh"
     c["description"] = (f"EEPA elasto-plastic Hertz normal (edinburgh, plasticity ratio "
                         f"{lam:g}, k2/k1 = {unloading_stiffness_ratio(lam):.4g}; restitution "
                         f"{e_matched:.4g} gives the Hertz damping), history tangential")
     mat["coefficientRestitution"] = np.full((nt, nt), e_matched)
-    mat["extra"]["UnloadingStiffness"] = ("peratomtypepair",
-                                          np.full((nt, nt), unloading_stiffness_ratio(lam)))
-    mat["extra"]["coefficientAdhesionStiffness"] = ("peratomtypepair", zero)
-    mat["extra"]["pullOffForce"] = ("peratomtypepair", zero)
-    mat["extra"]["surfaceEnergy"] = ("peratomtypepair", zero)
-    mat["extra"]["overlapExponent"] = ("scalar", f"{OVERLAP_EXPONENT:g}")
-    mat["extra"]["adhesionExponent"] = ("scalar", f"{OVERLAP_EXPONENT:g}")
+    unloading_law(mat, unloading_stiffness_ratio(lam), OVERLAP_EXPONENT)
 
 
 EFFECT = register(Effect(

@@ -27,6 +27,7 @@ from liggghts_oedo.core.errors import CaseError
 from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 from liggghts_oedo.effects.contact_plasticity import (
     reference_force,
+    unloading_law,
     unloading_stiffness_ratio,
 )
 
@@ -55,10 +56,10 @@ def pair_tables(case, mat: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return e_star, rr, mm
 
 
-def loading_stiffness(case, mat: dict) -> np.ndarray:
-    """k1 (N/m) of every pair of types: the Hertz tangent stiffness at the reference force
-    for particles of E_REF, in proportion to the case's modulus (module doc)."""
-    e_star, rr, _ = pair_tables(case, mat)
+def loading_stiffness(case, e_star: np.ndarray, rr: np.ndarray) -> np.ndarray:
+    """k1 (N/m) of every pair of types (their E* and R*, :func:`pair_tables`): the Hertz
+    tangent stiffness at the reference force for particles of E_REF, in proportion to the
+    case's modulus (module doc)."""
     force, _ = reference_force(case)
     scale = E_REF / case["particle.youngs_modulus"]
     delta = (3 * force / (4 * e_star * scale * np.sqrt(rr))) ** (2 / 3)
@@ -73,23 +74,16 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
                         'needs contact.model = "hertz" (its loading stiffness is the Hertz '
                         f'one at the mean contact force); the case uses "{case["contact.model"]}"')
     mat, c = ctx.materials, ctx.contact
-    nt = mat["n_types"]
     lam = params["plasticity_ratio"]
-    k1 = loading_stiffness(case, mat)
+    e_star, rr, meff = pair_tables(case, mat)
+    k1 = loading_stiffness(case, e_star, rr)
     ratio = unloading_stiffness_ratio(lam)
-    zero = np.zeros((nt, nt))
     c["normal"] = "edinburgh/stiffness"
     c["description"] = (f"Walton-Braun linear hysteretic normal (edinburgh/stiffness, exponent 1, "
                         f"plasticity ratio {lam:g}, k2/k1 = {ratio:.4g}; k1 the Hertz stiffness "
                         "at the mean contact force), history tangential")
     mat["extra"]["LoadingStiffness"] = ("peratomtypepair", k1)
-    mat["extra"]["UnloadingStiffness"] = ("peratomtypepair", np.full((nt, nt), ratio))
-    mat["extra"]["coefficientAdhesionStiffness"] = ("peratomtypepair", zero)
-    mat["extra"]["pullOffForce"] = ("peratomtypepair", zero)
-    mat["extra"]["surfaceEnergy"] = ("peratomtypepair", zero)
-    mat["extra"]["overlapExponent"] = ("scalar", "1")
-    mat["extra"]["adhesionExponent"] = ("scalar", "1")
-    _, _, meff = pair_tables(case, mat)
+    unloading_law(mat, ratio, 1.0)
     mat["critical"] = {"kn": k1 * ratio, "meff": meff}
 
 

@@ -99,11 +99,13 @@ def modulus_interval(objective: LabObjective, key: str, answer: Evaluation, expo
     value = answer.values[key]
     batch = [("the case's", s) for s in interval_seeds(objective.case, packings)]
     batch += list(procedures.items())
-    others = valid_runs(objective, [{**answer.values, **v} for _, v in batch])
+    # None where a run failed the energy gate: no estimate from it
+    others = objective.evaluate_each([{**answer.values, **v} for _, v in batch],
+                                     failures=(InvalidRunError,))
     lo, hi = bounds
     ests = []
     for (how, _), ev in [(("the case's", {}), answer), *zip(batch, others)]:
-        if ev is None:           # its run failed the energy gate: no estimate from it
+        if ev is None:
             continue
         sur = Surrogate([ev.with_value(key, value)], key, exponent, objective.lab,
                         objective.modulus_range)
@@ -112,21 +114,6 @@ def modulus_interval(objective: LabObjective, key: str, answer: Evaluation, expo
                                     float(ev.result.summary["initial_porosity"]), est, ev.error,
                                     how))
     return make_interval(key, ests, level) if len(ests) >= 2 else None
-
-
-def valid_runs(objective: LabObjective, batch: list[dict]) -> list[Evaluation | None]:
-    """The batch evaluated; None where a run failed the energy gate (the finished ones
-    are found again by hash when the batch is taken apart)."""
-    try:
-        return objective.evaluate_many(batch)
-    except InvalidRunError:
-        out = []
-        for vals in batch:
-            try:
-                out.append(objective.evaluate(vals))
-            except InvalidRunError:
-                out.append(None)
-        return out
 
 
 def make_interval(key: str, ests: list[PackingEstimate], level: float = LEVEL) -> Interval:

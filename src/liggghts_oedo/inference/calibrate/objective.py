@@ -10,6 +10,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.errors import InvalidRunError, LiggghtsError
 from liggghts_oedo.engine.executors import (
     BACKGROUND as PACK_AHEAD_PRIORITY,  # packings made for later
 )
@@ -135,6 +136,24 @@ class LabObjective:
             self._memo[_memo_key(kind, vals)] = ev
             self.history.append(ev)
         return [self._memo[_memo_key(kind, v)] for v in batch]
+
+    def evaluate_each(self, batch: list[dict], failures: tuple = (LiggghtsError, InvalidRunError),
+                      on_failure=None) -> list[Evaluation | None]:
+        """The batch as one executor batch; when a run of it fails with one of
+        ``failures``, each values apart (the finished runs are found again by hash), None
+        where its run failed and ``on_failure(values, exc)`` told."""
+        try:
+            return self.evaluate_many(batch)
+        except failures:
+            out = []
+            for vals in batch:
+                try:
+                    out.append(self.evaluate(vals))
+                except failures as exc:
+                    if on_failure is not None:
+                        on_failure(vals, exc)
+                    out.append(None)
+            return out
 
     def _evaluation(self, vals: dict, case: Case, res, kind: str) -> Evaluation:
         """A finished job analysed and, for a compression, compared with the lab."""

@@ -24,7 +24,6 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from liggghts_oedo.case.schema import Case
-from liggghts_oedo.core.errors import InvalidRunError, LiggghtsError
 from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.calibrate import (
@@ -82,18 +81,11 @@ def evaluate_batch(obj: LabObjective, batch: list[dict], log=print,
     """Evaluate a batch in parallel; a run that fails (a pack that collapses past
     test.max_strain, say, or one that fails the energy gate) is left out with a note
     instead of ending the diagnosis (its values appended to ``failed``)."""
-    try:
-        return obj.evaluate_many(batch)
-    except (LiggghtsError, InvalidRunError):
-        out = []
-        for vals in batch:            # the finished ones are found again by hash
-            try:
-                out.append(obj.evaluate(vals))
-            except (LiggghtsError, InvalidRunError) as exc:
-                log(f"    run at {vals} failed, left out: {str(exc).splitlines()[0]}")
-                if failed is not None:
-                    failed.append(vals)
-        return out
+    def left_out(vals, exc):
+        log(f"    run at {vals} failed, left out: {str(exc).splitlines()[0]}")
+        if failed is not None:
+            failed.append(vals)
+    return [e for e in obj.evaluate_each(batch, on_failure=left_out) if e is not None]
 
 
 def candidate_objective(name: str, case: Case, lab: LabTest, runner: Runner) -> LabObjective:
