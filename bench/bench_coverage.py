@@ -2,7 +2,7 @@
 """Coverage benchmark: does calibrate's 90 % interval hold the truth on labs it never saw?
 
     .venv/bin/python bench/bench_coverage.py [--case tests/data/small_case.toml] [--labs 12]
-        [--jobs 2] [--noise 0.4%] [--work DIR]
+        [--jobs 2] [--noise 0.4%] [--work DIR] [--only 1,3]
 
 Each lab is made by `synth` from the case at a true modulus drawn log-uniformly in
 15-45 GPa, on a packing the calibration never uses: another seed (50021 + 7919 k), and in
@@ -60,6 +60,8 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
+    ap.add_argument("--only", help="comma-separated lab indices to run (the others' truths "
+                    "are still drawn, so lab k is the same lab with or without it)")
     args = ap.parse_args(argv)
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_coverage_"))
     base = Case.load(args.case)
@@ -68,9 +70,12 @@ def main(argv=None):
     store = RunStore(work / "runs")
     print(f"specimen {base.name} ({base.source}); {args.labs} labs, noise {noise:.2%}, "
           f"{args.packings} packings per interval; work in {work}", flush=True)
+    only = {int(k) for k in args.only.split(",")} if args.only else None
     rows = []
     for k in range(args.labs):
         truth, variant, E = lab_case(base, k, rng)
+        if only is not None and k not in only:
+            continue
         lab_dir = work / f"lab_{k:02d}"
         if not (lab_dir / "curve.csv").exists():
             synth(truth, lab_dir, noise=noise, seed=k + 1, store=store, progress=False)
