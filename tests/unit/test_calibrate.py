@@ -330,3 +330,9 @@ def test_a_porosity_probe_is_not_refused_by_the_energy_gate_but_a_compression_is
     assert probe.result.summary["initial_porosity"] == 0.41
     with pytest.raises(InvalidRunError):
         o.evaluate_many([{"packing.friction": 0.3}])
+    # the refused run was made: it counts among the compressions spent, once however
+    # often it is asked for again
+    assert o.compressions == 2
+    with pytest.raises(InvalidRunError):
+        o.evaluate({"packing.friction": 0.3})
+    assert o.compressions == 2

@@ -74,6 +74,7 @@ class LabObjective:
         self.pack_dir = Path(pack_dir) if pack_dir else None
         self.modulus_range = modulus_range
         self.history: list[Evaluation] = []
+        self.rejected: dict[tuple, Path] = {}    # runs that failed the energy gate
         self.packings: dict[str, bool] = {}      # pack dir -> LIGGGHTS ran it here
         self.liggghts_wall_s = 0.0
         self._memo: dict[tuple, Evaluation] = {}
@@ -132,7 +133,12 @@ class LabObjective:
             todo.append((vals, case))
         results = self.executor.run(jobs, priority=self.priority) if jobs else []
         for (vals, case), res in zip(todo, results):
-            ev = self._evaluation(vals, case, res, kind)
+            try:
+                ev = self._evaluation(vals, case, res, kind)
+            except InvalidRunError:
+                # a run that was made and left out still counts among the runs spent
+                self.rejected[_memo_key(kind, vals)] = Path(res.run_dir)
+                raise
             self._memo[_memo_key(kind, vals)] = ev
             self.history.append(ev)
         return [self._memo[_memo_key(kind, v)] for v in batch]
@@ -173,7 +179,8 @@ class LabObjective:
     # counts --------------------------------------------------------------
     @property
     def compressions(self) -> int:
-        return len(self.history)
+        """Compressions run for this objective, those left out by the energy gate too."""
+        return len(self.history) + len(self.rejected)
 
     @property
     def executed(self) -> int:
