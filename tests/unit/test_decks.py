@@ -19,6 +19,7 @@ from liggghts_oedo.case.schema import Case
 from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.core.templating import jinja_env
 from liggghts_oedo.decks.context import (
+    linear_stiffness,
     pack_context,
     plate_meshes,
     processor_grid,
@@ -239,9 +240,9 @@ def test_timestep_is_a_fraction_of_the_critical_time(hertz_case, linear_case):
     assert float(pack_context(hertz_case).template_variables()["timestep"]) == pytest.approx(0.15 * t_pack, rel=1e-9)
     # linear: the stiffest, lightest contact, sqrt(m_eff / k_n)
     lin = oedometer_context(linear_case).template_variables()
-    kn = lin["materials"]["linear"]["kn"]
-    meff = lin["materials"]["linear"]["meff"]
-    assert float(lin["timestep"]) == pytest.approx(0.15 * np.sqrt(meff / kn).min(), rel=1e-9)
+    stiffness = linear_stiffness(linear_case)
+    assert float(lin["timestep"]) == pytest.approx(
+        0.15 * np.sqrt(stiffness.meff / stiffness.kn).min(), rel=1e-9)
     # a timestep given in the case is used as given
     fixed = hertz_case.with_values({"timestep.value": "3e-8 s"})
     assert float(oedometer_context(fixed).template_variables()["timestep"]) == pytest.approx(3e-8)

@@ -29,6 +29,7 @@ from liggghts_oedo.core.files import atomic_write
 from liggghts_oedo.core.format import number
 from liggghts_oedo.core.templating import jinja_env
 from liggghts_oedo.effects import CATALOGUE, EffectContext
+from liggghts_oedo.effects.deck_model import ContactModel, LinearStiffness, Materials
 
 GRAVITY = 9.81
 SI = ".10g"     # how a deck writes an SI number (core.format.number spec)
@@ -107,13 +108,13 @@ def rayleigh_time(radius: float, density: float, E: float, nu: float) -> float:
     return math.pi * radius * math.sqrt(density / G) / (0.1631 * nu + 0.8766)
 
 
-def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> float:
+def critical_time(case: Case, phase: str, ctx_materials: Materials | None = None) -> float:
     """Critical time of the stiffest, lightest contact (s).
 
     Hertz: the Rayleigh time of the smallest particle (the check LIGGGHTS
     itself applies). Linear: sqrt(m_eff/k_n), minimum over type pairs.
     Effects that change per-class moduli are honoured through ``ctx_materials``, and so
-    is an effect's stiffer linear branch (``critical``: per type pair ``kn``, ``meff``).
+    is an effect's stiffer branch (``stiff_branch``) and a smallest radius it allows.
     """
     psd = case.psd
     rho, nu = case["particle.density"], case["particle.poisson_ratio"]
@@ -121,19 +122,14 @@ def critical_time(case: Case, phase: str, ctx_materials: dict | None = None) -> 
         return rayleigh_time(psd.d.min() / 2, rho, case["packing.youngs_modulus"], nu)
     # effects that shrink particles (crushing) set the smallest radius they allow,
     # as a fraction of the original; both critical times scale with the radius
-    shrink = (ctx_materials or {}).get("min_radius_factor", 1.0)
-    if ctx_materials is not None and ctx_materials.get("linear"):
-        kn = np.asarray(ctx_materials["linear"]["kn"])
-        meff = np.asarray(ctx_materials["linear"]["meff"])
-        return shrink * float(np.sqrt(meff / kn).min())
-    moduli = ((ctx_materials or {}).get("class_moduli")
-              or [case["particle.youngs_modulus"]] * psd.n_classes)
+    mat = ctx_materials
+    shrink = mat.min_radius_factor if mat is not None else 1.0
+    if mat is not None and mat.linear is not None:
+        return shrink * float(np.sqrt(mat.linear.meff / mat.linear.kn).min())
+    moduli = mat.class_moduli if mat is not None else [case["particle.youngs_modulus"]] * psd.n_classes
     t = min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
-    stiff = (ctx_materials or {}).get("critical")
-    if stiff:
-        # an effect's law with a stiffer branch than Hertz's (a linear unloading)
-        t = min(t, shrink * float(np.sqrt(np.asarray(stiff["meff"]) /
-                                          np.asarray(stiff["kn"])).min()))
+    if mat is not None and mat.stiff_branch is not None:
+        t = min(t, shrink * mat.stiff_branch.critical_time())
     return t
 
 
@@ -145,7 +141,7 @@ def _matrix(m) -> str:
     return f"{m.shape[0]} " + " ".join(number(v, SI) for v in m.ravel())
 
 
-def materials(case: Case, phase: str) -> dict:
+def materials(case: Case, phase: str) -> Materials:
     """Material context: per-type vectors and per-type-pair matrices, in SI.
 
     Types 1..n are the size classes, type n+1 the walls (ring and plates).
@@ -163,15 +159,11 @@ def materials(case: Case, phase: str) -> dict:
     mu = np.full((nt, nt), mu_pp)
     mu[n, :] = mu[:, n] = case["wall.friction"]
     e = np.full((nt, nt), case["particle.restitution"])
-    return {
-        "n_classes": n, "n_types": nt, "wall_type": nt,
-        "youngsModulus": list(E), "poissonsRatio": list(nu),
-        "coefficientRestitution": e, "coefficientFriction": mu,
-        "class_moduli": list(E[:n]), "extra": {}, "linear": None, "critical": None,
-    }
+    return Materials(n_classes=n, youngs_modulus=list(E), poissons_ratio=list(nu),
+                     restitution=e, friction=mu)
 
 
-def linear_stiffness(case: Case, mat: dict):
+def linear_stiffness(case: Case) -> LinearStiffness:
     """The study's linear model (eq. 15-16) mapped onto hooke/stiffness.
 
     k_n = A E*/L with A = pi r_min^2 (3D) and L = r_i + r_j (particle-wall:
@@ -202,20 +194,20 @@ def linear_stiffness(case: Case, mat: dict):
     e = case["particle.restitution"]
     zeta = -math.log(e) / math.sqrt(math.pi ** 2 + math.log(e) ** 2)
     gamma = 2 * zeta * np.sqrt(kn / meff)
-    return {"kn": kn, "kt": kn / kappa, "gamman": gamma, "gammat": gamma, "meff": meff}
+    return LinearStiffness(kn=kn, kt=kn / kappa, gamman=gamma, gammat=gamma, meff=meff)
 
 
-def property_lines(mat: dict) -> list[dict]:
+def property_lines(mat: Materials) -> list[dict]:
     props = [
-        ("youngsModulus", "peratomtype", " ".join(number(v, SI) for v in mat["youngsModulus"])),
-        ("poissonsRatio", "peratomtype", " ".join(number(v, SI) for v in mat["poissonsRatio"])),
-        ("coefficientRestitution", "peratomtypepair", _matrix(mat["coefficientRestitution"])),
-        ("coefficientFriction", "peratomtypepair", _matrix(mat["coefficientFriction"])),
+        ("youngsModulus", "peratomtype", " ".join(number(v, SI) for v in mat.youngs_modulus)),
+        ("poissonsRatio", "peratomtype", " ".join(number(v, SI) for v in mat.poissons_ratio)),
+        ("coefficientRestitution", "peratomtypepair", _matrix(mat.restitution)),
+        ("coefficientFriction", "peratomtypepair", _matrix(mat.friction)),
     ]
-    if mat["linear"] is not None:
-        for k in ("kn", "kt", "gamman", "gammat"):
-            props.append((k, "peratomtypepair", _matrix(mat["linear"][k])))
-    for name, (style, value) in mat["extra"].items():
+    if mat.linear is not None:
+        for k, table in mat.linear.tables().items():
+            props.append((k, "peratomtypepair", _matrix(table)))
+    for name, (style, value) in mat.extra.items():
         props.append((name, style, value if isinstance(value, str) else
                       (_matrix(value) if style == "peratomtypepair" else
                        " ".join(number(v, SI) for v in np.atleast_1d(value)))))
@@ -223,18 +215,16 @@ def property_lines(mat: dict) -> list[dict]:
             for i, (nm, st, v) in enumerate(props, start=1)]
 
 
-def contact(case: Case, phase: str, mat: dict) -> dict:
+def contact(case: Case, phase: str, mat: Materials) -> ContactModel:
+    """The case's pair style; the linear model's stiffness tables go into ``mat``."""
     if phase == "pack" or case["contact.model"] == "hertz":
-        c = {"normal": "hertz", "tangential": "history", "rolling": "", "keywords": "",
-             "description": "Hertz normal, history (Mindlin, Coulomb-limited) tangential"}
-        if phase == "pack":
-            c["description"] += "; soft packing modulus"
-    else:
-        mat["linear"] = linear_stiffness(case, mat)
-        c = {"normal": "hooke/stiffness", "tangential": "history", "rolling": "",
-             "keywords": "limitForce on",
-             "description": "linear (hooke/stiffness): k_n = pi r_min^2 E*/L, k_s = k_n/kappa*"}
-    return c
+        return ContactModel("hertz", "history",
+                            "Hertz normal, history (Mindlin, Coulomb-limited) tangential"
+                            + ("; soft packing modulus" if phase == "pack" else ""))
+    mat.linear = linear_stiffness(case)
+    return ContactModel("hooke/stiffness", "history",
+                        "linear (hooke/stiffness): k_n = pi r_min^2 E*/L, k_s = k_n/kappa*",
+                        keywords="limitForce on")
 
 
 def model(case: Case, phase: str, geo: Geometry) -> EffectContext:
@@ -254,22 +244,12 @@ def model(case: Case, phase: str, geo: Geometry) -> EffectContext:
 
 def _model_variables(m: EffectContext) -> dict:
     """The template variables of the materials and the contact model."""
-    c = m.contact
-    return {"materials": {**m.materials, "properties": property_lines(m.materials)},
-            "contact": {**c, "pair_args": _pair_args(c), "wall_args": _pair_args(c, keywords=False)},
+    c, mat = m.contact, m.materials
+    return {"materials": {"n_classes": mat.n_classes, "n_types": mat.n_types,
+                          "wall_type": mat.wall_type, "properties": property_lines(mat)},
+            "contact": {"description": c.description, "keywords": c.keywords,
+                        "pair_args": c.pair_args(), "wall_args": c.pair_args(keywords=False)},
             "effect_lines": m.lines}
-
-
-def _pair_args(c: dict, keywords: bool = True) -> str:
-    """Model arguments of pair_style gran; ``keywords=False`` for fix wall/gran, which
-    takes the model keywords (limitForce ...) only after its mesh list (LIGGGHTS 3.8:
-    "Unknown argument or wrong keyword order: 'mesh'" otherwise)."""
-    s = f"model {c['normal']} tangential {c['tangential']}"
-    if c["rolling"]:
-        s += f" rolling_friction {c['rolling']}"
-    if c["keywords"] and keywords:
-        s += f" {c['keywords']}"
-    return s
 
 
 # ----------------------------------------------------------------------------
@@ -294,8 +274,8 @@ def processor_grid(phase: str, geo: Geometry, specimen_height: float | None = No
     return "1 1 *" if specimen_height > math.pi / 4 * 2 * geo.radius else "* * 1"
 
 
-def _walls(geo: Geometry, mat: dict, top_move: str | None) -> dict:
-    return {"wall_type": mat["wall_type"], "ring_radius": number(geo.radius, SI), "meshes": [
+def _walls(geo: Geometry, mat: Materials, top_move: str | None) -> dict:
+    return {"wall_type": mat.wall_type, "ring_radius": number(geo.radius, SI), "meshes": [
         {"name": "bottom", "file": "bottom.stl", "move": None},
         {"name": "top", "file": "top.stl", "move": top_move},
     ]}
@@ -361,7 +341,7 @@ def pack_context(case: Case) -> PackContext:
     settle = _settle(case, dt)
     variables = {
         "case_name": case.name, "n_particles": geo.n_particles,
-        "engine": _engine(max(m.materials["youngsModulus"]) > 1e9, processor_grid("pack", geo), dmin),
+        "engine": _engine(max(m.materials.youngs_modulus) > 1e9, processor_grid("pack", geo), dmin),
         "box": _pack_box(geo, dmax),
         **_model_variables(m),
         "timestep": number(dt, SI),
@@ -391,7 +371,7 @@ def estimated_strain(case: Case, stress: float) -> float:
     return 0.03 * (stress / 20e6) ** (2 / 3) * (case["particle.youngs_modulus"] / 25e9) ** (-2 / 3)
 
 
-def _test_timestep(case: Case, mat: dict) -> float:
+def _test_timestep(case: Case, mat: Materials) -> float:
     """The case's timestep if given, else its safety factor x the critical time."""
     if case["timestep.value"] is not None:
         return case["timestep.value"]
@@ -446,7 +426,7 @@ def test_context(case: Case, packing_file: str = "packed.data",
                          int(steps_est / max(1, case["test.snapshots"] - 1) / output_every)
                          * output_every)
     grid = processor_grid("test", geo, H if packed_zmax is None else packed_zmax)
-    hard = max(m.materials["youngsModulus"]) > 1e9 or m.contact["normal"] != "hertz"
+    hard = max(m.materials.youngs_modulus) > 1e9 or m.contact.normal != "hertz"
     plate_gap = 0.02 * dmin
     variables = {
         "case_name": case.name, "engine": _engine(hard, grid, dmin), "packing_file": packing_file,

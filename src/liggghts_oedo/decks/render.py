@@ -113,11 +113,9 @@ def network_of(case, atoms, phase: str) -> ContactNetwork:
     """The network of a packing (``phase="pack"``: Hertz, packing modulus) or of a test
     snapshot (``phase="test"``: the case's own contact model and moduli)."""
     if phase == "test" and case["contact.model"] == "linear":
-        mat = materials(case, "test")
-        return linear_network(atoms.xyz, atoms.radius, atoms.type,
-                              linear_stiffness(case, mat)["kn"])
+        return linear_network(atoms.xyz, atoms.radius, atoms.type, linear_stiffness(case).kn)
     mat = materials(case, phase)
-    E, nu = mat["youngsModulus"], mat["poissonsRatio"]
+    E, nu = mat.youngs_modulus, mat.poissons_ratio
     return hertz_network(atoms.xyz, atoms.radius, E[0], nu[0], E[-1], nu[-1])
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
+from liggghts_oedo.effects.deck_model import ContactModel, Materials
 from liggghts_oedo.effects.signatures import FEATURE_SCALES, FEATURES
 
 
@@ -56,15 +57,15 @@ class Param:
 class EffectContext:
     """What a deck hook may edit while one deck is built.
 
-    ``materials`` and ``contact`` are the deck's material and contact-model tables
-    (decks.context.materials / contact), edited in place; ``lines`` are deck lines
+    ``materials`` and ``contact`` are the deck's material tables and pair style
+    (deck_model; built by decks.context), edited in place; ``lines`` are deck lines
     rendered once after the model set-up, ``loop_lines`` lines run after every chunk
     of every stage (test deck only). ``geometry`` is the case's cell
     (case.geometry.Geometry; not imported here, the case floor lies above effects).
     """
     phase: str                  # "pack" or "test"
-    materials: dict
-    contact: dict
+    materials: Materials
+    contact: ContactModel
     lines: list[str]
     loop_lines: list[str]
     geometry: Any

@@ -30,6 +30,7 @@ import numpy as np
 
 from liggghts_oedo.core.errors import CaseError
 from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
+from liggghts_oedo.effects.deck_model import Materials
 
 OVERLAP_EXPONENT = 1.5      # Hertz: loading is the baseline's curve
 
@@ -70,18 +71,17 @@ def unloading_stiffness_ratio(plasticity_ratio: float) -> float:
     return 1.0 / (1.0 - plasticity_ratio)
 
 
-def unloading_law(mat: dict, ratio: float, exponent: float) -> None:
+def unloading_law(mat: Materials, ratio: float, exponent: float) -> None:
     """The properties every edinburgh law of the family needs: unloading k2/k1 =
     ``ratio``, the overlap exponent, and no adhesion (its stiffness, pull-off force and
     surface energy zero)."""
-    nt = mat["n_types"]
-    zero = np.zeros((nt, nt))
-    mat["extra"]["UnloadingStiffness"] = ("peratomtypepair", np.full((nt, nt), ratio))
-    mat["extra"]["coefficientAdhesionStiffness"] = ("peratomtypepair", zero)
-    mat["extra"]["pullOffForce"] = ("peratomtypepair", zero)
-    mat["extra"]["surfaceEnergy"] = ("peratomtypepair", zero)
-    mat["extra"]["overlapExponent"] = ("scalar", f"{exponent:g}")
-    mat["extra"]["adhesionExponent"] = ("scalar", f"{exponent:g}")
+    zero = mat.pair_table(0.0)
+    mat.extra["UnloadingStiffness"] = ("peratomtypepair", mat.pair_table(ratio))
+    mat.extra["coefficientAdhesionStiffness"] = ("peratomtypepair", zero)
+    mat.extra["pullOffForce"] = ("peratomtypepair", zero)
+    mat.extra["surfaceEnergy"] = ("peratomtypepair", zero)
+    mat.extra["overlapExponent"] = ("scalar", f"{exponent:g}")
+    mat.extra["adhesionExponent"] = ("scalar", f"{exponent:g}")
 
 
 def apply(ctx: EffectContext, case, params: dict) -> None:
@@ -92,14 +92,13 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
                         'needs contact.model = "hertz" (EEPA loads along the Hertz curve); '
                         f'the case uses "{case["contact.model"]}"')
     mat, c = ctx.materials, ctx.contact
-    nt = mat["n_types"]
     lam = params["plasticity_ratio"]
     e_matched = matched_restitution(case)
-    c["normal"] = "edinburgh"
-    c["description"] = (f"EEPA elasto-plastic Hertz normal (edinburgh, plasticity ratio "
+    c.normal = "edinburgh"
+    c.description = (f"EEPA elasto-plastic Hertz normal (edinburgh, plasticity ratio "
                         f"{lam:g}, k2/k1 = {unloading_stiffness_ratio(lam):.4g}; restitution "
                         f"{e_matched:.4g} gives the Hertz damping), history tangential")
-    mat["coefficientRestitution"] = np.full((nt, nt), e_matched)
+    mat.restitution = mat.pair_table(e_matched)
     unloading_law(mat, unloading_stiffness_ratio(lam), OVERLAP_EXPONENT)
 
 

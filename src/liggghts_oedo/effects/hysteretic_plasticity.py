@@ -17,7 +17,7 @@ pack's stress stays proportional to the particle modulus, as the calibration's
 fixed-fabric scaling assumes, and at E_REF the law meets Hertz at that force.
 edinburgh/stiffness takes kt = kn (Mindlin's 8 G* a against Hertz's 2 E* a is 0.86 at
 nu = 0.25). Its damping is the linear spring's for the case's restitution. The
-timestep is set from the stiffest branch, k2 (materials["critical"], decks.critical_time).
+timestep is set from the stiffest branch, k2 (Materials.stiff_branch, decks.critical_time).
 """
 from __future__ import annotations
 
@@ -30,17 +30,18 @@ from liggghts_oedo.effects.contact_plasticity import (
     unloading_law,
     unloading_stiffness_ratio,
 )
+from liggghts_oedo.effects.deck_model import Materials, StiffBranch
 
 E_REF = 25e9            # Pa: the particle modulus at which k1 meets Hertz at the mean force
 
 
-def pair_tables(case, mat: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pair_tables(case, mat: Materials) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(E*, R*, m*) of every pair of types (types 1..n the size classes, n+1 the walls:
     a particle-wall pair has R* = r and m* = m; the wall-wall entry is never used)."""
     r = case.psd.d / 2
-    n, nt = len(r), mat["n_types"]
-    E = np.asarray(mat["youngsModulus"], float)
-    nu = np.asarray(mat["poissonsRatio"], float)
+    n, nt = len(r), mat.n_types
+    E = np.asarray(mat.youngs_modulus, float)
+    nu = np.asarray(mat.poissons_ratio, float)
     c = (1 - nu ** 2) / E
     e_star = 1 / (c[:, None] + c[None, :])
     m = case["particle.density"] * 4 / 3 * np.pi * r ** 3
@@ -78,13 +79,13 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     e_star, rr, meff = pair_tables(case, mat)
     k1 = loading_stiffness(case, e_star, rr)
     ratio = unloading_stiffness_ratio(lam)
-    c["normal"] = "edinburgh/stiffness"
-    c["description"] = (f"Walton-Braun linear hysteretic normal (edinburgh/stiffness, exponent 1, "
+    c.normal = "edinburgh/stiffness"
+    c.description = (f"Walton-Braun linear hysteretic normal (edinburgh/stiffness, exponent 1, "
                         f"plasticity ratio {lam:g}, k2/k1 = {ratio:.4g}; k1 the Hertz stiffness "
                         "at the mean contact force), history tangential")
-    mat["extra"]["LoadingStiffness"] = ("peratomtypepair", k1)
+    mat.extra["LoadingStiffness"] = ("peratomtypepair", k1)
     unloading_law(mat, ratio, 1.0)
-    mat["critical"] = {"kn": k1 * ratio, "meff": meff}
+    mat.stiff_branch = StiffBranch(kn=k1 * ratio, meff=meff)
 
 
 EFFECT = register(Effect(

@@ -69,7 +69,7 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     ctx.lines.extend(str(frag.setup(p)).splitlines())
     ctx.loop_lines.extend(str(frag.check(p)).splitlines())
     mat = ctx.materials
-    mat["min_radius_factor"] = min(mat.get("min_radius_factor", 1.0), params["min_size_ratio"])
+    mat.min_radius_factor = min(mat.min_radius_factor, params["min_size_ratio"])
 
 
 LOG_COLUMNS = ("step", "crushed_total", "fines_fraction", "Cu", "d10_m", "specific_surface_per_m")

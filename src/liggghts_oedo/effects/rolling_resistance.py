@@ -9,18 +9,15 @@ angular grain resists rolling on a plate too). It acts in the packing as well
 """
 from __future__ import annotations
 
-import numpy as np
-
 from liggghts_oedo.effects.catalogue import Effect, EffectContext, Param, register
 
 
 def apply(ctx: EffectContext, case, params: dict) -> None:
     mat, c = ctx.materials, ctx.contact
-    nt = mat["n_types"]
-    c["rolling"] = "epsd2"
-    c["description"] += f"; rolling resistance epsd2 (mu_r = {params['coefficient']:g})"
-    mat["extra"]["coefficientRollingFriction"] = (
-        "peratomtypepair", np.full((nt, nt), float(params["coefficient"])))
+    c.rolling = "epsd2"
+    c.description += f"; rolling resistance epsd2 (mu_r = {params['coefficient']:g})"
+    mat.extra["coefficientRollingFriction"] = ("peratomtypepair",
+                                               mat.pair_table(params["coefficient"]))
 
 
 EFFECT = register(Effect(

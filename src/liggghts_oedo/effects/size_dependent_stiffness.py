@@ -31,17 +31,16 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     if ctx.phase != "test":
         return
     mat = ctx.materials
-    n = mat["n_classes"]
+    n = mat.n_classes
     d_ref = reference_diameter(case.psd, params.get("reference_size", 0.0))
     f = class_factors(case.psd, params["exponent"], d_ref)
-    E = list(mat["youngsModulus"])
+    E = list(mat.youngs_modulus)
     for i in range(n):
         E[i] = E[i] * f[i]
-    mat["youngsModulus"] = E
-    mat["class_moduli"] = E[:n]
-    lin = mat.get("linear")
+    mat.youngs_modulus = E
+    lin = mat.linear
     if lin is not None:
-        nt = mat["n_types"]
+        nt = mat.n_types
         g = np.ones(nt)
         g[:n] = f
         pair = np.empty((nt, nt))
@@ -51,11 +50,9 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
                     pair[i, j] = 2.0 / (1.0 / g[i] + 1.0 / g[j])
                 else:
                     pair[i, j] = g[min(i, j)]
-        for k in ("kn", "kt"):
-            lin[k] = lin[k] * pair
-        for k in ("gamman", "gammat"):
-            lin[k] = lin[k] * np.sqrt(pair)
-    ctx.contact["description"] += (f"; size-dependent modulus E_i = E (d_i/"
+        lin.kn, lin.kt = lin.kn * pair, lin.kt * pair
+        lin.gamman, lin.gammat = lin.gamman * np.sqrt(pair), lin.gammat * np.sqrt(pair)
+    ctx.contact.description += (f"; size-dependent modulus E_i = E (d_i/"
                                       f"{d_ref*1e3:.4g} mm)^-{params['exponent']:g}")
 
 

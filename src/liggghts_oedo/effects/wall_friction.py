@@ -15,8 +15,8 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     if ctx.phase != "test":
         return
     mat = ctx.materials
-    w = mat["wall_type"] - 1
-    mu = mat["coefficientFriction"]
+    w = mat.wall_type - 1
+    mu = mat.friction
     mu[w, :] = params["friction"]
     mu[:, w] = params["friction"]
 
