@@ -180,6 +180,10 @@ def test_contact_plasticity_renders_eepa_with_its_unloading_stiffness(case):
     e = property_values(deck, "coefficientRestitution")
     assert np.all((e > property_values(base, "coefficientRestitution")) & (e < 1))
     assert "model hertz" in line_with(base, "pair_style")
+    # unloading is k2/k1 = 2 times as stiff as Hertz at every overlap: the timestep keeps
+    # the baseline's margin on it, the Rayleigh time's fraction over sqrt(2)
+    assert timestep_of(deck) == pytest.approx(timestep_of(base) / math.sqrt(2.0), rel=1e-6)
+    assert timestep_of(base) == pytest.approx(0.15 * rayleigh(case), rel=1e-6)
     # the packing is not touched
     assert render_pack(case.with_effect("contact_plasticity")).files == render_pack(case).files
 

@@ -114,7 +114,8 @@ def critical_time(case: Case, phase: str, ctx_materials: Materials | None = None
     Hertz: the Rayleigh time of the smallest particle (the check LIGGGHTS
     itself applies). Linear: sqrt(m_eff/k_n), minimum over type pairs.
     Effects that change per-class moduli are honoured through ``ctx_materials``, and so
-    is an effect's stiffer branch (``stiff_branch``) and a smallest radius it allows.
+    is an effect's stiffer branch (``stiff_branch``, or ``hertz_stiffening`` for a law
+    stiffer than Hertz by a factor at every overlap) and a smallest radius it allows.
     """
     psd = case.psd
     rho, nu = case["particle.density"], case["particle.poisson_ratio"]
@@ -128,6 +129,8 @@ def critical_time(case: Case, phase: str, ctx_materials: Materials | None = None
         return shrink * float(np.sqrt(mat.linear.meff / mat.linear.kn).min())
     moduli = mat.class_moduli if mat is not None else [case["particle.youngs_modulus"]] * psd.n_classes
     t = min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
+    if mat is not None:
+        t /= math.sqrt(mat.hertz_stiffening)
     if mat is not None and mat.stiff_branch is not None:
         t = min(t, shrink * mat.stiff_branch.critical_time())
     return t

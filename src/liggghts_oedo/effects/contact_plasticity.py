@@ -14,6 +14,10 @@ has no normal damping and integrates the force incrementally, so its plate
 stress is jagged (even with a yield pressure no contact reaches, and at a
 smaller timestep or with a background drag); EEPA's is as smooth as Hertz's.
 
+Timestep: the unloading branch is k2/k1 times as stiff as the Hertz loading at the same
+overlap, so the critical time is the baseline's divided by sqrt(k2/k1)
+(``Materials.hertz_stiffening``).
+
 Damping: EEPA computes its normal damping from ln(e) and k1 (units N/m^1.5),
 not from the overlap-dependent Hertz stiffness, so the case's restitution
 would damp far harder than Hertz does. The effect sets the
@@ -100,6 +104,9 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
                         f"{e_matched:.4g} gives the Hertz damping), history tangential")
     mat.restitution = mat.pair_table(e_matched)
     unloading_law(mat, unloading_stiffness_ratio(lam), OVERLAP_EXPONENT)
+    # the unloading tangent 1.5 k2 delta^0.5 is k2/k1 times Hertz's at every overlap: the
+    # timestep keeps the baseline's margin on that branch too
+    mat.hertz_stiffening = unloading_stiffness_ratio(lam)
 
 
 EFFECT = register(Effect(

@@ -53,6 +53,10 @@ class Materials:
     extra: dict[str, tuple[str, object]] = field(default_factory=dict)
     linear: LinearStiffness | None = None     # the linear contact model's stiffness
     stiff_branch: StiffBranch | None = None   # an effect's branch stiffer than Hertz's
+    # an effect's law whose stiffest branch is this many times the Hertz tangent
+    # stiffness at the same overlap (EEPA's unloading: k2/k1); the critical time of the
+    # Hertz contacts shrinks by its square root
+    hertz_stiffening: float = 1.0
     # an effect that shrinks particles (crushing): the smallest radius it allows, as a
     # fraction of the original (the critical time scales with it)
     min_radius_factor: float = 1.0
