@@ -188,6 +188,21 @@ def test_contact_plasticity_renders_eepa_with_its_unloading_stiffness(case):
     assert render_pack(case.with_effect("contact_plasticity")).files == render_pack(case).files
 
 
+def test_the_summarys_timestep_fractions_count_eepas_stiffer_unloading(case):
+    """LIGGGHTS' check reports fractions of Hertz's critical times; with EEPA at
+    lambda_p 0.75 (k2/k1 = 4) the summary reports them twice as large."""
+    import pandas as pd
+
+    from liggghts_oedo.engine.simulation import _timestep_facts
+    curve = pd.DataFrame({"dt_rayleigh_fraction": [0.1, 0.15], "dt_hertz_fraction": [0.02, 0.04]})
+    plain = _timestep_facts(case, curve, {"timestep_s": 8e-8})
+    eepa = _timestep_facts(case.with_effect("contact_plasticity", {"plasticity_ratio": 0.75}),
+                           curve, {"timestep_s": 8e-8})
+    assert plain["timestep_rayleigh_fraction"] == pytest.approx(0.15)
+    assert eepa["timestep_rayleigh_fraction"] == pytest.approx(0.30)
+    assert eepa["timestep_hertz_fraction_max"] == pytest.approx(2 * plain["timestep_hertz_fraction_max"])
+
+
 def test_contact_plasticity_needs_the_hertz_model(case):
     linear = case.with_values({"contact.model": "linear", "contact.effective_modulus": "1.9 GPa"})
     with pytest.raises(CaseError, match=r"effects\.contact_plasticity.*hertz"):

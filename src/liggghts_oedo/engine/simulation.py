@@ -46,6 +46,7 @@ from liggghts_oedo.core.templating import templates_dir
 from liggghts_oedo.core.version import __version__
 from liggghts_oedo.decks.context import (
     geometry,
+    model,
     pack_context,
     render_pack,
     render_test,
@@ -407,12 +408,19 @@ def _curve_max(curve: pd.DataFrame, column: str) -> float | None:
     return float(np.nanmax(curve[column])) if column in curve else None
 
 
-def _timestep_facts(curve: pd.DataFrame, done: dict) -> dict:
+def _timestep_facts(case: Case, curve: pd.DataFrame, done: dict) -> dict:
     """The timestep and its largest fractions of the critical times during the test
-    (the Hertz time shortens as overlaps grow: its largest fraction is at the peak)."""
+    (the Hertz time shortens as overlaps grow: its largest fraction is at the peak).
+    LIGGGHTS' check knows only Hertz: for a law stiffer than Hertz at every overlap
+    (EEPA's unloading) both fractions grow by the square root of that factor."""
+    stiffening = math.sqrt(model(case, "test", geometry(case)).materials.hertz_stiffening)
+
+    def fraction(column):
+        v = _curve_max(curve, column)
+        return None if v is None else v * stiffening
     return {"timestep_s": done.get("timestep_s"),
-            "timestep_rayleigh_fraction": _curve_max(curve, "dt_rayleigh_fraction"),
-            "timestep_hertz_fraction_max": _curve_max(curve, "dt_hertz_fraction")}
+            "timestep_rayleigh_fraction": fraction("dt_rayleigh_fraction"),
+            "timestep_hertz_fraction_max": fraction("dt_hertz_fraction")}
 
 
 def _window_facts(case: Case, win: pd.DataFrame) -> dict:
@@ -444,7 +452,7 @@ def summarise(case, curve, seating, win, atoms, done, pack_dir) -> dict:
         "constrained_modulus_MPa": M["secant_MPa"],
         "quasi_static": quasi_static(case, curve),
         "lateral": lateral_summary(curve, compression.K0),
-        **_timestep_facts(curve, done),
+        **_timestep_facts(case, curve, done),
         "packing": {k: pack_facts.get(k) for k in ("settle_time_s", "settle_steps",
                                                    "bottom_force_N", "loop_time_s")},
         "pack_weight_N": weight,
