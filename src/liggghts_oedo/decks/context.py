@@ -123,15 +123,13 @@ def critical_time(case: Case, phase: str, ctx_materials: Materials | None = None
         return rayleigh_time(psd.d.min() / 2, rho, case["packing.youngs_modulus"], nu)
     # effects that shrink particles (crushing) set the smallest radius they allow,
     # as a fraction of the original; both critical times scale with the radius
-    mat = ctx_materials
-    shrink = mat.min_radius_factor if mat is not None else 1.0
-    if mat is not None and mat.linear is not None:
+    mat = ctx_materials if ctx_materials is not None else materials(case, "test")
+    shrink = mat.min_radius_factor
+    if mat.linear is not None:
         return shrink * float(np.sqrt(mat.linear.meff / mat.linear.kn).min())
-    moduli = mat.class_moduli if mat is not None else [case["particle.youngs_modulus"]] * psd.n_classes
-    t = min(rayleigh_time(shrink * d / 2, rho, E, nu) for d, E in zip(psd.d, moduli))
-    if mat is not None:
-        t /= math.sqrt(mat.hertz_stiffening)
-    if mat is not None and mat.stiff_branch is not None:
+    t = min(rayleigh_time(shrink * d / 2, rho, E, nu)
+            for d, E in zip(psd.d, mat.class_moduli)) / math.sqrt(mat.hertz_stiffening)
+    if mat.stiff_branch is not None:
         t = min(t, shrink * mat.stiff_branch.critical_time())
     return t
 

@@ -100,8 +100,8 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     e_matched = matched_restitution(case)
     c.normal = "edinburgh"
     c.description = (f"EEPA elasto-plastic Hertz normal (edinburgh, plasticity ratio "
-                        f"{lam:g}, k2/k1 = {unloading_stiffness_ratio(lam):.4g}; restitution "
-                        f"{e_matched:.4g} gives the Hertz damping), history tangential")
+                     f"{lam:g}, k2/k1 = {unloading_stiffness_ratio(lam):.4g}; restitution "
+                     f"{e_matched:.4g} gives the Hertz damping), history tangential")
     mat.restitution = mat.pair_table(e_matched)
     unloading_law(mat, unloading_stiffness_ratio(lam), OVERLAP_EXPONENT)
     # the unloading tangent 1.5 k2 delta^0.5 is k2/k1 times Hertz's at every overlap: the

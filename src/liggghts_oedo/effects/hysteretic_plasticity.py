@@ -81,8 +81,8 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
     ratio = unloading_stiffness_ratio(lam)
     c.normal = "edinburgh/stiffness"
     c.description = (f"Walton-Braun linear hysteretic normal (edinburgh/stiffness, exponent 1, "
-                        f"plasticity ratio {lam:g}, k2/k1 = {ratio:.4g}; k1 the Hertz stiffness "
-                        "at the mean contact force), history tangential")
+                     f"plasticity ratio {lam:g}, k2/k1 = {ratio:.4g}; k1 the Hertz stiffness "
+                     "at the mean contact force), history tangential")
     mat.extra["LoadingStiffness"] = ("peratomtypepair", k1)
     unloading_law(mat, ratio, 1.0)
     mat.stiff_branch = StiffBranch(kn=k1 * ratio, meff=meff)

@@ -53,7 +53,7 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
         lin.kn, lin.kt = lin.kn * pair, lin.kt * pair
         lin.gamman, lin.gammat = lin.gamman * np.sqrt(pair), lin.gammat * np.sqrt(pair)
     ctx.contact.description += (f"; size-dependent modulus E_i = E (d_i/"
-                                      f"{d_ref*1e3:.4g} mm)^-{params['exponent']:g}")
+                                f"{d_ref*1e3:.4g} mm)^-{params['exponent']:g}")
 
 
 EFFECT = register(Effect(
