@@ -30,6 +30,16 @@ def read_text(path) -> str:
     return Path(path).read_bytes().decode("utf-8", errors="replace")
 
 
+def text_lines(text: str) -> list[str]:
+    """The lines LIGGGHTS wrote: split at "\n" only (str.splitlines also splits at a
+    vertical tab, form feed or other separator a corrupted byte can be), without the
+    empty piece after a final end-of-line."""
+    if not text:
+        return []
+    lines = text.split("\n")
+    return lines[:-1] if text.endswith("\n") else lines
+
+
 @dataclass
 class LogInfo:
     markers: list = field(default_factory=list)    # (key, text after the key)
@@ -102,7 +112,7 @@ def parse_table(path, required=()) -> pd.DataFrame:
     if not path.exists():
         raise ParseError(f"{path}: no such table (did the run start?)")
     text = read_text(path)
-    lines = text.splitlines()
+    lines = text_lines(text)
     if not lines:
         raise ParseError(f"{path}: empty table")
     header = lines[0].split()
