@@ -174,18 +174,18 @@ def test_a_candidate_that_repacks_is_judged_against_the_best_of_the_baselines_pa
 
 def test_a_candidate_clear_only_with_the_toe_mapped_is_judged_in_that_view():
     # measured view: packing scatter 2.6 % hides a fall of 5.0 -> 4.4 %; toe view: the
-    # scatter is 1 % and the same fit takes 5.3 -> 3.0 %
+    # scatter is 1 % and the same fit takes 5.3 -> 2.0 %
     e0 = {"measured": 0.050, "toe": 0.053}
     floor = {"measured": 0.026, "toe": 0.0105}
     key = "effects.contact_plasticity.plasticity_ratio"
-    plastic = viewed("contact_plasticity", 0.044, 0.030,
+    plastic = viewed("contact_plasticity", 0.044, 0.020,
                      fits={"measured": ViewFit({key: 0.2}), "toe": ViewFit({key: 0.5})})
     verdict, ranked = judge([plastic, viewed("wall_friction", 0.057, 0.044)], e0, floor,
                             dof=3)
     assert verdict == "contact_plasticity"
     best = ranked[0]
-    assert best.view == "toe" and best.views["toe"] == (0.053, 0.030)
-    assert (best.error_before, best.error_after) == (0.053, 0.030)   # the judged view's
+    assert best.view == "toe" and best.views["toe"] == (0.053, 0.020)
+    assert (best.error_before, best.error_after) == (0.053, 0.020)   # the judged view's
     assert best.parameters == {key: 0.5}                              # fitted in that view
     assert best.to_json()["parameters_by_view"]["measured"] == {key: 0.2}
     assert best.views["measured"] == (0.050, 0.044)
@@ -200,6 +200,32 @@ def test_a_fall_noise_often_gives_means_none_and_each_view_says_why():
     assert verdict == "none"
     why = ranked[0].why
     assert "measured view" in why and "toe view" in why
+
+
+def test_a_fit_that_leaves_several_floors_is_not_named():
+    """Hooke contacts under a Hertz model (bench_confusion's lab outside the catalogue):
+    the baseline misses by 8 floors as measured and fits with the toe mapped; an
+    apparatus compliance halves the measured miss, a fall far beyond noise, but leaves
+    3.7 floors: it is not named, the verdict is "none" and its words say where the
+    baseline misses. The same fit leaving 1.7 floors is named; with the baseline
+    outside its floor in both views the miss is unexplained."""
+    e0 = {"measured": 0.1156, "toe": 0.0209}
+    floor = {"measured": 0.0144, "toe": 0.0122}
+    verdict, ranked = judge([viewed("apparatus_compliance", 0.0534, 0.0136),
+                             viewed("preloading", 0.0687, 0.0183)], e0, floor, dof=3)
+    assert verdict == "none"
+    assert ranked[0].effect == "apparatus_compliance" and ranked[0].aic < -100
+    assert "leaves 5.34% in the measured view, 3.7 x its floor" in ranked[0].why
+    views = {v: {"baseline_error": e0[v], "floor": floor[v]} for v in e0}
+    lines = no_effect_lines(verdict, ranked, e0["measured"], floor["measured"], [], (), views)
+    assert lines[1] == ("  but in the measured view it misses by 11.56%, 8.0 x its floor of "
+                        "1.44%: what differs is in what the toe view maps away")
+    assert len(no_effect_lines(verdict, ranked, 0.01, 0.0144, [], (),
+                               {"measured": {"baseline_error": 0.01, "floor": 0.0144}})) == 1
+    closer = viewed("apparatus_compliance", 0.025, 0.0136)
+    assert judge([closer], e0, floor, dof=3)[0] == "apparatus_compliance"
+    e0["toe"] = 0.05
+    assert judge(ranked, e0, floor, dof=3)[0] == "unexplained"
 
 
 def test_a_feature_match_counts_on_a_curve_at_its_noise_if_the_curve_stays_there():
@@ -313,11 +339,11 @@ def test_a_candidate_fitted_to_its_off_value_is_no_verdict():
     a luckier realisation, no verdict."""
     e0 = {"measured": 0.0774, "toe": 0.0155}
     floor = {"measured": 0.0113, "toe": 0.0098}
-    wall = viewed("wall_friction", 0.0282, 0.0209,
+    wall = viewed("wall_friction", 0.0202, 0.0189,
                   parameters={"effects.wall_friction.friction": 0.0})
     verdict, ranked = judge([wall], e0, floor, dof=3)
     assert verdict == "none" and "off value" in ranked[0].why
-    wall = viewed("wall_friction", 0.0282, 0.0209,
+    wall = viewed("wall_friction", 0.0202, 0.0189,
                   parameters={"effects.wall_friction.friction": 0.2755})
     assert judge([wall], e0, floor, dof=3)[0] == "wall_friction"
 
@@ -461,13 +487,13 @@ def test_a_pair_counts_only_where_it_beats_its_first_effect_by_the_rules_margin(
     """A+B against A alone: the same rule, A the baseline; a pair that gains little over
     A is no verdict, and A is."""
     e0, floor = {"measured": 0.08, "toe": 0.08}, {"measured": 0.01, "toe": 0.01}
-    single = viewed("wall_friction", 0.030, 0.030)
-    close = viewed("wall_friction+bedding", 0.0295, 0.0295, added=2)
+    single = viewed("wall_friction", 0.019, 0.019)
+    close = viewed("wall_friction+bedding", 0.0187, 0.0187, added=2)
     verdict, ranked = judge([single, close], e0, floor, 3)
     assert verdict == "wall_friction"
     pair = next(c for c in ranked if c.effect == "wall_friction+bedding")
     assert not pair.significant and "below wall_friction alone" in pair.why
-    far = viewed("wall_friction+bedding", 0.010, 0.010, added=2)
+    far = viewed("wall_friction+bedding", 0.004, 0.004, added=2)
     assert judge([single, far], e0, floor, 3)[0] == "wall_friction+bedding"
     assert add_effect_command("wall_friction+bedding", {
         "effects.wall_friction.friction": 0.3, "effects.bedding.strain": 2e-3}) == (

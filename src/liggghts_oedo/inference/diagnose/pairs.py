@@ -34,6 +34,7 @@ from liggghts_oedo.inference.diagnose.fit import (
 from liggghts_oedo.inference.diagnose.strength import (
     strength_parameter,
 )
+from liggghts_oedo.inference.diagnose.verdict import within_floor
 from liggghts_oedo.inference.diagnose.views import (
     E_KEY,
     E_SPAN,
@@ -47,7 +48,7 @@ from liggghts_oedo.lab.format import LabTest
 def needs_pairs(ranked: list, floors: dict) -> bool:
     """Whether the best judged single leaves the residual above twice its view's floor."""
     best = next((c for c in ranked if not c.fit.skipped and math.isfinite(c.error_after)), None)
-    return best is not None and best.error_after > 2 * floors.get(best.view, 0.0)
+    return best is not None and not within_floor(best.error_after, floors.get(best.view, 0.0))
 
 
 class PairFit(PostprocessedFit):

@@ -8,7 +8,7 @@ from liggghts_oedo.case.effect_table import format_param
 from liggghts_oedo.core.format import quantity
 from liggghts_oedo.effects import CATALOGUE, family_of
 from liggghts_oedo.inference.diagnose.candidate import PAIR, Candidate, effects_of
-from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT
+from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT, within_floor
 from liggghts_oedo.inference.diagnose.views import E_KEY
 from liggghts_oedo.lab.compare import Comparison, plot_comparison
 
@@ -87,7 +87,8 @@ class Diagnosis:
         """The verdict, and the command that adds it to a case."""
         if self.verdict in NO_EFFECT:
             return no_effect_lines(self.verdict, self.ranking, self.baseline["error"],
-                                   self.noise["floor"], self.failures, self.notes)
+                                   self.noise["floor"], self.failures, self.notes,
+                                   self.noise.get("views", {}))
         best = self.ranking[0]
         lines = [f"verdict: {self.verdict} - the error falls from {best.error_before:.2%}"
                  f" to {best.error_after:.2%} "
@@ -121,13 +122,21 @@ class Diagnosis:
 
 
 def no_effect_lines(verdict: str, ranking: list, error: float, floor: float,
-                    failures: list, notes: list = ()) -> list[str]:
+                    failures: list, notes: list = (), views: dict | None = None) -> list[str]:
     """The words of a verdict that names no effect: "none" (the baseline is within its
     noise floor) or "unexplained" (it is not, and no candidate closes the gap: where it
-    fails, and the catalogue's nearest candidates)."""
+    fails, and the catalogue's nearest candidates); ``views`` the noise record's view ->
+    {baseline_error, floor}: a "none" says in which views the baseline misses."""
     if verdict == "none":
-        return ["verdict: none - the baseline is within its noise floor and no candidate "
-                "explains the residual beyond the noise" + (f" ({notes[-1]})" if notes else "")]
+        lines = ["verdict: none - the baseline is within its noise floor and no candidate "
+                 "explains the residual beyond the noise" + (f" ({notes[-1]})" if notes else "")]
+        fits = [v for v, x in (views or {}).items()
+                if within_floor(x["baseline_error"], x["floor"])]
+        lines += [f"  but in the {v} view it misses by {x['baseline_error']:.2%}, "
+                  f"{x['baseline_error'] / x['floor']:.1f} x its floor of {x['floor']:.2%}: "
+                  f"what differs is in what the {' and '.join(fits)} view maps away"
+                  for v, x in (views or {}).items() if fits and v not in fits]
+        return lines
     near = [c for c in ranking if c.error_after is not None and math.isfinite(c.error_after)][:2]
     lines = [f"verdict: unexplained - the baseline misses the lab by {error:.2%}, "
              f"{error / floor:.1f} x its noise floor ({floor:.2%}), and no candidate in the "

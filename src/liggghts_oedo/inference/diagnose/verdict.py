@@ -2,10 +2,11 @@
 
 **The rule, in one sentence.** An effect is named when its fit lowers the information
 criterion IC = nu (error / noise floor)^2 + chi2_features + 2 k below the baseline's by
-more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its
-signature does not contradict the lab and it is not fitted to the value at which it does
-nothing; otherwise the answer is "none" when the baseline is within twice its noise floor
-in some view and "unexplained" when it is not.
+more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its fit comes
+within twice the noise floor (WITHIN) in the view it is scored in, its signature does not
+contradict the lab and it is not fitted to the value at which it does nothing; otherwise
+the answer is "none" when the baseline is within twice its noise floor in some view and
+"unexplained" when it is not.
 
 - nu is the independent evidence a curve error holds (:func:`.floor.misfit_dof`,
   measured from the scatter between the diagnosis' own packings): a realisation of the
@@ -17,6 +18,12 @@ in some view and "unexplained" when it is not.
   :class:`.floor.NullModel`: the baseline and each fitted candidate independent
   realisations of the effect-free model, scored by the same rule over the same
   candidates and views;
+- a fit that halves a large miss and leaves several floors is not the missing physics,
+  however far its IC falls: the fall and what is left are judged in the same view, and
+  what is left decides between "none" and "unexplained" as it does for the baseline;
+- "none" asks the baseline to fit in one view only: seating is the least reproducible
+  part of a packing, and a control's own packing can miss by several floors as measured
+  and fit with its toe mapped (the words then say so);
 - a pair of effects (:mod:`.pairs`) must besides lower the IC below its first effect's
   alone by the same margin. The rule's false-positive rate on them is LEVEL by construction,
   and each candidate's p says how often noise alone falls as far as it did.
@@ -41,7 +48,14 @@ from liggghts_oedo.inference.diagnose.floor import NullModel
 LEVEL = 0.05            # the false-positive rate the rule allows on controls
 FEATURE_Z = 4.0         # a feature trend this many standard errors is clear (across specimens)
 SIGNATURE_VETO = -0.2   # a signature score below this contradicts the lab
+WITHIN = 2.0            # a model within this many noise floors fits the lab
 NO_EFFECT = ("none", "unexplained")     # verdicts that name no effect
+
+
+def within_floor(error: float, floor: float) -> bool:
+    """Whether a model's error is within WITHIN times its view's noise floor: the one
+    test of "fits the lab" for the baseline, a named candidate and the call for pairs."""
+    return math.isfinite(error) and error <= WITHIN * floor
 
 
 def fitted_off(c: Candidate) -> str | None:
@@ -123,6 +137,10 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
                                                for v, x in views.items()]
     if reasons:
         reasons.append(f"noise alone falls this far in {p:.0%} of controls like this")
+    if not within_floor(d["after"], d["floor"]):
+        reasons.append(f"it leaves {d['after']:.2%} in the {view} view, "
+                       f"{d['after'] / d['floor']:.1f} x its floor of {d['floor']:.2%}: it does "
+                       "not close the gap")
     if c.evidence.signature_score < SIGNATURE_VETO:
         reasons.append(f"its signature contradicts the lab (score "
                        f"{c.evidence.signature_score:+.2f})")
@@ -138,11 +156,10 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
 
 def verdict_of(ranked: list, e0s: dict, floors: dict) -> str:
     """The best candidate's effect when it counts; else "none" if the baseline is within
-    twice the floor in some view, "unexplained" if it misses by more in every one."""
+    its floor in some view, "unexplained" if it misses by more in every one."""
     if ranked and ranked[0].significant:
         return ranked[0].effect
-    within = any(b <= 2 * floors[v] for v, b in e0s.items()
-                 if v in floors and math.isfinite(b))
+    within = any(within_floor(b, floors[v]) for v, b in e0s.items() if v in floors)
     return "none" if within or not e0s else "unexplained"
 
 
