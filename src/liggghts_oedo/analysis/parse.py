@@ -314,7 +314,7 @@ def read_data_file(path) -> Snapshot:
     path = Path(path)
     if not path.exists():
         raise ParseError(f"{path}: no such data file (did the packing finish?)")
-    lines = read_text(path).splitlines()
+    lines = text_lines(read_text(path))
     try:
         i = next(k for k, l in enumerate(lines) if l.strip().startswith("Atoms"))
         n = int(next(l.split()[0] for l in lines if l.strip().endswith("atoms")))
