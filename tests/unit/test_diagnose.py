@@ -218,6 +218,8 @@ def test_a_fit_that_leaves_several_floors_is_not_named():
     assert "leaves 5.34% in the measured view, 3.7 x its floor" in ranked[0].why
     views = {v: {"baseline_error": e0[v], "floor": floor[v]} for v in e0}
     lines = no_effect_lines(verdict, ranked, e0["measured"], floor["measured"], [], (), views)
+    assert lines[0].startswith("verdict: none - the baseline is within its noise floor in the "
+                               "toe view and no candidate")
     assert lines[1] == ("  but in the measured view it misses by 11.56%, 8.0 x its floor of "
                         "1.44%: what differs is in what the toe view maps away")
     assert len(no_effect_lines(verdict, ranked, 0.01, 0.0144, [], (),

@@ -128,14 +128,17 @@ def no_effect_lines(verdict: str, ranking: list, error: float, floor: float,
     fails, and the catalogue's nearest candidates); ``views`` the noise record's view ->
     {baseline_error, floor}: a "none" says in which views the baseline misses."""
     if verdict == "none":
-        lines = ["verdict: none - the baseline is within its noise floor and no candidate "
-                 "explains the residual beyond the noise" + (f" ({notes[-1]})" if notes else "")]
-        fits = [v for v, x in (views or {}).items()
-                if within_floor(x["baseline_error"], x["floor"])]
-        lines += [f"  but in the {v} view it misses by {x['baseline_error']:.2%}, "
-                  f"{x['baseline_error'] / x['floor']:.1f} x its floor of {x['floor']:.2%}: "
-                  f"what differs is in what the {' and '.join(fits)} view maps away"
-                  for v, x in (views or {}).items() if fits and v not in fits]
+        views = views or {}
+        fits = [v for v, x in views.items() if within_floor(x["baseline_error"], x["floor"])]
+        misses = [v for v in views if v not in fits]
+        where = f" in the {' and '.join(fits)} view" if fits and misses else ""
+        lines = [f"verdict: none - the baseline is within its noise floor{where} and no "
+                 "candidate explains the residual beyond the noise"
+                 + (f" ({notes[-1]})" if notes else "")]
+        lines += [f"  but in the {v} view it misses by {views[v]['baseline_error']:.2%}, "
+                  f"{views[v]['baseline_error'] / views[v]['floor']:.1f} x its floor of "
+                  f"{views[v]['floor']:.2%}: what differs is in what the {' and '.join(fits)} "
+                  "view maps away" for v in misses if fits]
         return lines
     near = [c for c in ranking if c.error_after is not None and math.isfinite(c.error_after)][:2]
     lines = [f"verdict: unexplained - the baseline misses the lab by {error:.2%}, "
