@@ -15,6 +15,7 @@ import json
 import math
 import shlex
 import shutil
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -42,6 +43,7 @@ from liggghts_oedo.inference.diagnose import (
     DiagnosisError,
     Evidence,
     Fit,
+    NoiseFloor,
     NullModel,
     Profiles,
     ViewFit,
@@ -334,6 +336,60 @@ def test_an_unknown_effect_names_the_closest(tmp_path):
     lab = stand_in_lab(tmp_path)
     with pytest.raises(DiagnosisError, match="did you mean 'wall_friction'"):
         diagnose(lab, Case.load(SMALL_CASE), ["wall_fricton"])
+
+
+def test_a_candidate_is_asked_to_reach_the_floor_of_its_own_model():
+    """Crushing: every packing breaks its own grains, so the truth itself misses another
+    packing's curve by several of the baseline's floors. A crushing fit leaving 2.6 of
+    them is refused for that alone (short_of_floor); given the floor its own model shows
+    on the other packings it is named. A larger own floor never lowers what is asked."""
+    e0 = {"measured": 0.2399, "toe": 0.1445}
+    floor = {"measured": 0.0312, "toe": 0.0288}
+    crushing = viewed("particle_crushing", 0.0826, 0.0900)
+    verdict, [judged] = judge([crushing], e0, floor, dof=3)
+    assert verdict == "unexplained" and judged.judgement.short_of_floor
+    assert "2.6 x its floor of 3.12%" in judged.why
+    own = replace(crushing, evidence=replace(crushing.evidence,
+                                             own_floors={"measured": 0.0985}))
+    verdict, [judged] = judge([own], e0, floor, dof=3)
+    assert verdict == "particle_crushing" and not judged.judgement.short_of_floor
+    assert own.floor_in("measured", 0.0312) == 0.0985
+    assert own.floor_in("toe", 0.0288) == 0.0288
+    assert own.floor_in("measured", 0.2) == 0.2
+    # refused for its signature as well: not short of the floor alone, no runs asked
+    vetoed = viewed("particle_crushing", 0.0826, 0.0900, sig=-0.9)
+    assert not judge([vetoed], e0, floor, dof=3)[1][0].judgement.short_of_floor
+
+
+def test_own_floors_are_measured_for_the_singles_short_of_the_floor_alone(monkeypatch):
+    """with_own_floors asks own_floors only of singles the rule refuses for what they
+    leave, puts the result in their evidence, counts the compressions and logs each."""
+    import liggghts_oedo.inference.diagnose.run as run
+    e0 = {"measured": 0.2399, "toe": 0.1445}
+    floor = {"measured": 0.0312, "toe": 0.0288}
+    cands = judge([viewed("particle_crushing", 0.0826, 0.0900),
+                   viewed("wall_friction", 0.2395, 0.1444),
+                   viewed("particle_crushing+bedding", 0.0800, 0.0900, added=2)],
+                  e0, floor, dof=3)[1]
+    asked, said = [], []
+    monkeypatch.setattr(run, "own_floors",
+                        lambda c, fitter: (asked.append(c.effect) or ({"measured": 0.0985}, 2)))
+    fitter = SimpleNamespace(log=said.append, floor=SimpleNamespace(floors=floor))
+    out, spent = run.with_own_floors(cands, fitter, None)
+    assert asked == ["particle_crushing"] and spent == 2
+    got = {c.effect: c.evidence.own_floors for c in out}
+    assert got == {"particle_crushing": {"measured": 0.0985}, "wall_friction": {},
+                   "particle_crushing+bedding": {}}
+    assert said == ["  particle_crushing: the floor of its own model in the measured view "
+                    "9.85% (the baseline's 3.12%)"]
+    assert judge(out, e0, floor, dof=3)[0] == "particle_crushing"
+
+
+def test_the_floor_of_a_model_takes_the_larger_packing_scatter():
+    f = SimpleNamespace(lab=0.003, packing={"measured": 0.01, "toe": 0.02})
+    got = NoiseFloor.of_model(f, {"measured": [0.05 * math.sqrt(2)], "toe": [0.001], "x": []})
+    assert got == {"measured": pytest.approx(math.hypot(0.003, 0.05)),
+                   "toe": pytest.approx(math.hypot(0.003, 0.02))}
 
 
 def test_a_candidate_fitted_to_its_off_value_is_no_verdict():

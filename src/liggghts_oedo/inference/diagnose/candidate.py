@@ -53,6 +53,7 @@ class Evidence:
     feature_note: str = ""
     feature_chi2: dict = field(default_factory=dict)    # view -> chi2_features - baseline's
     baseline_views: dict = field(default_factory=dict)  # view -> its own baseline error
+    own_floors: dict = field(default_factory=dict)      # view -> the floor its model shows
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,7 @@ class Judgement:
     parameters: dict
     comparison: Comparison | None = None
     p: float = float("nan")             # how often noise alone lowers the IC this far
+    short_of_floor: bool = False        # the rule's one objection: it leaves too much
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,11 @@ class Candidate:
     @property
     def why(self) -> str:
         return "" if self.judgement is None else self.judgement.why
+
+    def floor_in(self, view: str, baseline_floor: float) -> float:
+        """The noise floor its fit is asked to reach in a view: the baseline's, or its own
+        model's where that was measured and is larger."""
+        return max(baseline_floor, self.evidence.own_floors.get(view, 0.0))
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it

@@ -155,6 +155,13 @@ class NoiseFloor:
                          / max(self.floors[v] ** 2, 1e-30)) for v in self.dof}
         return NullModel(dict(self.shapes), weight, n_features)
 
+    def of_model(self, misfits: dict) -> dict:
+        """view -> the floor of a model whose runs on the other packings miss its own
+        best run by ``misfits`` (view -> list): lab noise with the larger of its packing
+        scatter and the baseline's (a model is never asked to beat the baseline's)."""
+        return {v: math.hypot(self.lab, max(self.packing[v], pair_rms(d)))
+                for v, d in misfits.items() if d}
+
     def to_json(self, baseline_errors: dict, baseline_run_error: float,
                 seed_errors: list) -> dict:
         """The ``noise`` record of a diagnosis (its JSON keys)."""

@@ -10,9 +10,11 @@
    one that needs more size classes than the specimen has (``Effect.min_sizes``: a
    size-dependent modulus on a one-size pack is another modulus; across specimens of
    several sizes it is judged by ``across.py``).
-4. **Pairs** where the best single leaves the residual above twice its floor: each fitted
+4. **Own floors** of the candidates the rule refuses only for what they leave: the fit
+   run again on the other packings, whose scatter is that model's (:func:`own_floors`).
+5. **Pairs** where the best single leaves the residual above twice its floor: each fitted
    candidate with each effect that acts on the curve alone, on its runs (:mod:`.pairs`).
-5. **Ranking and verdict** by one rule (:mod:`.verdict`), with its false-positive rate
+6. **Ranking and verdict** by one rule (:mod:`.verdict`), with its false-positive rate
    on controls drawn from this floor.
 """
 from __future__ import annotations
@@ -36,7 +38,7 @@ from liggghts_oedo.inference.calibrate import (
     tidy,
 )
 from liggghts_oedo.inference.calibrate.parameters import modulus_at_bound
-from liggghts_oedo.inference.diagnose.candidate import Candidate, Evidence, Fit
+from liggghts_oedo.inference.diagnose.candidate import PAIR, Candidate, Evidence, Fit
 from liggghts_oedo.inference.diagnose.features import (
     failures_in_words,
     feature_chi2,
@@ -44,7 +46,13 @@ from liggghts_oedo.inference.diagnose.features import (
     feature_misses,
     porosity_unmatched,
 )
-from liggghts_oedo.inference.diagnose.fit import FeatureTarget, Runner, fit_effect
+from liggghts_oedo.inference.diagnose.fit import (
+    FeatureTarget,
+    Runner,
+    candidate_objective,
+    evaluate_batch,
+    fit_effect,
+)
 from liggghts_oedo.inference.diagnose.floor import NoiseFloor, noise_floor
 from liggghts_oedo.inference.diagnose.pairs import needs_pairs, pair_candidates
 from liggghts_oedo.inference.diagnose.report import Diagnosis
@@ -61,6 +69,8 @@ from liggghts_oedo.inference.diagnose.views import (
     PROFILE_LOCAL,
     VIEWS,
     Profiles,
+    curve_as_lab,
+    profile_run,
 )
 from liggghts_oedo.lab.format import LabTest, case_from_lab
 
@@ -234,6 +244,53 @@ class CandidateFitter:
         return Evidence(score, z, note, chi2)
 
 
+def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
+    """(view -> the floor of the candidate's own model, the compressions it took): its
+    fitted run in its judged view made again on each of the baseline's other packings
+    (seeds), each profiled against that run as :func:`.floor.noise_floor` profiles the
+    baseline's seeds (one compression a seed, side by side). Empty for an effect on the
+    curve alone, whose scatter is the baseline's."""
+    view, base = c.view, fitter.base
+    vf = c.fit.fits.get(view)
+    if not CATALOGUE[c.effect].needs_dem or vf is None or vf.run_modulus is None:
+        return {}, 0
+    case, key, _ = strength_parameter(c.effect, base.case, fitter.lab)
+    obj = candidate_objective(c.effect, case, fitter.lab, fitter.runner)
+    vals = {E_KEY: vf.run_modulus, key: vf.parameters[key]}
+    best = obj.evaluate(vals)
+    seeds = evaluate_batch(obj, [{**vals, **s} for s in base.seed_values], fitter.log)
+    spent = obj.compressions - 1        # its best run is among its fit's already
+    if best.result is None:
+        return {}, spent
+    ref = curve_as_lab(best.result.curve, fitter.lab, f"{c.effect} fit")
+    E = vf.run_modulus
+    exponent = fitter.profiles.exponent
+    misfit = [profile_run(e, ref, exponent, E, toe=(view == "toe"),
+                          span=(E / PROFILE_LOCAL, E * PROFILE_LOCAL))[1]
+              for e in seeds if e.result is not None]
+    return fitter.floor.of_model({view: misfit}), spent
+
+
+def with_own_floors(cands: list, fitter: CandidateFitter, executor) -> tuple[list, int]:
+    """(the candidates, each one the rule refuses only for what it leaves given the floor
+    of its own model, :func:`own_floors`; the compressions that took)."""
+    short = [c for c in cands if c.judgement is not None and c.judgement.short_of_floor
+             and PAIR not in c.effect]     # a pair carries its first effect's evidence
+    if not short:
+        return cands, 0
+    jobs = getattr(executor, "jobs", 1) if executor is not None else 1
+    with ThreadPoolExecutor(max_workers=max(1, min(jobs, len(short)))) as pool:
+        got = dict(zip([c.effect for c in short],
+                       pool.map(lambda c: own_floors(c, fitter), short)))
+    for name, (f, _) in got.items():
+        for v, x in f.items():
+            fitter.log(f"  {name}: the floor of its own model in the {v} view {x:.2%} "
+                       f"(the baseline's {fitter.floor.floors[v]:.2%})")
+    return ([replace(c, evidence=replace(c.evidence, own_floors=got[c.effect][0]))
+             if c.effect in got else c for c in cands],
+            sum(n for _, n in got.values()))
+
+
 def fit_candidates(fitter: CandidateFitter, names: list, executor) -> list:
     """Every candidate fitted; with a pool of K > 1 workers side by side, each one's
     batches queuing in the one pool, which then does not idle between a candidate's
@@ -324,6 +381,9 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
     seed_done = [e for e in seed_evs if e.result is not None]
     cands = with_packing_baselines(cands, e0s, seed_done, profiles)
     null = floor.null(fitter.n_features)
+    verdict, cands = judge(cands, e0s, floor.floors, floor.dof, null)
+    cands, spent = with_own_floors(cands, fitter, executor)
+    runs += spent
     verdict, cands = judge(cands, e0s, floor.floors, floor.dof, null)
     if needs_pairs(cands, floor.floors):
         log("the best single candidate leaves the residual above twice its floor: pairs")

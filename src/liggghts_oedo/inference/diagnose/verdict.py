@@ -19,8 +19,10 @@ the answer is "none" when the baseline is within twice its noise floor in some v
   realisations of the effect-free model, scored by the same rule over the same
   candidates and views;
 - a fit that halves a large miss and leaves several floors is not the missing physics,
-  however far its IC falls: the fall and what is left are judged in the same view, and
-  what is left decides between "none" and "unexplained" as it does for the baseline;
+  however far its IC falls: the fall and what is left are judged in the same view. The
+  floor it must reach is that of its own model (``Evidence.own_floors``): an effect
+  whose realisations scatter more than the baseline's (crushing: each packing breaks
+  its own grains) has its fit run on the other packings and the larger scatter counts;
 - "none" asks the baseline to fit in one view only: seating is the least reproducible
   part of a packing, and a control's own packing can miss by several floors as measured
   and fit with its toe mapped (the words then say so);
@@ -137,9 +139,11 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
                                                for v, x in views.items()]
     if reasons:
         reasons.append(f"noise alone falls this far in {p:.0%} of controls like this")
-    if not within_floor(d["after"], d["floor"]):
+    reach = c.floor_in(view, d["floor"])
+    short = not within_floor(d["after"], reach)
+    if short:
         reasons.append(f"it leaves {d['after']:.2%} in the {view} view, "
-                       f"{d['after'] / d['floor']:.1f} x its floor of {d['floor']:.2%}: it does "
+                       f"{d['after'] / reach:.1f} x its floor of {reach:.2%}: it does "
                        "not close the gap")
     if c.evidence.signature_score < SIGNATURE_VETO:
         reasons.append(f"its signature contradicts the lab (score "
@@ -151,7 +155,8 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
         f"IC {d['aic']:+.1f} in the {view} view (curve {d['curve']:+.1f}, features "
         f"{d['features']:+.1f}, {c.fit.added_parameters} parameter(s)), below "
         f"{threshold:+.1f}: noise alone falls this far in {p:.1%} of controls like this")
-    return replace(c, judgement=replace(c.judgement, significant=not reasons, why=why))
+    return replace(c, judgement=replace(c.judgement, significant=not reasons, why=why,
+                                        short_of_floor=short and len(reasons) == 1))
 
 
 def verdict_of(ranked: list, e0s: dict, floors: dict) -> str:
