@@ -383,6 +383,10 @@ def test_own_floors_are_measured_for_the_singles_short_of_the_floor_alone(monkey
     assert said == ["  particle_crushing: the floor of its own model in the measured view "
                     "9.85% (the baseline's 3.12%)"]
     assert judge(out, e0, floor, dof=3)[0] == "particle_crushing"
+    # a named candidate with a lower IC: the short one could not change the verdict
+    named = judge(cands + [viewed("contact_plasticity", 0.040, 0.040)], e0, floor, dof=3)[1]
+    asked.clear()
+    assert run.with_own_floors(named, fitter, None)[1] == 0 and asked == []
 
 
 def test_the_floor_of_a_model_takes_the_larger_packing_scatter():

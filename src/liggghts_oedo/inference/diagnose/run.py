@@ -272,10 +272,14 @@ def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
 
 
 def with_own_floors(cands: list, fitter: CandidateFitter, executor) -> tuple[list, int]:
-    """(the candidates, each one the rule refuses only for what it leaves given the floor
-    of its own model, :func:`own_floors`; the compressions that took)."""
+    """(the candidates, each one the rule refuses only for what it leaves, and that ranks
+    above every named one, given the floor of its own model, :func:`own_floors`; the
+    compressions that took)."""
+    named = min((c.aic for c in cands if c.significant), default=float("inf"))
+    # those that could change the verdict: below the best one named; a pair carries its
+    # first effect's evidence
     short = [c for c in cands if c.judgement is not None and c.judgement.short_of_floor
-             and PAIR not in c.effect]     # a pair carries its first effect's evidence
+             and PAIR not in c.effect and c.aic < named]
     if not short:
         return cands, 0
     jobs = getattr(executor, "jobs", 1) if executor is not None else 1
