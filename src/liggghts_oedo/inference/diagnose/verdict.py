@@ -2,11 +2,11 @@
 
 **The rule, in one sentence.** An effect is named when its fit lowers the information
 criterion IC = nu (error / noise floor)^2 + chi2_features + 2 k below the baseline's by
-more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its fit comes
-within twice the noise floor (WITHIN) in the view it is scored in, its signature does not
-contradict the lab and it is not fitted to the value at which it does nothing; otherwise
-the answer is "none" when the baseline is within twice its noise floor in some view and
-"unexplained" when it is not.
+more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its fit
+comes within twice its model's noise floor (WITHIN) in the view it is scored in, its
+signature does not contradict the lab and it is not fitted to the value at which it does
+nothing; otherwise the answer is "none" when the baseline is within twice its noise floor
+in some view and "unexplained" when it is not.
 
 - nu is the independent evidence a curve error holds (:func:`.floor.misfit_dof`,
   measured from the scatter between the diagnosis' own packings): a realisation of the
