@@ -141,6 +141,7 @@ class Candidate:
                 "signature_score": ev.signature_score, "significant": self.significant,
                 "feature_evidence": ev.feature_evidence, "feature_note": ev.feature_note,
                 "feature_chi2_change": ev.feature_chi2,
+                "own_floors": ev.own_floors,
                 "run_errors": {k: {"error": v.run_error, "modulus": v.run_modulus}
                                for k, v in f.fits.items()},
                 "searched_bounds": f.searched,
