@@ -67,7 +67,7 @@ def read_dump(path, stresses=True):
     """(step, {id: (radius, s1, s2, s3)}) from a LIGGGHTS custom dump
     (stresses 0 when ``stresses`` is False: a dump of id and radius)."""
     with open(path) as fh:
-        lines = fh.read().split("\n")     # LIGGGHTS ends lines with "\n" only
+        lines = fh.read().splitlines()
     step = None
     rows = {}
     i = 0
