@@ -1,12 +1,8 @@
-"""Diagnosis of the missing physics.
-
-Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
-rule, feature evidence); one real diagnosis of a strong hidden apparatus
-compliance on the small specimen's own packing runs by default (on another
-packing it is in the slow set); the full set of hidden-effect
-data sets (1,200 spheres, one per catalogue effect that acts within one curve, plus a
-control) is slow: ``pytest -m slow tests/test_diagnose.py``; the size-dependent modulus,
-which shows only across specimens, has its sets in tests/test_across.py. (slow studies)"""
+"""Diagnosis of the missing physics, the slow studies: the hidden-effect data sets
+(1,200 spheres, a lab from another packing, one set per catalogue effect that acts within
+one curve, plus a control), ``pytest -m slow tests/slow/test_diagnose.py``. The
+size-dependent modulus, which shows only across specimens, has its sets in
+tests/slow/test_across.py; the default real subset is tests/engine/test_diagnose.py."""
 
 
 from __future__ import annotations

@@ -1,12 +1,7 @@
-"""Diagnosis of the missing physics.
-
-Fast tests check the pieces without LIGGGHTS (noise estimate, the verdict
-rule, feature evidence); one real diagnosis of a strong hidden apparatus
-compliance on the small specimen's own packing runs by default (on another
-packing it is in the slow set); the full set of hidden-effect
-data sets (1,200 spheres, one per catalogue effect that acts within one curve, plus a
-control) is slow: ``pytest -m slow tests/test_diagnose.py``; the size-dependent modulus,
-which shows only across specimens, has its sets in tests/test_across.py."""
+"""Diagnosis of the missing physics, the pieces without LIGGGHTS: the noise estimate,
+the verdict rule, feature evidence, fits on stand-in curves. The real diagnoses are in
+tests/engine/test_diagnose.py (one, by default) and tests/slow/test_diagnose.py (the
+hidden-effect sets); across specimens in tests/slow/test_across.py."""
 
 
 from __future__ import annotations
