@@ -68,10 +68,11 @@ DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
 
 
 def cand(name, after, sig=0.5, evidence=0.0, note="", parameters=None, added=1, views=None,
-         fits=None, baseline_views=None, chi2=None):
+         fits=None, baseline_views=None, chi2=None, own_floors=None):
     return Candidate(name, Fit(0.0, after, parameters or {}, added, views or {}, fits or {}),
                      Evidence(signature_score=sig, feature_evidence=evidence, feature_note=note,
-                              feature_chi2=chi2 or {}, baseline_views=baseline_views or {}))
+                              feature_chi2=chi2 or {}, baseline_views=baseline_views or {},
+                              own_floors=own_floors or {}))
 
 
 def viewed(name, measured, toe, **kw):
@@ -334,10 +335,13 @@ def test_an_unknown_effect_names_the_closest(tmp_path):
 
 
 def test_a_candidate_is_asked_to_reach_the_floor_of_its_own_model():
-    """Crushing: every packing breaks its own grains, so the truth itself misses another
-    packing's curve by several of the baseline's floors. A crushing fit leaving 2.6 of
-    them is refused for that alone (short_of_floor); given the floor its own model shows
-    on the other packings it is named. A larger own floor never lowers what is asked."""
+    """Crushing: every packing breaks its own grains, so the truth itself missed another
+    packing's curve by 9.65 % (a pair misfit: a scatter of 6.8 %, 7.36 % with the lab's
+    2.77 % noise) against the baseline's floor of 3.12 %. A crushing fit leaving 2.6 of
+    the baseline's floors is refused for that alone (short_of_floor); judged in its own
+    model's floor it is named. On the Hooke lab a crushing fit took 11.56 % to 8.92 %
+    with an own floor of 8.57 %: a fall its own scatter gives by luck, not named. A
+    larger own floor never lowers what is asked."""
     e0 = {"measured": 0.2399, "toe": 0.1445}
     floor = {"measured": 0.0312, "toe": 0.0288}
     crushing = viewed("particle_crushing", 0.0826, 0.0900)
@@ -345,11 +349,16 @@ def test_a_candidate_is_asked_to_reach_the_floor_of_its_own_model():
     assert verdict == "unexplained" and judged.judgement.short_of_floor
     assert "2.6 x its floor of 3.12%" in judged.why
     own = replace(crushing, evidence=replace(crushing.evidence,
-                                             own_floors={"measured": 0.0985}))
+                                             own_floors={"measured": 0.0736, "toe": 0.0700}))
     verdict, [judged] = judge([own], e0, floor, dof=3)
     assert verdict == "particle_crushing" and not judged.judgement.short_of_floor
-    assert own.floor_in("measured", 0.0312) == 0.0985
-    assert own.floor_in("toe", 0.0288) == 0.0288
+    assert own.floor_in("measured", 0.0312) == 0.0736
+    hooke = viewed("particle_crushing", 0.0892, 0.0174,
+                   own_floors={"measured": 0.0857, "toe": 0.0800})
+    verdict, [judged] = judge([hooke], {"measured": 0.1156, "toe": 0.0209},
+                              {"measured": 0.0144, "toe": 0.0122}, dof=3)
+    assert verdict == "none" and judged.aic > -5 and "not below" in judged.why
+    assert own.floor_in("toe", 0.0288) == 0.0700 and own.floor_in("x", 0.0288) == 0.0288
     assert own.floor_in("measured", 0.2) == 0.2
     # refused for its signature as well: not short of the floor alone, no runs asked
     vetoed = viewed("particle_crushing", 0.0826, 0.0900, sig=-0.9)
@@ -368,15 +377,17 @@ def test_own_floors_are_measured_for_the_singles_short_of_the_floor_alone(monkey
                   e0, floor, dof=3)[1]
     asked, said = [], []
     monkeypatch.setattr(run, "own_floors",
-                        lambda c, fitter: (asked.append(c.effect) or ({"measured": 0.0985}, 2)))
+                        lambda c, fitter: (asked.append(c.effect)
+                                           or ({"measured": 0.0736, "toe": 0.07}, 2)))
     fitter = SimpleNamespace(log=said.append, floor=SimpleNamespace(floors=floor))
     out, spent = run.with_own_floors(cands, fitter, None)
     assert asked == ["particle_crushing"] and spent == 2
     got = {c.effect: c.evidence.own_floors for c in out}
-    assert got == {"particle_crushing": {"measured": 0.0985}, "wall_friction": {},
+    assert got == {"particle_crushing": {"measured": 0.0736, "toe": 0.07}, "wall_friction": {},
                    "particle_crushing+bedding": {}}
     assert said == ["  particle_crushing: the floor of its own model in the measured view "
-                    "9.85% (the baseline's 3.12%)"]
+                    "7.36% (the baseline's 3.12%)", "  particle_crushing: the floor of its own "
+                    "model in the toe view 7.00% (the baseline's 2.88%)"]
     assert judge(out, e0, floor, dof=3)[0] == "particle_crushing"
     # a named candidate with a lower IC: the short one could not change the verdict
     named = judge(cands + [viewed("contact_plasticity", 0.040, 0.040)], e0, floor, dof=3)[1]

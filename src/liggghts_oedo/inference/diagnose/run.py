@@ -247,9 +247,10 @@ class CandidateFitter:
 def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
     """(view -> the floor of the candidate's own model, the compressions it took): its
     fitted run in its judged view made again on each of the baseline's other packings
-    (seeds), each profiled against that run as :func:`.floor.noise_floor` profiles the
-    baseline's seeds (one compression a seed, side by side). Empty for an effect on the
-    curve alone, whose scatter is the baseline's."""
+    (seeds), each profiled against that run in every view as :func:`.floor.noise_floor`
+    profiles the baseline's seeds (one compression a seed, side by side): the scatter of
+    its model near its fit, whichever view it is then scored in. Empty for an effect on
+    the curve alone, whose scatter is the baseline's."""
     view, base = c.view, fitter.base
     vf = c.fit.fits.get(view)
     if not CATALOGUE[c.effect].needs_dem or vf is None or vf.run_modulus is None:
@@ -265,10 +266,10 @@ def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
     ref = curve_as_lab(best.result.curve, fitter.lab, f"{c.effect} fit")
     E = vf.run_modulus
     exponent = fitter.profiles.exponent
-    misfit = [profile_run(e, ref, exponent, E, toe=(view == "toe"),
-                          span=(E / PROFILE_LOCAL, E * PROFILE_LOCAL))[1]
-              for e in seeds if e.result is not None]
-    return fitter.floor.of_model({view: misfit}), spent
+    misfit = {v: [profile_run(e, ref, exponent, E, toe=(v == "toe"),
+                              span=(E / PROFILE_LOCAL, E * PROFILE_LOCAL))[1]
+                  for e in seeds if e.result is not None] for v in VIEWS}
+    return fitter.floor.of_model(misfit), spent
 
 
 def with_own_floors(cands: list, fitter: CandidateFitter, executor) -> tuple[list, int]:

@@ -20,9 +20,11 @@ in some view and "unexplained" when it is not.
   candidates and views;
 - a fit that halves a large miss and leaves several floors is not the missing physics,
   however far its IC falls: the fall and what is left are judged in the same view. The
-  floor it must reach is that of its own model (``Evidence.own_floors``): an effect
+  floor it is judged in is that of its own model (``Evidence.own_floors``): an effect
   whose realisations scatter more than the baseline's (crushing: each packing breaks
-  its own grains) has its fit run on the other packings and the larger scatter counts;
+  its own grains) has its fit run on the other packings, and the larger scatter is the
+  unit of both what it leaves and how far it falls (a model that scatters widely can
+  fall far by luck);
 - "none" asks the baseline to fit in one view only: seating is the least reproducible
   part of a packing, and a control's own packing can miss by several floors as measured
   and fit with its toe mapped (the words then say so);
@@ -88,14 +90,15 @@ def as_views(x, views) -> dict:
 
 def per_view(c: Candidate, e0s: dict, floors: dict, dofs: dict) -> dict:
     """view -> {before, after, floor, dof, curve, features, aic}: the IC change against
-    the baseline and its parts, for each view with finite errors."""
+    the baseline and its parts, for each view with finite errors, in units of the
+    candidate's floor (its own model's where larger, :meth:`.Candidate.floor_in`)."""
     out = {}
     for v, b in e0s.items():
         b = c.evidence.baseline_views.get(v, b)
         a = c.error_in(v)
         if a is None or not math.isfinite(a) or not math.isfinite(b):
             continue
-        f, nu = floors[v], dofs[v]
+        f, nu = c.floor_in(v, floors[v]), dofs[v]
         curve = nu * ((a / f) ** 2 - (b / f) ** 2)
         feats = c.evidence.feature_chi2.get(v, 0.0)
         out[v] = {"before": b, "after": a, "floor": f, "dof": nu, "curve": curve,
@@ -139,12 +142,11 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
                                                for v, x in views.items()]
     if reasons:
         reasons.append(f"noise alone falls this far in {p:.0%} of controls like this")
-    reach = c.floor_in(view, d["floor"])
-    short = not within_floor(d["after"], reach)
+    short = not within_floor(d["after"], d["floor"])
     if short:
         reasons.append(f"it leaves {d['after']:.2%} in the {view} view, "
-                       f"{d['after'] / reach:.1f} x its floor of {reach:.2%}: it does "
-                       "not close the gap")
+                       f"{d['after'] / d['floor']:.1f} x its floor of {d['floor']:.2%}: it "
+                       "does not close the gap")
     if c.evidence.signature_score < SIGNATURE_VETO:
         reasons.append(f"its signature contradicts the lab (score "
                        f"{c.evidence.signature_score:+.2f})")
