@@ -395,6 +395,58 @@ def test_own_floors_are_measured_for_the_singles_short_of_the_floor_alone(monkey
     assert run.with_own_floors(named, fitter, None)[1] == 0 and asked == []
 
 
+class StandInObjective:
+    """A candidate's objective without LIGGGHTS: each run's curve is a stand-in whose
+    plastic part is set by its packing seed (another packing, another curve)."""
+
+    def __init__(self, plastic_of_seed):
+        self.plastic_of_seed, self.history, self.rejected = plastic_of_seed, [], {}
+
+    @property
+    def compressions(self):
+        return len(self.history)
+
+    def evaluate(self, vals):
+        curve = stand_in_curve(vals[E_KEY], self.plastic_of_seed(vals.get("packing.seed")))
+        ev = SimpleNamespace(values=dict(vals), result=SimpleNamespace(curve=curve))
+        self.history.append(ev)
+        return ev
+
+    def evaluate_each(self, batch, on_failure=None):
+        return [self.evaluate(v) for v in batch]
+
+
+@pytest.mark.parametrize("scatter", [0.0, 0.3])
+def test_own_floors_profile_the_fit_on_the_other_packings(tmp_path, monkeypatch, scatter):
+    """own_floors remakes the candidate's fitted run on each seed packing and profiles it
+    against that run in both views: packings that give the same curve leave the
+    baseline's floor; packings that differ raise it, and their runs are counted."""
+    import liggghts_oedo.inference.diagnose.run as run
+    lab = stand_in_lab(tmp_path, E_true=30e9)
+    seeds = [{"packing.seed": 2000}, {"packing.seed": 3000}]
+    monkeypatch.setattr(run, "candidate_objective", lambda *a: StandInObjective(
+        lambda seed: 0.0 if seed is None else scatter * (seed / 1000 - 1)))
+    floor = SimpleNamespace(lab=0.003, packing={"measured": 0.01, "toe": 0.008},
+                            floors={"measured": 0.0104, "toe": 0.0085})
+    floor.of_model = lambda m: NoiseFloor.of_model(floor, m)
+    fitter = SimpleNamespace(base=SimpleNamespace(case=Case.load(SMALL_CASE),
+                                                  seed_values=seeds),
+                             lab=lab, runner=None, log=lambda *a: None, floor=floor,
+                             profiles=SimpleNamespace(exponent=-2 / 3))
+    key = "effects.contact_plasticity.plasticity_ratio"
+    c = judge([viewed("contact_plasticity", 0.05, 0.05, fits={
+        v: ViewFit({E_KEY: 30e9, key: 0.3}, run_modulus=30e9) for v in ("measured", "toe")})],
+        {"measured": 0.2, "toe": 0.2}, floor.floors, dof=3)[1][0]
+    got, spent = run.own_floors(c, fitter)
+    assert spent == 2 and set(got) == {"measured", "toe"}
+    if scatter == 0.0:
+        assert got == {"measured": pytest.approx(0.0104, abs=1e-4),
+                       "toe": pytest.approx(0.0085, abs=1e-4)}
+    else:
+        assert got["measured"] > 0.02 and got["toe"] > 0.02, got
+    assert run.own_floors(replace(c, effect="apparatus_compliance"), fitter) == ({}, 0)
+
+
 def test_the_floor_of_a_model_takes_the_larger_packing_scatter():
     f = SimpleNamespace(lab=0.003, packing={"measured": 0.01, "toe": 0.02})
     got = NoiseFloor.of_model(f, {"measured": [0.05 * math.sqrt(2)], "toe": [0.001], "x": []})
