@@ -16,7 +16,11 @@ a sparse insertion, a cell 1.25 times wider), with 0.4 % noise:
 
 `diagnose` then runs on each lab from the case (25 GPa, the whole catalogue), all labs
 sharing one run store (the baseline's packings are the case's, the same for every lab).
-A lab whose diagnosis.json is in the work directory is not diagnosed again.
+A lab whose diagnosis.json is in the work directory is not diagnosed again, unless
+``--rejudge``: then its record moves aside (diagnosis.rule-CODE.*, CODE the commit that
+made it) and the lab is diagnosed anew by this code, its runs found again in the store;
+the new record keeps the first diagnosis' minutes (``first_minutes``). Each record names
+the commit that made it (``code``).
 
 Printed: the confusion matrix (rows truth, columns verdict), the false-positive rate on
 controls (an effect named where there is none), the share of labs whose verdict is
@@ -29,6 +33,7 @@ import argparse
 import json
 import shlex
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -111,6 +116,8 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", type=noise_option, default="0.4%")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
+    ap.add_argument("--rejudge", action="store_true",
+                    help="diagnose again the labs already diagnosed (module doc)")
     args = ap.parse_args(argv)
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_confusion_"))
     work.mkdir(parents=True, exist_ok=True)
@@ -134,6 +141,7 @@ def main(argv=None) -> int:
         folder = work / label.replace(":", "_").replace("+", "_and_")
         out = folder / "diagnosis.json"
         truth_case, variant = lab_case(case, k, label, effects)
+        first = set_aside(folder) if args.rejudge and out.exists() else None
         if not out.exists():
             folder.mkdir(parents=True, exist_ok=True)
             lab_dir = folder / "lab"
@@ -150,6 +158,9 @@ def main(argv=None) -> int:
                 executor.close()
             record = diag.to_json()
             record["variant"] = variant
+            record["code"] = code_commit()
+            record["first_minutes"] = (first.get("first_minutes", first["minutes"]) if first
+                                       else record["minutes"])
             out.write_text(json.dumps(record, indent=1, default=float) + "\n")
             (folder / "diagnosis.txt").write_text(diag.describe() + "\n")
         d = json.loads(out.read_text())
@@ -158,7 +169,7 @@ def main(argv=None) -> int:
                 if best and d["verdict"] not in NO_EFFECT and best["error_after"] else None)
         rows.append({"label": label, "truth": truth_of(label), "verdict": d["verdict"],
                      "variant": d.get("variant", variant), "runs": d["runs"],
-                     "minutes": d["minutes"], "fall": fall,
+                     "minutes": d.get("first_minutes", d["minutes"]), "fall": fall,
                      "fp_rate": d.get("false_positive_rate")})
         r = rows[-1]
         print(f"  {label:<42} {r['variant']:<16} verdict {r['verdict']:<30} "
@@ -166,6 +177,30 @@ def main(argv=None) -> int:
               f"{r['runs']} compressions, {r['minutes']:.1f} min", flush=True)
     report(rows)
     return 0
+
+
+def code_commit() -> str:
+    """The commit of the code a record is made by ("+dirty" with uncommitted changes)."""
+    def git(*a):
+        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True,
+                              text=True).stdout.strip()
+    head = git("rev-parse", "--short", "HEAD") or "unknown"
+    return head + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def set_aside(folder: Path) -> dict:
+    """Move a lab's diagnosis record aside (diagnosis.rule-CODE.*, never over another
+    file) and return it."""
+    record = json.loads((folder / "diagnosis.json").read_text())
+    tag = f"rule-{record.get('code', 'unknown')}"
+    n = 1
+    while any((folder / f"diagnosis.{tag}.{x}").exists() for x in ("json", "txt", "log")):
+        n += 1
+        tag = f"rule-{record.get('code', 'unknown')}-{n}"
+    for x in ("json", "txt", "log"):
+        if (folder / f"diagnosis.{x}").exists():
+            (folder / f"diagnosis.{x}").rename(folder / f"diagnosis.{tag}.{x}")
+    return record
 
 
 def report(rows: list) -> None:
