@@ -424,7 +424,8 @@ def test_own_floors_profile_the_fit_on_the_other_packings(tmp_path, monkeypatch,
     import liggghts_oedo.inference.diagnose.run as run
     lab = stand_in_lab(tmp_path, E_true=30e9)
     seeds = [{"packing.seed": 2000}, {"packing.seed": 3000}]
-    monkeypatch.setattr(run, "candidate_objective", lambda *a: StandInObjective(
+    import liggghts_oedo.inference.diagnose.fit as fit
+    monkeypatch.setattr(fit, "candidate_objective", lambda *a: StandInObjective(
         lambda seed: 0.0 if seed is None else scatter * (seed / 1000 - 1)))
     floor = SimpleNamespace(lab=0.003, packing={"measured": 0.01, "toe": 0.008},
                             floors={"measured": 0.0104, "toe": 0.0085})

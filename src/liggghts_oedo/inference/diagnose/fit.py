@@ -96,6 +96,14 @@ def candidate_objective(name: str, case: Case, lab: LabTest, runner: Runner) -> 
                         pack_dir=None if CATALOGUE[name].affects_packing else runner.pack_dir)
 
 
+def fitted_run(name: str, vf: ViewFit, base_case: Case, lab: LabTest, runner: Runner):
+    """(the objective, the values) of a DEM candidate's best run in one view: its strength
+    at the modulus that run was made at (found again in the run store)."""
+    case, key, _ = strength_parameter(name, base_case, lab)
+    return (candidate_objective(name, case, lab, runner),
+            {E_KEY: vf.run_modulus, key: vf.parameters[key]})
+
+
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, runner: Runner,
                *, E_start: float | None = None, features: FeatureTarget | None = None,
                profiles: Profiles | None = None, log=print) -> Fit:

@@ -58,6 +58,16 @@ def realisation_scatter(evs, lab, exponent, pairs_within: float = 1.25) -> dict:
     return out
 
 
+def against_run(runs: list, best_run, lab, exponent, E: float, label: str) -> dict:
+    """view -> [(modulus, misfit)] of each of ``runs`` (other packings) profiled within
+    PROFILE_LOCAL of E against ``best_run`` posing as the lab: how far another
+    realisation of the same model lies from it."""
+    ref = curve_as_lab(best_run.result.curve, lab, label)
+    return {v: [profile_run(e, ref, exponent, E, toe=(v == "toe"),
+                            span=(E / PROFILE_LOCAL, E * PROFILE_LOCAL)) for e in runs]
+            for v in VIEWS}
+
+
 def pair_rms(misfits) -> float:
     """The scatter of one realisation from misfits between pairs of them (0 for none)."""
     return float(np.sqrt(np.mean(np.square(misfits))) / math.sqrt(2)) if misfits else 0.0
@@ -186,13 +196,12 @@ def noise_floor(lab: LabTest, best_run, baseline_runs: list, seed_runs: list, ex
     calibration would give it: the scatter calibration cannot absorb is the noise; the
     baseline's own reruns at nearby moduli are pooled with them."""
     sigma_lab, rho = lab_noise(lab)
-    ref_lab = curve_as_lab(best_run.result.curve, lab, "baseline packing")
+    seed_fits = against_run(seed_runs, best_run, lab, exponent, E0, "baseline packing")
     reruns = realisation_scatter([e for e in baseline_runs if e.result is not None], lab,
                                  exponent)
     packs, floors, seeds, rerun, lnE, pairs = {}, {}, {}, {}, {}, {}
     for v in VIEWS:
-        fits = [profile_run(e, ref_lab, exponent, E0, toe=(v == "toe"),
-                            span=(E0 / PROFILE_LOCAL, E0 * PROFILE_LOCAL)) for e in seed_runs]
+        fits = seed_fits[v]
         d = [err for _, err in fits]
         seeds[v], rerun[v] = pair_rms(d), pair_rms(reruns[v])
         # the modulus another packing calibrates to, against the baseline packing's: the

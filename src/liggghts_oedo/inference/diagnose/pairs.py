@@ -29,7 +29,7 @@ from liggghts_oedo.inference.diagnose.features import feature_chi2
 from liggghts_oedo.inference.diagnose.fit import (
     PostprocessedFit,
     Runner,
-    candidate_objective,
+    fitted_run,
 )
 from liggghts_oedo.inference.diagnose.strength import (
     strength_parameter,
@@ -77,8 +77,8 @@ def first_runs(a: Candidate, base_case, lab: LabTest, runner: Runner, baseline_r
     vf = a.fit.fits.get(view)
     if vf is None or vf.run_modulus is None:
         return []
-    case, key, _ = strength_parameter(a.effect, base_case, lab)
-    ev = candidate_objective(a.effect, case, lab, runner).evaluate({E_KEY: vf.run_modulus, key: vf.parameters[key]})
+    obj, vals = fitted_run(a.effect, vf, base_case, lab, runner)
+    ev = obj.evaluate(vals)
     return [ev] if ev.result is not None else []
 
 

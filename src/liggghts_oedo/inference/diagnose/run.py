@@ -49,11 +49,11 @@ from liggghts_oedo.inference.diagnose.features import (
 from liggghts_oedo.inference.diagnose.fit import (
     FeatureTarget,
     Runner,
-    candidate_objective,
     evaluate_batch,
     fit_effect,
+    fitted_run,
 )
-from liggghts_oedo.inference.diagnose.floor import NoiseFloor, noise_floor
+from liggghts_oedo.inference.diagnose.floor import NoiseFloor, against_run, noise_floor
 from liggghts_oedo.inference.diagnose.pairs import needs_pairs, pair_candidates
 from liggghts_oedo.inference.diagnose.report import Diagnosis
 from liggghts_oedo.inference.diagnose.strength import grid_values, strength_parameter
@@ -69,8 +69,6 @@ from liggghts_oedo.inference.diagnose.views import (
     PROFILE_LOCAL,
     VIEWS,
     Profiles,
-    curve_as_lab,
-    profile_run,
 )
 from liggghts_oedo.lab.format import LabTest, case_from_lab
 
@@ -255,21 +253,15 @@ def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
     vf = c.fit.fits.get(view)
     if not CATALOGUE[c.effect].needs_dem or vf is None or vf.run_modulus is None:
         return {}, 0
-    case, key, _ = strength_parameter(c.effect, base.case, fitter.lab)
-    obj = candidate_objective(c.effect, case, fitter.lab, fitter.runner)
-    vals = {E_KEY: vf.run_modulus, key: vf.parameters[key]}
+    obj, vals = fitted_run(c.effect, vf, base.case, fitter.lab, fitter.runner)
     best = obj.evaluate(vals)
     seeds = evaluate_batch(obj, [{**vals, **s} for s in base.seed_values], fitter.log)
     spent = obj.compressions - 1        # its best run is among its fit's already
     if best.result is None:
         return {}, spent
-    ref = curve_as_lab(best.result.curve, fitter.lab, f"{c.effect} fit")
-    E = vf.run_modulus
-    exponent = fitter.profiles.exponent
-    misfit = {v: [profile_run(e, ref, exponent, E, toe=(v == "toe"),
-                              span=(E / PROFILE_LOCAL, E * PROFILE_LOCAL))[1]
-                  for e in seeds if e.result is not None] for v in VIEWS}
-    return fitter.floor.of_model(misfit), spent
+    fits = against_run([e for e in seeds if e.result is not None], best, fitter.lab,
+                       fitter.profiles.exponent, vf.run_modulus, f"{c.effect} fit")
+    return fitter.floor.of_model({v: [err for _, err in f] for v, f in fits.items()}), spent
 
 
 def with_own_floors(cands: list, fitter: CandidateFitter, executor) -> tuple[list, int]:
