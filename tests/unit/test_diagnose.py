@@ -499,6 +499,22 @@ def test_the_next_strength_is_the_predicted_minimum_at_its_nearest_runs_modulus(
     assert GRID[1] + 0.03 < u < GRID[1] + 0.08 and E_next == 25e9
 
 
+def test_a_round_that_promises_less_than_one_runs_scatter_is_not_run():
+    """error^2 = 0.02^2 + (u - 0.6)^2 / 100: the best grid run (u = 1/2) is at 2.02 %,
+    the predicted best (u = 0.6) at 2.00 %: a promise of 0.02 %. A run there is a
+    lottery ticket when a run scatters by 0.5 % (its outcome is the packing's, not the
+    strength's); at 0.01 % scatter the promise is worth a run."""
+    rows = [(u, math.sqrt(0.02 ** 2 + (u - 0.6) ** 2 / 100), 20e9, {}) for u in GRID]
+    assert next_strength(rows, 0.0, 1 / 3, min_gain=0.005) == []
+    [(u, _)] = next_strength(rows, 0.0, 1 / 3, min_gain=0.0001)
+    assert u == pytest.approx(0.6, abs=0.005)
+    # a steep objective promises much (10 % at the best grid run, half that predicted
+    # nearer 0.6) and is run at any realistic scatter
+    steep = [(u, math.sqrt(0.01 ** 2 + (u - 0.6) ** 2), 20e9, {}) for u in GRID]
+    [(u, _)] = next_strength(steep, 0.0, 1 / 3, min_gain=0.005)
+    assert 0.53 < u <= 0.6
+
+
 def test_a_feature_that_moves_steadily_places_the_strength_where_the_curve_cannot():
     """Contact plasticity: the curve error is flat at the grid's middle
     and both ends nearly equal, while the permanent strain ratio, moving steadily with

@@ -7,7 +7,8 @@ over the modulus at fixed fabric (no extra run). A DEM candidate's strength is c
 the curve error together with the features the effect declares (each miss in packing
 scatters costing the noise floor per unit); that objective is predicted between the runs
 (:func:`.strength.next_strength`) and its predicted minimum run, in each view (one run
-for both when they nearly agree), FIT_ROUNDS times, and once more at a judged run's best
+for both when they nearly agree; none where it promises less than one run's packing
+scatter), up to FIT_ROUNDS times, and once more at a judged run's best
 modulus where that lies on the edge of its local span: the modulus moves by profiles,
 the strength by runs. The candidate's error in each view is that of its best run there,
 at that run's best modulus. Effects that need no DEM run (apparatus compliance) are
@@ -60,11 +61,13 @@ FIT_ROUNDS = 2                           # rounds of runs at the predicted best 
 @dataclass(frozen=True)
 class FeatureTarget:
     """What a DEM candidate's strength is chosen by besides the curve: the lab's curve
-    features, their packing scatter, and each view's noise floor (a feature miss of one
-    scatter costs as much as the floor)."""
+    features, their packing scatter, each view's noise floor (a feature miss of one
+    scatter costs as much as the floor), and each view's packing scatter of one run (a
+    round that promises less than it is not run: :func:`.strength.next_strength`)."""
     lab: dict
     scales: dict
     floors: dict
+    scatter: dict
 
 
 @dataclass(frozen=True)
@@ -176,7 +179,8 @@ class StrengthSearch:
                  self.misses(ev)) for ev in pool]
         w = self.features.floors[view] ** 2 if self.features else 0.0
         return next_strength(rows, w, GRID[1] - GRID[0],
-                             failed=[par.to_unit(f[key]) for f in self.failed])
+                             failed=[par.to_unit(f[key]) for f in self.failed],
+                             min_gain=self.features.scatter[view] if self.features else 0.0)
 
     def grid(self, obj: LabObjective, E0: float, E1: float, log) -> list:
         """The grid runs: at the baseline's modulus, and at the case's own as well where
@@ -192,15 +196,17 @@ class StrengthSearch:
                                     for g in grid_values(self.par, self.key)], log, self.failed)
 
     def rounds(self, obj: LabObjective, pool: list, lead: int, log) -> list:
-        """FIT_ROUNDS rounds of one run at each view's predicted best strength (one for
-        both when they nearly agree), at a modulus a run was made at; then one run at a
+        """Up to FIT_ROUNDS rounds of one run at each view's predicted best strength (one
+        for both when they nearly agree, none where it lies on a run or promises less than
+        one run's packing scatter), at a modulus a run was made at; then one run at a
         view's best run's best modulus where that sits on the edge of its local span."""
         name, key, par = self.name, self.key, self.par
         pool = list(pool)
         for k in range(FIT_ROUNDS):
             pairs = merged([p for v in VIEWS for p in self.placed(v, pool)])
             if not pairs:
-                log(f"    {name}: round {k + 1}: the predicted best lies on a run in both views")
+                log(f"    {name}: round {k + 1}: none, in each view the predicted best lies "
+                    "on a run or promises less than one run's packing scatter")
                 break
             obj.priority = 2 * (k + 1) + lead   # a later round waits for no other's grid
             log(f"    {name}: round {k + 1}: " + ", ".join(

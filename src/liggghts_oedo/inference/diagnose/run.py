@@ -221,7 +221,8 @@ class CandidateFitter:
                          base.runs if not CATALOGUE[name].needs_dem else [base.best],
                          self.runner, E_start=self.E_start, log=self.log,
                          profiles=self.profiles,
-                         features=FeatureTarget(self.lab_feats, floor.scales, floor.floors))
+                         features=FeatureTarget(self.lab_feats, floor.scales, floor.floors,
+                                                floor.packing))
         fit = replace(fit, error_before=self.e0)
         return Candidate(name, fit, self.evidence(name, fit))
 

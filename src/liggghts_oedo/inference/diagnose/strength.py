@@ -60,7 +60,7 @@ def _predicted_feature_misses(rows, grid):
 
 
 def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
-                  points: int = 401, failed=()) -> list:
+                  points: int = 401, failed=(), min_gain: float = 0.0) -> list:
     """Where a candidate's next run goes, from its runs in one view: rows of (unit
     strength, error at the profiled modulus, the modulus the run was made at, {feature:
     miss in packing scatters}) -> [(unit strength, modulus)], or [] when the best lies on
@@ -78,7 +78,12 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
 
     ``failed``: the unit strengths of runs that failed (a collapse short of the lab's
     stresses). A failure has no error to fit, and none is made up for it: it owns the
-    strengths nearer to it than to any run that finished, and no run is asked there."""
+    strengths nearer to it than to any run that finished, and no run is asked there.
+
+    ``min_gain``: the run is asked only where it promises to lower the objective (as an
+    error, the square root of the prediction) by more than this below its prediction at
+    the best of the runs' strengths: a smaller promise is a lottery ticket, whose outcome one
+    run's scatter decides, not the strength."""
     rows = [r for r in rows if math.isfinite(r[1])]
     if not rows:
         return []
@@ -104,6 +109,9 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
     u = float(grid[int(np.argmin(y + 1e-12 * top * np.abs(grid - u_best)))])
     nearest = float(us[int(np.argmin(np.abs(us - u)))])
     if abs(nearest - u) <= min_move * spacing:
+        return []
+    at_runs = float(min(y[int(np.argmin(np.abs(grid - r)))] for r in us))
+    if min_gain > 0 and math.sqrt(at_runs) - math.sqrt(float(np.min(y))) <= min_gain:
         return []
     return [(u, float(best[nearest][1]))]
 
