@@ -12,7 +12,7 @@
    in a fresh run store, ``--jobs`` compressions at once.
 
 Printed: the verdict, compressions and packings, the wall time against the target
-(20 min for 2,000 spheres and 5 candidates on 2 cores) as a ratio, and the LIGGGHTS
+(10 min for 2,000 spheres and 5 candidates on 2 cores) as a ratio, and the LIGGGHTS
 share: the summed wall time of the store's runs over jobs x the diagnosis wall time
 (what is not LIGGGHTS is Python: analysis, profiles, fits). The lab's own run is not
 counted. The machine is shared and noisy; the ratio is the result.
@@ -37,7 +37,7 @@ from liggghts_oedo.inference.diagnose import diagnose, timed_log  # noqa: E402
 from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.lab.synth import synth  # noqa: E402
 
-TARGET_MIN = 20.0
+TARGET_MIN = 10.0   # issue 21: 2,000 spheres, 5 candidates, 2 cores in at most 10 minutes
 CANDIDATES = ["wall_friction", "apparatus_compliance", "contact_plasticity", "particle_crushing",
               "rolling_resistance"]
 

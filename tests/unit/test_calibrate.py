@@ -127,6 +127,35 @@ def test_modulus_search_reaches_the_fine_grid_minimum_in_at_most_5_runs(tmp_path
         assert runs <= 3 and res.estimates[0] == pytest.approx(32e9, rel=0.01)
 
 
+@pytest.mark.parametrize("plastic", [0.0, 0.5])
+def test_a_settled_search_stops_early_and_leaves_realisations_near_its_estimate(tmp_path,
+                                                                            plastic):
+    """settle=5 %: the search stops once its estimate is within 5 % of a run that says so
+    too (well before the fine-grid minimum is pinned to 0.3 %), and the rest of its
+    budget goes to realisations DITHER apart around the estimate, off its runs."""
+    from liggghts_oedo.inference.calibrate import realisations
+    from liggghts_oedo.inference.calibrate.modulus import DITHER
+    lab = stand_in_lab(tmp_path, plastic=plastic, noise=0.004, seed=2)
+    full = search_modulus(StandInObjective(lab, plastic), KEY, start=25e9, max_runs=5,
+                          log=lambda *a: None)
+    obj = StandInObjective(lab, plastic)
+    res = search_modulus(obj, KEY, start=25e9, max_runs=5, settle=0.05, log=lambda *a: None)
+    assert res.settled and "settled" in res.steps[-1].why
+    assert len(obj.history) < len(full.evaluations)
+    est = res.surrogate_value
+    assert est == pytest.approx(full.value, rel=0.05)
+    more = realisations(res, 5 - len(obj.history))
+    assert len(more) == 5 - len(obj.history)
+    ran = [e.values[KEY] for e in obj.history]
+    assert all(min(abs(math.log(x / r)) for r in ran) > 0.003 for x in more)
+    assert all(abs(math.log(x / est)) <= 0.05 for x in more)
+    assert len(set(more)) == len(more)
+    assert any(x == pytest.approx(est * (1 + DITHER), rel=1e-3) or
+               x == pytest.approx(est * (1 - DITHER), rel=1e-3) for x in more)
+    # without settle nothing changes: the search is the one above
+    assert not full.settled
+
+
 def test_toe_reference_is_the_lab_strain_at_a_fifth_of_the_peak(tmp_path):
     lab = stand_in_lab(tmp_path)
     toe = toe_reference(lab)

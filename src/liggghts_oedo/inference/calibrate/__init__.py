@@ -26,6 +26,7 @@ from liggghts_oedo.inference.calibrate.modulus import (
     SearchResult,
     Step,
     Surrogate,
+    realisations,
     scaled_curve,
     search_modulus,
 )
@@ -56,5 +57,5 @@ __all__ = [
     "NMResult", "PackingSearch", "PackingTrial", "Parameter", "Prediction", "SearchResult",
     "Sensitivity", "Step", "Surrogate", "calibrate", "is_packing_key", "make_parameter",
     "modulus_exponent", "nelder_mead", "parse_grid", "plot_sweep", "probe_case", "rise_note", "matches_porosity",
-    "scaled_curve", "search_modulus", "search_packing_friction", "sweep", "tidy",
+    "realisations", "scaled_curve", "search_modulus", "search_packing_friction", "sweep", "tidy",
 ]

@@ -149,12 +149,13 @@ class SearchResult:
     steps: list[Step] = field(default_factory=list)       # proposed values and why
     converged: bool = False
     invalid: list = field(default_factory=list)   # moduli whose run failed the energy gate
+    settled: bool = False     # stopped by ``settle``: the remaining runs are realisations
 
 
 def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus",
                    start: float | None = None, bounds: tuple | None = None,
                    max_runs: int = 5, rel_tol: float = 0.003, first: Evaluation | None = None,
-                   log=print) -> SearchResult:
+                   settle: float | None = None, log=print) -> SearchResult:
     """Find the modulus that brings the model closest to the lab (see the module doc).
 
     Every run k gives two fixed-fabric predictions, each a bracket on a log
@@ -189,6 +190,11 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
     final estimate.
 
     first: an evaluation already made at the start value (it is reused).
+
+    settle: stop (``settled``) once the estimate is within this factor (in log modulus)
+    of a run whose own local prediction is too: for a caller that judges every run at
+    its own best modulus at fixed fabric, further steps only draw realisations, which it
+    can run side by side (:func:`realisations`).
     """
     case = objective.case
     key = case.resolve_key(key)
@@ -198,7 +204,7 @@ def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus"
                                "contact model; use the general search (nelder_mead)")
     par = make_parameter(case, key, *(bounds or (None, None)))
     start = tidy(start if start is not None else case.get(key))
-    search = _ModulusSearch(objective, par, exponent, rel_tol, max_runs, log)
+    search = _ModulusSearch(objective, par, exponent, rel_tol, max_runs, log, settle)
     if first is not None and math.isclose(first.values.get(key, case.get(key)), start,
                                           rel_tol=1e-9):
         search.add(first.with_value(key, start), Step(start, "start"))
@@ -211,9 +217,11 @@ class _ModulusSearch:
     """The state of one modulus search: its runs, their predictions, its steps."""
 
     def __init__(self, objective: LabObjective, par: Parameter, exponent: float,
-                 rel_tol: float, max_runs: int, log):
+                 rel_tol: float, max_runs: int, log, settle: float | None = None):
         self.objective, self.par, self.key = objective, par, par.key
         self.rel_tol, self.max_runs, self.log = rel_tol, max_runs, log
+        self.settle = settle
+        self.stopped_settled = False
         self.toe_sur = Surrogate([], self.key, exponent, objective.lab, objective.modulus_range,
                                  toe=True)
         self.loc_sur = Surrogate([], self.key, exponent, objective.lab, objective.modulus_range,
@@ -285,6 +293,11 @@ class _ModulusSearch:
                 abs(math.log(self.estimates[-1] / self.estimates[-2])) <= STABLE:
             self.converged = True
             return f"converged: the estimate moved less than {STABLE:.0%} with the last run"
+        if self.settle is not None and d <= self.settle and abs(math.log(
+                self.preds[i].local_value / self.evs[i].values[self.key])) <= self.settle:
+            self.stopped_settled = True
+            return (f"settled: within {self.settle:.0%} of a run whose own prediction is "
+                    "too; further runs are realisations")
         if len(self.evs) + len(self.invalid) >= self.max_runs:
             return "run budget spent"
         return None
@@ -340,7 +353,22 @@ class _ModulusSearch:
                             float(final), float(min(q.global_error for q in self.preds)),
                             [float(q.global_value) for q in self.preds],
                             [float(q.global_error) for q in self.preds], self.steps,
-                            self.converged, list(self.invalid))
+                            self.converged, list(self.invalid), self.stopped_settled)
+
+
+def realisations(result: SearchResult, n: int, rel_tol: float = 0.003) -> list[float]:
+    """n moduli near a search's estimate, DITHER apart (the estimate, then alternately
+    above and below it), each further than ``rel_tol`` from the search's runs: the
+    realisations a settled search leaves to run side by side."""
+    est = result.surrogate_value or result.value
+    taken = [e.values[result.key] for e in result.evaluations] + list(result.invalid)
+    out, k = [], 0
+    while len(out) < n:
+        x = tidy(est * (1 + DITHER * ((k + 1) // 2) * (1 if k % 2 else -1)))
+        k += 1
+        if all(abs(math.log(x / t)) > rel_tol for t in taken + out):
+            out.append(x)
+    return out
 
 
 def _weighted_median(values, weights) -> float:

@@ -2,7 +2,8 @@
 
 1. **Baseline.** The case (or the one built from the lab folder) is calibrated without
    effects: packing friction to the lab's initial porosity, then the particle modulus
-   (``calibrate.search_modulus``). Where it still fails is put in plain words.
+   (``calibrate.search_modulus``, stopped where it settles, its last runs realisations
+   beside the other seeds). Where it still fails is put in plain words.
 2. **Noise.** Lab noise and packing scatter, in both views (:mod:`.floor`).
 3. **Candidates.** Each effect's strength calibrated together with the modulus
    (:mod:`.fit`). A candidate whose signature contradicts the lab (score below
@@ -33,6 +34,7 @@ from liggghts_oedo.inference.calibrate import (
     LabObjective,
     make_parameter,
     modulus_exponent,
+    realisations,
     search_modulus,
     search_packing_friction,
     tidy,
@@ -72,6 +74,8 @@ from liggghts_oedo.inference.diagnose.views import (
 )
 from liggghts_oedo.lab.format import LabTest, case_from_lab
 
+SETTLE = 0.05   # the baseline's modulus search stops within 5 % (calibrate's LOCAL_RANGE)
+
 
 class DiagnosisError(OedoError, ValueError):
     pass
@@ -102,15 +106,16 @@ class BaselineRuns:
 
 @dataclass
 class Baseline:
-    """The baseline calibration: its objective, runs and best run, the calibrated case
-    and the packing-friction search (None when not fitted)."""
+    """The baseline calibration: its objective, runs and best run, the calibrated case,
+    the packing-friction search (None when not fitted), and the other seeds' values and
+    runs."""
     objective: LabObjective
     runs: list
     best: object
     case: Case
     porosity_search: object
     seed_values: list
-    prefetch: list
+    seed_runs: list
 
 
 def checked_effects(effects) -> list[str]:
@@ -129,20 +134,24 @@ def checked_effects(effects) -> list[str]:
 
 def calibrate_baseline(case: Case, lab: LabTest, names: list, runner: Runner, seeds: int,
                        packing_friction: bool, max_runs: int, log) -> Baseline:
-    """Packing friction to the lab's initial porosity, then the modulus. The modulus
-    search runs one compression at a time: the packings later steps need and the modulus
-    does not define are packed meanwhile by idle workers (the other seeds', then the
-    grids of the candidates that change the packing)."""
+    """Packing friction to the lab's initial porosity, then the modulus, then the other
+    seeds. The modulus search runs one compression at a time: the packings later steps
+    need and the modulus does not define are packed meanwhile by idle workers (the other
+    seeds', then the grids of the candidates that change the packing). Every error the
+    diagnosis judges is a run's at its own best modulus at fixed fabric, so the search
+    stops once it settles within SETTLE of a run: the rest of its ``max_runs`` are
+    realisations near its estimate, run side by side with the other seeds there (the
+    reruns a modulus search makes near its answer are realisations too; see
+    :mod:`.floor`)."""
     log("baseline: packing friction and modulus")
     obj = LabObjective(case, lab, runner.store, runner.profile, runner.executor)
-    first = obj.evaluate({})
     ps = None
     if packing_friction and lab.initial_porosity is not None:
-        ps = search_packing_friction(obj, lab.initial_porosity, first_porosity=float(
-            first.result.summary["initial_porosity"]), log=log)
+        # the porosity is read at seating: a probe, not a whole compression, which the
+        # search would throw away whenever the friction moves (a lab's seed alone moves it)
+        ps = search_packing_friction(obj, lab.initial_porosity, log=log)
         if ps.value != case["packing.friction"]:
             obj.rebase(ps.case, ps.pack_dir)
-            first = None
     seed0 = obj.case["packing.seed"]
     seed_vals = [{"packing.seed": seed0 + 1000 * (k + 1)} for k in range(seeds)]
     prefetch = obj.pack_ahead(seed_vals)
@@ -150,11 +159,23 @@ def calibrate_baseline(case: Case, lab: LabTest, names: list, runner: Runner, se
         if CATALOGUE[name].affects_packing:
             c, key, par = strength_parameter(name, obj.case, lab)
             obj.pack_ahead(grid_values(par, key), case=c)
-    mod = search_modulus(obj, E_KEY, max_runs=max_runs, first=first, log=log)
-    base_evs = list(mod.evaluations)
+    mod = search_modulus(obj, E_KEY, max_runs=max_runs, settle=SETTLE, log=log)
+    reruns = realisations(mod, max_runs - len(mod.evaluations) - len(mod.invalid)) \
+        if mod.settled else []
+    est = tidy(mod.surrogate_value or mod.value)
+    for f in prefetch:
+        f.exception()       # waits; a failed packing fails again, with its message, below
+    if reruns or seeds:
+        log(f"  {len(reruns)} realisations near {est:.4g} and {seeds} other seeds there, "
+            "side by side")
+    batch = [{E_KEY: E} for E in reruns] + [{E_KEY: est, **s} for s in seed_vals]
+    got = obj.evaluate_each(batch, on_failure=lambda v, exc: log(
+        f"  run at {v} failed, left out: {str(exc).splitlines()[0]}")) if batch else []
+    base_evs = list(mod.evaluations) + [e for e in got[:len(reruns)] if e is not None]
+    seed_evs = [e for e in got[len(reruns):] if e is not None]
     best = min(base_evs, key=lambda e: e.error)
     base_case = obj.case.with_values({E_KEY: best.values[E_KEY]})
-    return Baseline(obj, base_evs, best, base_case, ps, seed_vals, prefetch)
+    return Baseline(obj, base_evs, best, base_case, ps, seed_vals, seed_evs)
 
 
 def baseline_curves(base: Baseline, profiles: Profiles) -> dict:
@@ -358,11 +379,7 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
                         local=PROFILE_LOCAL)
     # the baseline's error in each view: its best run at its best modulus (Profiles)
     e0s = {v: min(profiles(e, v)[1] for e in base.runs) for v in VIEWS}
-    for f in base.prefetch:
-        f.exception()       # waits; a failed packing fails again, with its message, below
-    seed_evs = obj.evaluate_many([{E_KEY: E0, **s} for s in base.seed_values]) if seeds else []
-    runs += len(seed_evs)
-    packs |= {str(e.pack_dir) for e in seed_evs}
+    seed_evs = base.seed_runs
     floor = noise_floor(lab, base.best, base.runs, seed_evs, exponent, E0)
     noise = floor.to_json(e0s, float(base.best.error), [float(e.error) for e in seed_evs])
     best_m, base_cmp, failures = baseline_failures(base, profiles, lab, case,
