@@ -2,7 +2,7 @@
 """Diagnosis benchmark: the issue's speed target, one specimen, one hidden effect.
 
     .venv/bin/python bench/bench_diagnose.py [--particles 2000] [--effect wall_friction]
-        [--set friction=0.3] [--jobs 2] [--work DIR]
+        [--set friction=0.3] [--jobs 2] [--work DIR] [--baseline-only]
 
 1. A lab set is made with `synth` from tests/data/diagnosis_case.toml with
    ``--particles`` spheres (the ring as it is, the specimen taller), on another packing
@@ -16,6 +16,9 @@ Printed: the verdict, compressions and packings, the wall time against the targe
 share: the summed wall time of the store's runs over jobs x the diagnosis wall time
 (what is not LIGGGHTS is Python: analysis, profiles, fits). The lab's own run is not
 counted. The machine is shared and noisy; the ratio is the result.
+
+``--baseline-only``: the baseline phase alone (packing friction, modulus search, the
+other seeds), timed, with its runs and compressions: the serial part of a diagnosis.
 """
 from __future__ import annotations
 
@@ -34,6 +37,11 @@ from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
 from liggghts_oedo.inference.diagnose import diagnose, timed_log  # noqa: E402
+from liggghts_oedo.inference.diagnose.fit import Runner  # noqa: E402
+from liggghts_oedo.inference.diagnose.run import (  # noqa: E402
+    calibrate_baseline,
+    checked_effects,
+)
 from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.lab.synth import synth  # noqa: E402
 
@@ -63,6 +71,8 @@ def main(argv=None):
                     help="effect parameter, e.g. friction=0.3 (default friction=0.3)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", help="folder to keep the lab, the stores and diagnosis.json")
+    ap.add_argument("--baseline-only", action="store_true",
+                    help="time the baseline phase alone (module doc)")
     args = ap.parse_args(argv)
     params = {}
     for kv in args.set or (["friction=0.3"] if args.effect == "wall_friction" else []):
@@ -80,6 +90,8 @@ def main(argv=None):
     lab = read_lab(lab_dir)
     store_root = work / "runs"
     executor = make_executor(args.jobs)
+    if args.baseline_only:
+        return baseline_only(lab, base, RunStore(store_root), executor, work, args.jobs)
     t0 = time.time()
     # the diagnosis's own log, each line with its time since the start: where it waited
     with open(work / "diagnosis.log", "w") as fh:
@@ -107,6 +119,27 @@ def main(argv=None):
     print(f"LIGGGHTS share: {liggghts_s:.0f} s of runs / ({args.jobs} x {wall:.0f} s) = "
           f"{liggghts_s / (args.jobs * wall):.2f}")
     print(f"kept in {work}")
+
+
+def baseline_only(lab, case, store, executor, work: Path, jobs: int):
+    """The diagnosis's baseline phase alone, timed (``--baseline-only``)."""
+    t0 = time.time()
+    bare = Case(values=dict(case.values), source=case.source, effects={})
+    with open(work / "baseline.log", "w") as fh:
+        log = timed_log(fh, t0)
+        try:
+            base = calibrate_baseline(bare, lab, checked_effects(CANDIDATES),
+                                      Runner(store, Profile(), executor, None), 2, True, 5, log)
+        finally:
+            executor.close()
+        E = [e.values["particle.youngs_modulus"] / 1e9 for e in base.runs]
+        log(f"baseline done: {len(base.runs)} runs at {', '.join(f'{x:.4g}' for x in E)} GPa, "
+            f"{len(base.seed_runs)} seeds, {base.objective.compressions} compressions "
+            f"(probes too), best {base.best.values['particle.youngs_modulus'] / 1e9:.4g} GPa "
+            f"at {base.best.error:.2%}")
+    wall = time.time() - t0
+    print(f"baseline phase: {wall:.0f} s, {base.objective.compressions} compressions "
+          f"(probes too), {jobs} jobs; its log in {work / 'baseline.log'}")
 
 
 if __name__ == "__main__":
