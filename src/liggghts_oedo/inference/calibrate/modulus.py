@@ -151,6 +151,11 @@ class SearchResult:
     invalid: list = field(default_factory=list)   # moduli whose run failed the energy gate
     settled: bool = False     # stopped by ``settle``: the remaining runs are realisations
 
+    @property
+    def estimate(self) -> float:
+        """The search's final estimate (the combined one), else its answer run's modulus."""
+        return self.surrogate_value or self.value
+
 
 def search_modulus(objective: LabObjective, key: str = "particle.youngs_modulus",
                    start: float | None = None, bounds: tuple | None = None,
@@ -360,7 +365,7 @@ def realisations(result: SearchResult, n: int, rel_tol: float = 0.003) -> list[f
     """n moduli near a search's estimate, DITHER apart (the estimate, then alternately
     above and below it), each further than ``rel_tol`` from the search's runs: the
     realisations a settled search leaves to run side by side."""
-    est = result.surrogate_value or result.value
+    est = result.estimate
     taken = [e.values[result.key] for e in result.evaluations] + list(result.invalid)
     out, k = [], 0
     while len(out) < n:

@@ -39,6 +39,7 @@ from liggghts_oedo.inference.calibrate import (
     search_packing_friction,
     tidy,
 )
+from liggghts_oedo.inference.calibrate.modulus import LOCAL_RANGE
 from liggghts_oedo.inference.calibrate.parameters import modulus_at_bound
 from liggghts_oedo.inference.diagnose.candidate import PAIR, Candidate, Evidence, Fit
 from liggghts_oedo.inference.diagnose.features import (
@@ -74,7 +75,7 @@ from liggghts_oedo.inference.diagnose.views import (
 )
 from liggghts_oedo.lab.format import LabTest, case_from_lab
 
-SETTLE = 0.05   # the baseline's modulus search stops within 5 % (calibrate's LOCAL_RANGE)
+SETTLE = LOCAL_RANGE   # the baseline's search stops where calibrate's would turn local
 
 
 class DiagnosisError(OedoError, ValueError):
@@ -162,17 +163,15 @@ def calibrate_baseline(case: Case, lab: LabTest, names: list, runner: Runner, se
     mod = search_modulus(obj, E_KEY, max_runs=max_runs, settle=SETTLE, log=log)
     reruns = realisations(mod, max_runs - len(mod.evaluations) - len(mod.invalid)) \
         if mod.settled else []
-    est = tidy(mod.surrogate_value or mod.value)
     for f in prefetch:
         f.exception()       # waits; a failed packing fails again, with its message, below
     if reruns or seeds:
-        log(f"  {len(reruns)} realisations near {est:.4g} and {seeds} other seeds there, "
-            "side by side")
-    batch = [{E_KEY: E} for E in reruns] + [{E_KEY: est, **s} for s in seed_vals]
-    got = obj.evaluate_each(batch, on_failure=lambda v, exc: log(
-        f"  run at {v} failed, left out: {str(exc).splitlines()[0]}")) if batch else []
-    base_evs = list(mod.evaluations) + [e for e in got[:len(reruns)] if e is not None]
-    seed_evs = [e for e in got[len(reruns):] if e is not None]
+        log(f"  {len(reruns)} realisations near {mod.estimate:.4g} and {seeds} other seeds "
+            "there, side by side")
+    got = evaluate_batch(obj, [{E_KEY: E} for E in reruns]
+                         + [{E_KEY: mod.estimate, **s} for s in seed_vals], log)
+    base_evs = list(mod.evaluations) + [e for e in got if "packing.seed" not in e.values]
+    seed_evs = [e for e in got if "packing.seed" in e.values]
     best = min(base_evs, key=lambda e: e.error)
     base_case = obj.case.with_values({E_KEY: best.values[E_KEY]})
     return Baseline(obj, base_evs, best, base_case, ps, seed_vals, seed_evs)
