@@ -119,8 +119,9 @@ def bench_throughput(case: Case, tmp: Path, pdir: Path):
     for f in tdir.glob("*.stl"):
         shutil.copy(f, d)
     shutil.copy(tdir / "packed.data", d)
+    # the speed the rendered deck moves its plate at (given, or from the strain rate)
     (d / "min.in").write_text(minimal_deck((tdir / "oedometer.in").read_text(), steps,
-                                           case["test.plate_speed"]))
+                                           case.plate_speed))
     subprocess.run(["liggghts", "-in", "min.in", "-log", "log.min"], cwd=d, check=True,
                    stdout=subprocess.DEVNULL)
     theirs = n * steps / loop_time(d / "log.min")
