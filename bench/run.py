@@ -154,8 +154,13 @@ def bench_parse(tdir: Path, tmp: Path):
     natoms = sum(len(s.id) for s in iter_dump(dump))
     ours = time.perf_counter() - t
     atoms_only = tmp / "atoms.txt"
+    with open(dump) as fh:
+        ncol = next(len(l.split()) - 2 for l in fh if l.startswith("ITEM: ATOMS"))
     with open(dump) as fh, open(atoms_only, "w") as out:
-        out.writelines(l for l in fh if l[:1].isdigit() and len(l.split()) == 6)
+        # the atom lines: as many fields as the dump's ATOMS header names
+        out.writelines(l for l in fh if l[:1].isdigit() and len(l.split()) == ncol)
+    if atoms_only.stat().st_size == 0:
+        raise SystemExit(f"parse: no atom lines of {ncol} fields in {dump}")
     t = time.perf_counter()
     np.loadtxt(atoms_only)
     theirs = time.perf_counter() - t
