@@ -50,6 +50,7 @@ from liggghts_oedo.inference.diagnose.run import (
 )
 from liggghts_oedo.inference.diagnose.strength import (
     GRID,
+    grid_runs,
     grid_values,
     merged,
     next_strength,
@@ -113,6 +114,7 @@ __all__ = [
     "false_positive_rate",
     "feature_z",
     "fit_effect",
+    "grid_runs",
     "grid_values",
     "judge",
     "no_effect_lines",
