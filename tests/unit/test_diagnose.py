@@ -34,7 +34,6 @@ from liggghts_oedo.inference.diagnose import (
     E_KEY,
     GRID,
     LEVEL,
-    PROFILE_LOCAL,
     Candidate,
     DiagnosisError,
     Evidence,
@@ -49,7 +48,6 @@ from liggghts_oedo.inference.diagnose import (
     false_positive_rate,
     feature_evidence,
     feature_misfit,
-    grid_runs,
     grid_values,
     judge,
     lab_noise,
@@ -561,32 +559,6 @@ def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
     assert next_strength(curve, 0.0, 1 / 3, failed=[GRID[0]]) == []
     [(u, _)] = next_strength(curve + [(GRID[0], 0.46, 25e9, {})], 0.0, 1 / 3)
     assert u > GRID[1] + 0.03
-
-
-def test_a_bent_baseline_grids_each_strength_once_on_the_path_to_the_case_modulus():
-    """Where the baseline bent its modulus beyond a profile's reach of the case's, each
-    grid strength runs once, at a modulus from the baseline's (no strength) towards the
-    case's (full strength), and the runs' profiles together reach every modulus between."""
-    def moduli(key, lo, hi, log, E0, E1):
-        par = make_parameter(Case.load(SMALL_CASE), key, lo, hi)
-        assert par.log == log
-        off = CATALOGUE[key.split(".")[1]].parameters[key.split(".")[2]].off
-        runs = grid_runs(par, key, off, E0, E1)
-        assert [r[key] for r in runs] == [g[key] for g in grid_values(par, key)]
-        return [r[E_KEY] for r in runs]
-
-    # wall friction grows from off at 0: a stiff baseline comes down as it grows
-    Es = moduli("effects.wall_friction.friction", 0.0, 1.5, False, 38.94e9, 25e9)
-    assert Es == sorted(Es, reverse=True) and len(set(Es)) == len(GRID)
-    # a crushing strength is off when high: the weak end is the upper bound
-    Ec = moduli("effects.particle_crushing.strength", 2e7, 3e8, True, 10e9, 25e9)
-    assert Ec == sorted(Ec, reverse=True)
-    for E0, E1, E in ((38.94e9, 25e9, Es), (10e9, 25e9, Ec[::-1])):
-        reach = [(e / PROFILE_LOCAL, e * PROFILE_LOCAL) for e in E]
-        for x in np.geomspace(E0, E1, 50):
-            assert any(lo * (1 - 1e-9) <= x <= hi * (1 + 1e-9) for lo, hi in reach), x
-    # within a profile's reach of the case's modulus: every strength at the baseline's
-    assert set(moduli("effects.wall_friction.friction", 0.0, 1.5, False, 30e9, 25e9)) == {30e9}
 
 
 def test_nearly_equal_runs_of_the_two_views_are_run_once():

@@ -50,7 +50,6 @@ from liggghts_oedo.inference.diagnose.run import (
 )
 from liggghts_oedo.inference.diagnose.strength import (
     GRID,
-    grid_runs,
     grid_values,
     merged,
     next_strength,
@@ -114,7 +113,6 @@ __all__ = [
     "false_positive_rate",
     "feature_z",
     "fit_effect",
-    "grid_runs",
     "grid_values",
     "judge",
     "no_effect_lines",

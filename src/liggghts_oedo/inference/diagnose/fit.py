@@ -1,9 +1,8 @@
 """Fitting one effect: its strength calibrated together with the modulus.
 
 A few strengths spread over the parameter's bounds (GRID, log-spaced for log-scale
-parameters) are run at the baseline modulus (or, where the baseline bent its modulus beyond
-PROFILE_LOCAL of the case's, on the path from it at no strength to the case's at full
-strength: :func:`.strength.grid_runs`); each run's error is minimised
+parameters) are run at the baseline modulus (and at the case's own as well where the
+baseline bent its modulus beyond PROFILE_LOCAL of it); each run's error is minimised
 over the modulus at fixed fabric (no extra run). A DEM candidate's strength is chosen by
 the curve error together with the features the effect declares (each miss in packing
 scatters costing the noise floor per unit); that objective is predicted between the runs
@@ -38,7 +37,7 @@ from liggghts_oedo.inference.diagnose.candidate import Fit, ViewFit
 from liggghts_oedo.inference.diagnose.features import feature_z, mean_square
 from liggghts_oedo.inference.diagnose.strength import (
     GRID,
-    grid_runs,
+    grid_values,
     merged,
     next_strength,
     strength_parameter,
@@ -184,19 +183,17 @@ class StrengthSearch:
                              min_gain=self.features.scatter[view] if self.features else 0.0)
 
     def grid(self, obj: LabObjective, E0: float, E1: float, log) -> list:
-        """The grid runs (:func:`.strength.grid_runs`): at the baseline's modulus, or on
-        the path from it to the case's where the baseline bent its modulus beyond a local
-        profile's reach (a missing effect makes the particles look soft or stiff, and a
-        fixed-fabric profile does not bring a softening run back from far)."""
-        off = self.eff.parameters[self.pname].off
-        batch = grid_runs(self.par, self.key, off, E0, E1)
-        if len({b[E_KEY] for b in batch}) > 1:
-            log(f"  {self.name}: grid from the baseline's E {E0 / 1e9:.4g} GPa at no strength "
-                f"towards the case's {E1 / 1e9:.4g} GPa at full strength (the baseline bent "
-                "its modulus beyond a profile's reach): " + ", ".join(
-                    f"{quantity(self.key, b[self.key])} at {b[E_KEY] / 1e9:.4g} GPa"
-                    for b in batch))
-        return evaluate_batch(obj, batch, log, self.failed)
+        """The grid runs: at the baseline's modulus, and at the case's own as well where
+        the baseline bent its modulus beyond a local profile's reach (a missing softening
+        makes the particles look soft, and a fixed-fabric profile does not bring a
+        softening run back from there)."""
+        E_grid = [E0] if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL) else [E0, tidy(E1)]
+        if len(E_grid) > 1:
+            log(f"  {self.name}: grid run at the baseline's E {E0 / 1e9:.4g} GPa and at the "
+                f"case's {E1 / 1e9:.4g} GPa (the baseline bent its modulus beyond a "
+                "profile's reach)")
+        return evaluate_batch(obj, [{E_KEY: E, **g} for E in E_grid
+                                    for g in grid_values(self.par, self.key)], log, self.failed)
 
     def rounds(self, obj: LabObjective, pool: list, lead: int, log) -> list:
         """Up to FIT_ROUNDS rounds of one run at each view's predicted best strength (one

@@ -9,7 +9,7 @@ import numpy as np
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.calibrate import make_parameter, tidy
-from liggghts_oedo.inference.diagnose.views import E_KEY, PROFILE_LOCAL
+from liggghts_oedo.inference.diagnose.views import PROFILE_LOCAL
 from liggghts_oedo.lab.format import STRAIN, STRESS, LabTest
 
 GRID = (1 / 6, 1 / 2, 5 / 6)             # strengths tried, in [0, 1] scaled coordinates
@@ -159,34 +159,3 @@ def strength_parameter(name: str, base_case: Case, lab: LabTest):
 def grid_values(par, key) -> list[dict]:
     """The strengths a candidate's grid runs (GRID, in the parameter's unit scale)."""
     return [{key: tidy(par.from_unit(u))} for u in GRID]
-
-
-def weak_end(par, off: float | None) -> float:
-    """The unit coordinate (0 or 1) of the searched strength's weak end: the bound nearer
-    the effect's off value where it declares one (a crushing strength is off when high),
-    else the lower bound (a catalogue strength without one grows with its value)."""
-    if off is None or off <= par.lo:
-        return 0.0
-    if off >= par.hi:
-        return 1.0
-    return 0.0 if par.to_unit(off) <= 0.5 else 1.0
-
-
-def grid_runs(par, key, off: float | None, E0: float, E1: float,
-              local: float = PROFILE_LOCAL) -> list[dict]:
-    """The grid's runs: GRID's strengths, each at the baseline's modulus E0, or, where the
-    case's own E1 lies beyond a profile's reach (``local``) of it, at a modulus on the path
-    from E0 at the weak end to E1 at the strong end, log-linear in the unit strength.
-
-    The baseline is the effect at no strength, so E0 is exact at the weak end; an effect
-    that explains why the baseline bent its modulus away from the case's brings it back
-    as it grows (a softening one explains a soft baseline, wall friction a stiff one).
-    Each run's profile reaches ``local`` of it, the rounds are placed from profiles over
-    the whole span, and a judged best modulus on its local edge is run again there
-    (:mod:`.fit`): that is how a strong run of an effect that does not explain the bend
-    goes back towards E0. Where nothing is bent, this is the grid at E0 of before: one
-    run per strength either way, not one per strength and modulus."""
-    w = weak_end(par, off)
-    bent = abs(math.log(E1 / E0)) > math.log(local)
-    return [{E_KEY: tidy(E0 ** (1 - abs(u - w)) * E1 ** abs(u - w)) if bent else E0,
-             key: tidy(par.from_unit(u))} for u in GRID]
