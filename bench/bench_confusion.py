@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
+from liggghts_oedo.core.errors import LiggghtsError  # noqa: E402
 from liggghts_oedo.effects import family_of  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
@@ -134,7 +135,7 @@ def main(argv=None) -> int:
     print(f"$ {' '.join(shlex.quote(a) for a in sys.argv)}")
     print(f"case {case.name} ({args.case}); {len(todo)} labs; noise {args.noise:.2%}; "
           f"work in {work}")
-    rows = []
+    rows, unmade = [], []
     for k, (label, effects) in enumerate(plan()):
         if (label, effects) not in todo:
             continue
@@ -146,8 +147,16 @@ def main(argv=None) -> int:
             folder.mkdir(parents=True, exist_ok=True)
             lab_dir = folder / "lab"
             if not lab_dir.exists():
-                synth(truth_case, lab_dir, noise=args.noise, seed=3 + k, store=store,
-                      progress=False)
+                try:
+                    synth(truth_case, lab_dir, noise=args.noise, seed=3 + k, store=store,
+                          progress=False)
+                except LiggghtsError as exc:
+                    # the truth itself does not reach the case's stresses (a crushing
+                    # strength the specimen collapses under): no lab to diagnose, said
+                    why = str(exc).splitlines()[0]
+                    unmade.append((label, why))
+                    print(f"  {label:<42} {variant:<16} no lab: {why}", flush=True)
+                    continue
             executor = make_executor(args.jobs)
             t0 = time.time()
             try:
@@ -176,6 +185,8 @@ def main(argv=None) -> int:
               f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  "
               f"{r['runs']} compressions, {r['minutes']:.1f} min", flush=True)
     report(rows)
+    if unmade:
+        print(f"no lab made ({len(unmade)}): " + "; ".join(f"{lab}: {why}" for lab, why in unmade))
     return 0
 
 
