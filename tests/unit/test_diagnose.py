@@ -679,6 +679,28 @@ def test_a_verdict_in_the_plasticity_family_names_its_law_and_the_other_laws_fit
         "contact_plasticity", "contact_plasticity", "wall_friction"]
 
 
+def test_a_verdict_whose_curve_fits_worse_says_its_features_decide_not_a_fall():
+    """A candidate named on its declared features while its curve misfits more than the
+    baseline's (a rolling resistance on a lab looser than any packing friction makes) is
+    not reported as a fall: the verdict says the error rises and what carried it."""
+    from liggghts_oedo.inference.diagnose import Diagnosis
+    from liggghts_oedo.inference.diagnose.candidate import Judgement
+    why = "IC -78.9 in the toe view (curve +1.6, features -82.5, 1 parameter(s))"
+
+    def named(before, after):
+        c = Candidate("rolling_resistance", Fit(before, after), Evidence(), Judgement(
+            -78.9, True, why, "toe", {"toe": (before, after)}, before, after, {}))
+        return Diagnosis("rolling_resistance", {"error": before, "parameters": {}}, [c],
+                         {"floor": 0.012}, [], 0, 0, 0.0).verdict_lines()
+
+    worse = named(0.0087, 0.0113)
+    assert "falls" not in worse[0] and "rises from 0.87% to 1.13%" in worse[0]
+    assert "features decide" in worse[0] and worse[1] == f"  why: {why}"
+    better = named(0.0298, 0.0120)
+    assert better[0].endswith("the error falls from 2.98% to 1.20% (2.5-fold, toe view)")
+    assert not any(x.startswith("  why:") for x in better)
+
+
 def test_the_baselines_features_come_from_its_best_modulus_curve_in_each_view():
     """The baseline's feature chi2 is taken from the curve its error comes from (its best
     run at its best modulus, per view), as each candidate's is: not from its best raw run,

@@ -90,9 +90,16 @@ class Diagnosis:
                                    self.noise["floor"], self.failures, self.notes,
                                    self.noise.get("views", {}))
         best = self.ranking[0]
-        lines = [f"verdict: {self.verdict} - the error falls from {best.error_before:.2%}"
-                 f" to {best.error_after:.2%} "
-                 f"({best.error_before / best.error_after:.1f}-fold, {best.view} view)"]
+        before, after = best.error_before, best.error_after
+        if after <= before:
+            lines = [f"verdict: {self.verdict} - the error falls from {before:.2%} to "
+                     f"{after:.2%} ({before / after:.1f}-fold, {best.view} view)"]
+        else:
+            # named by the features it declares while its curve fits worse: say so, and
+            # what carried it, rather than call a rise a fall
+            lines = [f"verdict: {self.verdict} - its declared features decide, not its curve: "
+                     f"the error rises from {before:.2%} to {after:.2%} ({best.view} view)",
+                     f"  why: {best.why}"]
         m = best.views.get("measured")
         if best.view != "measured" and m:
             lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
