@@ -154,13 +154,16 @@ def bench_parse(tdir: Path, tmp: Path):
     natoms = sum(len(s.id) for s in iter_dump(dump))
     ours = time.perf_counter() - t
     atoms_only = tmp / "atoms.txt"
-    with open(dump) as fh:
-        ncol = next(len(l.split()) - 2 for l in fh if l.startswith("ITEM: ATOMS"))
     with open(dump) as fh, open(atoms_only, "w") as out:
-        # the atom lines: as many fields as the dump's ATOMS header names
-        out.writelines(l for l in fh if l[:1].isdigit() and len(l.split()) == ncol)
+        # the atom lines: those under an ITEM: ATOMS header, up to the next ITEM
+        in_atoms = False
+        for line in fh:
+            if line.startswith("ITEM:"):
+                in_atoms = line.startswith("ITEM: ATOMS")
+            elif in_atoms:
+                out.write(line)
     if atoms_only.stat().st_size == 0:
-        raise SystemExit(f"parse: no atom lines of {ncol} fields in {dump}")
+        raise SystemExit(f"parse: no atom lines in {dump}")
     t = time.perf_counter()
     np.loadtxt(atoms_only)
     theirs = time.perf_counter() - t

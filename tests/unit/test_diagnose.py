@@ -35,9 +35,11 @@ from liggghts_oedo.inference.diagnose import (
     GRID,
     LEVEL,
     Candidate,
+    Diagnosis,
     DiagnosisError,
     Evidence,
     Fit,
+    Judgement,
     NoiseFloor,
     NullModel,
     Profiles,
@@ -683,8 +685,6 @@ def test_a_verdict_whose_curve_fits_worse_says_its_features_decide_not_a_fall():
     """A candidate named on its declared features while its curve misfits more than the
     baseline's (a rolling resistance on a lab looser than any packing friction makes) is
     not reported as a fall: the verdict says the error rises and what carried it."""
-    from liggghts_oedo.inference.diagnose import Diagnosis
-    from liggghts_oedo.inference.diagnose.candidate import Judgement
     why = "IC -78.9 in the toe view (curve +1.6, features -82.5, 1 parameter(s))"
 
     def named(before, after):
