@@ -22,7 +22,8 @@ made it) and the lab is diagnosed anew by this code, its runs found again in the
 the new record keeps the first diagnosis' minutes (``first_minutes``). Each record names
 the commit that made it (``code``).
 
-Printed: the confusion matrix (rows truth, columns verdict), the false-positive rate on
+Printed, over every lab of the plan whose record is in the work directory (those of
+earlier runs too, listed apart): the confusion matrix (rows truth, columns verdict), the false-positive rate on
 controls (an effect named where there is none), the share of labs whose verdict is
 right, the median error fall of the named verdicts (error before / after), and the
 median compressions and minutes per diagnosis.
@@ -172,22 +173,38 @@ def main(argv=None) -> int:
                                        else record["minutes"])
             out.write_text(json.dumps(record, indent=1, default=float) + "\n")
             (folder / "diagnosis.txt").write_text(diag.describe() + "\n")
-        d = json.loads(out.read_text())
-        best = d["ranking"][0] if d["ranking"] else None
-        fall = (best["error_before"] / best["error_after"]
-                if best and d["verdict"] not in NO_EFFECT and best["error_after"] else None)
-        rows.append({"label": label, "truth": truth_of(label), "verdict": d["verdict"],
-                     "variant": d.get("variant", variant), "runs": d["runs"],
-                     "minutes": d.get("first_minutes", d["minutes"]), "fall": fall,
-                     "fp_rate": d.get("false_positive_rate")})
-        r = rows[-1]
-        print(f"  {label:<42} {r['variant']:<16} verdict {r['verdict']:<30} "
-              f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  "
-              f"{r['runs']} compressions, {r['minutes']:.1f} min", flush=True)
-    report(rows)
+        rows.append(row_of(label, out, variant))
+        print_row(rows[-1])
+    earlier = [row_of(label, out, "")
+               for label, _ in plan() if (label, _) not in todo
+               for out in [work / label.replace(":", "_").replace("+", "_and_")
+                           / "diagnosis.json"] if out.exists()]
+    if earlier:
+        print(f"and {len(earlier)} labs diagnosed earlier in {work} (counted below):")
+        for r in earlier:
+            print_row(r)
+    report(rows + earlier)
     if unmade:
         print(f"no lab made ({len(unmade)}): " + "; ".join(f"{lab}: {why}" for lab, why in unmade))
     return 0
+
+
+def row_of(label: str, out: Path, variant: str) -> dict:
+    """One lab's row of the matrix, from its diagnosis record."""
+    d = json.loads(out.read_text())
+    best = d["ranking"][0] if d["ranking"] else None
+    fall = (best["error_before"] / best["error_after"]
+            if best and d["verdict"] not in NO_EFFECT and best["error_after"] else None)
+    return {"label": label, "truth": truth_of(label), "verdict": d["verdict"],
+            "variant": d.get("variant", variant), "runs": d["runs"],
+            "minutes": d.get("first_minutes", d["minutes"]), "fall": fall,
+            "fp_rate": d.get("false_positive_rate"), "code": d.get("code", "unknown")}
+
+
+def print_row(r: dict) -> None:
+    print(f"  {r['label']:<42} {r['variant']:<16} verdict {r['verdict']:<30} "
+          f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  "
+          f"{r['runs']} compressions, {r['minutes']:.1f} min (code {r['code']})", flush=True)
 
 
 def code_commit() -> str:
