@@ -25,6 +25,7 @@ from liggghts_oedo.case.effect_table import write_effect
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli.effects import add_commands
 from liggghts_oedo.core.errors import CaseError
+from liggghts_oedo.core.format import quantity
 from liggghts_oedo.decks.context import render_pack, render_test
 from liggghts_oedo.decks.context import test_context as oedometer_context  # not a test
 from liggghts_oedo.effects import (
@@ -145,6 +146,15 @@ def test_each_effect_is_documented_and_its_defaults_lie_in_bounds(name):
     assert all(v in (-1, 1) for v in eff.signature_features.values())
     assert eff.fit_parameters(), f"{name} has nothing to calibrate"
     assert (eff.materials is None) != (eff.postprocess is None) or name == "particle_crushing"
+
+
+@pytest.mark.parametrize("name", sorted(NAMES))
+def test_each_parameter_with_a_unit_is_printed_in_it(name):
+    # what the diagnosis logs and reports of a strength, stress or size
+    for p, spec in CATALOGUE[name].parameters.items():
+        if spec.kind in ("pressure", "length") and spec.default > 0:
+            shown = quantity(f"effects.{name}.{p}", spec.default)
+            assert shown.endswith(("MPa", "GPa", "mm")), (name, p, shown)
 
 
 def test_a_signature_feature_outside_the_vocabulary_is_refused():

@@ -20,9 +20,9 @@ def number(value, spec: str = ".4g", missing: str = MISSING) -> str:
 
 
 def quantity(key: str, value: float, digits: int = 4) -> str:
-    """A parameter value in its reading unit: moduli and strengths in GPa or MPa,
-    sizes in mm, anything else as a plain number with ``digits`` significant digits."""
-    if key.endswith(("youngs_modulus", "effective_modulus", "modulus", "strength")) \
+    """A parameter value in its reading unit: moduli, strengths and stresses in GPa or
+    MPa, sizes in mm, anything else as a plain number with ``digits`` significant digits."""
+    if key.endswith(("modulus", "strength", "stress")) \
             and abs(value) >= 1e5:
         return fmt(value, "GPa" if abs(value) >= 1e9 else "MPa", digits)
     if key.endswith(("_size", "diameter")) and 0 < abs(value) < 1:
