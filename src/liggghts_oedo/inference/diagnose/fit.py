@@ -248,9 +248,10 @@ class StrengthSearch:
         pool = self.rounds(obj, evs, lead, log)
         fits = {v: self.view_fit(pool, v) for v in VIEWS}
         m, t = fits["measured"], fits["toe"]
-        log(f"  {name}: {pname} = {m.parameters[key]:.4g}, E = {m.parameters[E_KEY]:.4g}: "
-            f"error {m.error:.2%} (the run at {m.run_modulus:.4g}: {m.run_error:.2%}); "
-            f"toe view: {pname} = {t.parameters[key]:.4g}, error "
+        log(f"  {name}: {pname} = {quantity(key, m.parameters[key])}, "
+            f"E = {quantity(E_KEY, m.parameters[E_KEY])}: error {m.error:.2%} (the run at "
+            f"{quantity(E_KEY, m.run_modulus)}: {m.run_error:.2%}); "
+            f"toe view: {pname} = {quantity(key, t.parameters[key])}, error "
             f"{t.error:.2%} ({obj.compressions} runs)")
         return Fit(baseline_error, m.error, dict(m.parameters), 1,
                    views={v: (float("nan"), fits[v].error) for v in VIEWS}, fits=fits,
@@ -353,8 +354,9 @@ class PostprocessedFit:
             err, th, E_v, _, c = self.judged_fit(v, pool)
             fits[v] = ViewFit({E_KEY: E_v, key: th}, c, err, view_error(run_cmp, v), E)
         m, t = fits["measured"], fits["toe"]
-        log(f"  {self.name}: {pname} = {m.parameters[key]:.4g}, E = {m.parameters[E_KEY]:.4g}: "
-            f"error {m.error:.2%}; toe view: {pname} = {t.parameters[key]:.4g}, "
+        log(f"  {self.name}: {pname} = {quantity(key, m.parameters[key])}, "
+            f"E = {quantity(E_KEY, m.parameters[E_KEY])}: error {m.error:.2%}; "
+            f"toe view: {pname} = {quantity(key, t.parameters[key])}, "
             f"error {t.error:.2%} ({len(got)} run)")
         return Fit(baseline_error, m.error, dict(m.parameters), 1,
                    views={v: (float("nan"), fits[v].error) for v in VIEWS}, fits=fits,
