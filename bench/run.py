@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmarks of liggghts-oedo, each a ratio measured side by side in one run.
 
-    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi,mpi-pour,ring]
+    .venv/bin/python bench/run.py [--only overhead,throughput,parse,mpi,mpi-pour,ring,seating]
         [--case CASE] [--work DIR]
 
 1. overhead:   `liggghts-oedo run` against the same rendered decks run with bare `liggghts`
@@ -17,6 +17,12 @@
 5. ring:       the analytic ring (with its per-particle force store and reductions) against
                a faceted mesh ring (tests/fixtures/faceted_ring), on one packing
                of tests/data/small_case.toml: particle-steps/s of each test deck
+6. seating:    where a compression's steps go: the seating stage (plate to the seating
+               stress) against the whole run, and the same decks with the plate moved
+               faster below a small stress (SEATING_BOOSTS), on three packings of
+               tests/data/small_case.toml: their steps against the deck as rendered, and
+               how far each moves the strain at the reload's peak against the packings'
+               own scatter there (a speed-up that is not physically neutral shows here)
 The machine is shared and noisy: ratios, not absolute times, are the result. The current
 figures, with the date, commit and command of each, are in bench/RESULTS.md.
 """
@@ -274,6 +280,73 @@ def bench_ring(tmp: Path):
         f"{ours/1e6:.2f} M", f"{theirs/1e6:.2f} M", ours / theirs)
 
 
+# (plate speed factor, below this stress in Pa): the seating stage's variants
+SEATING_BOOSTS = ((5, 1e4), (2, 1e3))
+AREA_KEY = "sig_top equal v_f_top/"
+
+
+def seating_deck(deck: str, factor: float, below: float) -> str:
+    """The test deck with the plate at ``factor`` x its speed in the seating stage while
+    the plate stress is below ``below`` Pa (the stage's boost variable, 1 as rendered)."""
+    head, sep, rest = deck.partition("# ---- stage 0:")
+    old = "variable        boost equal 1\n"
+    if not sep or old not in rest:
+        raise SystemExit("seating: the rendered deck has no stage 0 boost line to vary")
+    return head + sep + rest.replace(
+        old, f"variable        boost equal 1+{factor - 1:g}*(v_sig_top<{below:g})\n", 1)
+
+
+def reload_strain(table: Path, area: float) -> tuple[int, int, float]:
+    """(steps, seating steps, strain from seating where the last stage first reaches 99 %
+    of its peak stress) of a test table."""
+    t = parse_table(table)
+    stage = t["stage"].to_numpy()
+    z = t["plate_z_m"].to_numpy()
+    zseat = z[stage == 0][-1]
+    last = stage == stage.max()
+    sig = t["top_force_N"].to_numpy()[last] / area
+    i = int(np.argmax(sig >= 0.99 * sig.max()))
+    return (int(t["step"].iloc[-1]), int(t["step"].to_numpy()[stage == 0][-1]),
+            float((zseat - z[last][i]) / zseat))
+
+
+def bench_seating(tmp: Path, seeds: int = 3):
+    """Seating's share of each compression's steps, and the faster-seating variants."""
+    base = Case.load(ROOT / "tests/data/small_case.toml")
+    store = RunStore(tmp / "runs")
+    rendered, variants = [], {b: [] for b in SEATING_BOOSTS}
+    for k in range(seeds):
+        case = base.with_values({"packing.seed": base["packing.seed"] + 1000 * k})
+        tdir = compress(case, store, pack_dir=pack(case, store, progress=False),
+                        progress=False)
+        deck = (tdir / "oedometer.in").read_text()
+        area = float(re.search(AREA_KEY + r"([0-9.eE+-]+)", deck).group(1))
+        rendered.append(reload_strain(tdir / "test_table.txt", area))
+        for factor, below in SEATING_BOOSTS:
+            d = tmp / f"seating_{factor:g}x_{below:g}Pa_seed{k}"
+            d.mkdir(parents=True, exist_ok=True)
+            for f in [*tdir.glob("*.stl"), tdir / "packed.data"]:
+                shutil.copy(f, d)
+            (d / "oedometer.in").write_text(seating_deck(deck, factor, below))
+            subprocess.run(["liggghts", "-in", "oedometer.in", "-log", "log.liggghts"],
+                           cwd=d, check=True, stdout=subprocess.DEVNULL)
+            variants[(factor, below)].append(reload_strain(d / "test_table.txt", area))
+    steps = np.array([r[0] for r in rendered], float)
+    share = np.array([r[1] for r in rendered]) / steps
+    strain = np.array([r[2] for r in rendered])
+    scatter = strain.std(ddof=1) / strain.mean()
+    row("seating: seating stage / whole compression (steps, median of packings)",
+        f"{np.median(share * steps):.0f}", f"{np.median(steps):.0f}", float(np.median(share)))
+    for (factor, below), got in variants.items():
+        ratio = np.array([g[0] for g in got]) / steps
+        moved = np.array([g[2] for g in got]) / strain - 1
+        row(f"seating: plate {factor:g}x below {below / 1e3:g} kPa / as rendered (steps)",
+            f"{np.median([g[0] for g in got]):.0f}", f"{np.median(steps):.0f}",
+            float(np.median(ratio)),
+            f"strain at the reload's peak moved {', '.join(f'{m:+.1%}' for m in moved)}; "
+            f"the packings' scatter there {scatter:.1%}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default="overhead,throughput,parse")
@@ -300,6 +373,8 @@ def main():
             bench_mpi(tmp)
         if "ring" in only:
             bench_ring(tmp)
+        if "seating" in only:
+            bench_seating(tmp)
     if not ROWS:
         return
     w = max(len(r[0]) for r in ROWS)
