@@ -63,6 +63,7 @@ from liggghts_oedo.inference.diagnose import (
     strength_parameter,
     with_strain_limit,
 )
+from liggghts_oedo.inference.diagnose.fit import PACK_KEY, StrengthSearch, fitted_run
 from liggghts_oedo.inference.diagnose.pairs import fit_pair
 from liggghts_oedo.lab.compare import compare
 
@@ -721,3 +722,42 @@ def test_the_baselines_features_come_from_its_best_modulus_curve_in_each_view():
     curves = baseline_curves(base, Prof())
     assert curves == {"measured": "y at its best modulus, measured view",
                       "toe": "z at its best modulus, toe view"}
+
+
+def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_strength():
+    """Rolling resistance loosens a pack the more, the higher the packing friction: each
+    strength gets the friction that gives the lab's porosity with it on (found once a
+    strength, the moduli sharing it), and its fitted run carries that friction."""
+    key = "effects.rolling_resistance.coefficient"
+    case = Case.load(SMALL_CASE).with_effect("rolling_resistance", {"coefficient": 0.1})
+
+    def porosity(v):
+        return 0.45 + (0.01 + 0.1 * v[key]) * v[PACK_KEY]
+
+    probes = []
+
+    class Objective:       # the probes a packing-friction search asks for
+        def __init__(self):
+            self.case = case
+
+        def evaluate_many(self, batch, kind=None):
+            probes.extend(batch)
+            return [SimpleNamespace(result=SimpleNamespace(
+                summary={"initial_porosity": porosity(v)}), pack_dir="pack") for v in batch]
+
+    batch = [{E_KEY: 25e9, key: 0.0833}, {E_KEY: 25e9, key: 0.25}, {E_KEY: 30e9, key: 0.25}]
+    search = StrengthSearch("rolling_resistance", key, None, None, None, None, porosity=0.466)
+    out = search.packed(Objective(), batch, log=lambda *a: None)
+    assert [abs(porosity(v) - 0.466) <= 0.003 for v in out] == [True] * 3
+    assert out[1][PACK_KEY] == out[2][PACK_KEY] < out[0][PACK_KEY]
+    assert {v[key] for v in probes} == {0.0833, 0.25}
+    assert [{k: v[k] for k in (E_KEY, key)} for v in out] == batch
+    # its fit's run is found again at its friction; without a porosity nothing changes
+    vf = ViewFit({E_KEY: 27e9, key: 0.25, PACK_KEY: out[1][PACK_KEY]}, run_modulus=25e9)
+    runner = SimpleNamespace(store=None, profile=None, executor=None, pack_dir=None)
+    lab = SimpleNamespace(curve=pd.DataFrame({"axial_strain": [0.0, 0.05],
+                                              "axial_stress_MPa": [0.05, 10.0]}))
+    _, vals = fitted_run("rolling_resistance", vf, case, lab, runner)
+    assert vals == {E_KEY: 25e9, key: 0.25, PACK_KEY: out[1][PACK_KEY]}
+    plain = StrengthSearch("rolling_resistance", key, None, None, None, None)
+    assert plain.packed(Objective(), batch, log=lambda *a: None) == batch

@@ -11,12 +11,18 @@ for both when they nearly agree; none where it promises less than one run's pack
 scatter), up to FIT_ROUNDS times, and once more at a judged run's best
 modulus where that lies on the edge of its local span: the modulus moves by profiles,
 the strength by runs. The candidate's error in each view is that of its best run there,
-at that run's best modulus. Effects that need no DEM run (apparatus compliance) are
-fitted on the baseline runs alone, and one run at the fitted modulus joins them.
+at that run's best modulus. A candidate that acts on the packing (rolling resistance)
+packs each strength at the packing friction that gives the lab's initial porosity with
+the effect on, where the baseline matched it: the friction the baseline chose without
+the effect loosens a pack that has it, and would push the fit to the strength at which
+the two together happen to give the lab's porosity. Effects that need no DEM run
+(apparatus compliance) are fitted on the baseline runs alone, and one run at the fitted
+modulus joins them.
 """
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -31,6 +37,7 @@ from liggghts_oedo.inference.calibrate import (
     LabObjective,
     modulus_exponent,
     scaled_curve,
+    search_packing_friction,
     tidy,
 )
 from liggghts_oedo.inference.diagnose.candidate import Fit, ViewFit
@@ -56,6 +63,8 @@ from liggghts_oedo.lab.compare import compare
 from liggghts_oedo.lab.format import STRESS, LabTest
 
 FIT_ROUNDS = 2                           # rounds of runs at the predicted best after the grid
+PACK_KEY = "packing.friction"
+PACKINGS_PER_STRENGTH = 3                # packing-friction trials per strength, at most
 
 
 @dataclass(frozen=True)
@@ -103,13 +112,15 @@ def fitted_run(name: str, vf: ViewFit, base_case: Case, lab: LabTest, runner: Ru
     """(the objective, the values) of a DEM candidate's best run in one view: its strength
     at the modulus that run was made at (found again in the run store)."""
     case, key, _ = strength_parameter(name, base_case, lab)
+    packing = {PACK_KEY: vf.parameters[PACK_KEY]} if PACK_KEY in vf.parameters else {}
     return (candidate_objective(name, case, lab, runner),
-            {E_KEY: vf.run_modulus, key: vf.parameters[key]})
+            {E_KEY: vf.run_modulus, key: vf.parameters[key], **packing})
 
 
 def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, runner: Runner,
                *, E_start: float | None = None, features: FeatureTarget | None = None,
-               profiles: Profiles | None = None, log=print) -> Fit:
+               profiles: Profiles | None = None, porosity: float | None = None,
+               log=print) -> Fit:
     """Calibrate the effect's strength together with the modulus (module doc).
 
     The modulus is looked for within E_SPAN of both the baseline's and ``E_start`` (the
@@ -118,7 +129,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, run
     modulus that goes with the effect can lie beyond E_SPAN of it.
 
     Every error here is a run's error at its best modulus at fixed fabric
-    (:class:`Profiles`), in each view; the modulus reported is that best modulus."""
+    (:class:`Profiles`), in each view; the modulus reported is that best modulus.
+    ``porosity``: the lab's initial porosity where the baseline matched it (module doc)."""
     eff = CATALOGUE[name]
     case, key, par = strength_parameter(name, base_case, lab)
     pname = key.rsplit(".", 1)[1]
@@ -137,7 +149,8 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, run
     if not eff.needs_dem:
         pp = PostprocessedFit(name, case, key, par, lab, span, exponent, profiles.local)
         return pp.run(baseline_evs, baseline_error, runner, log)
-    search = StrengthSearch(name, key, par, features, Profiles(lab, exponent, span), profiles)
+    search = StrengthSearch(name, key, par, features, Profiles(lab, exponent, span), profiles,
+                            porosity=porosity if eff.affects_packing else None)
     return search.run(case, lab, E0, E1, baseline_error, runner, log)
 
 
@@ -148,8 +161,10 @@ class StrengthSearch:
     measured), the runs shared between the views."""
 
     def __init__(self, name: str, key: str, par, features: FeatureTarget | None,
-                 choose: Profiles, profiles: Profiles):
+                 choose: Profiles, profiles: Profiles, porosity: float | None = None):
         self.name, self.key, self.par, self.features = name, key, par, features
+        self.porosity = porosity   # the lab's, matched at each strength (module doc)
+        self._friction = {}        # strength -> the packing friction that matches it
         self.eff = CATALOGUE[name]
         self.pname = key.rsplit(".", 1)[1]
         self.choose, self.profiles = choose, profiles
@@ -182,6 +197,33 @@ class StrengthSearch:
                              failed=[par.to_unit(f[key]) for f in self.failed],
                              min_gain=self.features.scatter[view] if self.features else 0.0)
 
+    def packed(self, obj: LabObjective, batch: list[dict], log) -> list[dict]:
+        """The batch's values, each with the packing friction that gives the lab's initial
+        porosity at its strength (found once a strength, the strengths side by side);
+        unchanged without a porosity to match."""
+        if self.porosity is None:
+            return batch
+        todo = {v[self.key]: v for v in batch if v[self.key] not in self._friction}
+
+        def match(vals):
+            try:
+                ps = search_packing_friction(obj, self.porosity, values=vals,
+                                             max_packings=PACKINGS_PER_STRENGTH, log=log)
+                return ps.value
+            except Exception as exc:    # a packing that fails: the baseline's friction
+                log(f"    {self.name}: no packing friction matched at {vals}: "
+                    f"{str(exc).splitlines()[0]}")
+                return None
+        if todo:
+            log(f"    {self.name}: the packing friction matched to the lab's initial porosity "
+                f"{self.porosity:.4f} at " + ", ".join(
+                    f"{self.pname} {quantity(self.key, th)}" for th in todo))
+            with ThreadPoolExecutor(max_workers=len(todo)) as pool:
+                self._friction.update(zip(todo, pool.map(
+                    match, [{self.key: th, E_KEY: v[E_KEY]} for th, v in todo.items()])))
+        return [{**v, PACK_KEY: self._friction[v[self.key]]}
+                if self._friction.get(v[self.key]) is not None else v for v in batch]
+
     def grid(self, obj: LabObjective, E0: float, E1: float, log) -> list:
         """The grid runs: at the baseline's modulus, and at the case's own as well where
         the baseline bent its modulus beyond a local profile's reach (a missing softening
@@ -192,8 +234,9 @@ class StrengthSearch:
             log(f"  {self.name}: grid run at the baseline's E {E0 / 1e9:.4g} GPa and at the "
                 f"case's {E1 / 1e9:.4g} GPa (the baseline bent its modulus beyond a "
                 "profile's reach)")
-        return evaluate_batch(obj, [{E_KEY: E, **g} for E in E_grid
-                                    for g in grid_values(self.par, self.key)], log, self.failed)
+        return evaluate_batch(obj, self.packed(obj, [{E_KEY: E, **g} for E in E_grid
+                                                     for g in grid_values(self.par, self.key)],
+                                               log), log, self.failed)
 
     def rounds(self, obj: LabObjective, pool: list, lead: int, log) -> list:
         """Up to FIT_ROUNDS rounds of one run at each view's predicted best strength (one
@@ -212,16 +255,18 @@ class StrengthSearch:
             log(f"    {name}: round {k + 1}: " + ", ".join(
                 f"{self.pname} {quantity(key, tidy(par.from_unit(u)))} at E {E / 1e9:.4g} GPa"
                 for u, E in pairs))
-            pool += evaluate_batch(obj, [{E_KEY: E, key: tidy(par.from_unit(u))}
-                                         for u, E in pairs], log, self.failed)
+            pool += evaluate_batch(obj, self.packed(obj, [{E_KEY: E, key: tidy(par.from_unit(u))}
+                                                          for u, E in pairs], log),
+                                   log, self.failed)
         prof = self.profiles
         again = sorted({(r.values[key], tidy(E)) for v in VIEWS
                         for r in [min(pool, key=lambda e: self.objective(v, e, prof))]
                         for E in [prof(r, v)[0]] if prof.at_edge(r, E)})
         if again:
             obj.priority = 2 * (FIT_ROUNDS + 1) + lead
-            pool += evaluate_batch(obj, [{E_KEY: E, key: th} for th, E in again], log,
-                                   self.failed)
+            pool += evaluate_batch(obj, self.packed(obj, [{E_KEY: E, key: th}
+                                                          for th, E in again], log),
+                                   log, self.failed)
         return pool
 
     def view_fit(self, pool: list, view: str) -> ViewFit:
@@ -229,7 +274,8 @@ class StrengthSearch:
         prof = self.profiles
         run = min(pool, key=lambda e: self.objective(view, e, prof))
         E_v, err_v = prof(run, view)
-        return ViewFit({E_KEY: tidy(E_v), self.key: run.values[self.key]},
+        packing = {PACK_KEY: run.values[PACK_KEY]} if PACK_KEY in run.values else {}
+        return ViewFit({E_KEY: tidy(E_v), self.key: run.values[self.key], **packing},
                        prof.comparison(run, view), err_v, view_error(run.comparison, view),
                        run.values[E_KEY])
 

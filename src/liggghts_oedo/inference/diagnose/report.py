@@ -108,9 +108,10 @@ class Diagnosis:
         if kin:
             lines.append(f"  the other laws of its family ({family_of(best.effect)}): " + "; ".join(
                 f"{c.effect} {c.error_after:.2%} (IC change {c.aic:+.1f})" for c in kin))
-        E = best.parameters.get(E_KEY)
+        also = [f"{k} = {quantity(k, best.parameters[k])}" for k in (E_KEY, "packing.friction")
+                if best.parameters.get(k) is not None]
         lines.append(f"  add it: {add_effect_command(best.effect, best.parameters)}"
-                     + (f" (and particle.youngs_modulus = {quantity(E_KEY, E)})" if E else ""))
+                     + (f" (and {', '.join(also)})" if also else ""))
         return lines
 
     def describe(self) -> str:

@@ -242,7 +242,9 @@ class CandidateFitter:
                          self.runner, E_start=self.E_start, log=self.log,
                          profiles=self.profiles,
                          features=FeatureTarget(self.lab_feats, floor.scales, floor.floors,
-                                                floor.packing))
+                                                floor.packing),
+                         porosity=(self.lab.initial_porosity
+                                   if base.porosity_search is not None else None))
         fit = replace(fit, error_before=self.e0)
         return Candidate(name, fit, self.evidence(name, fit))
 
