@@ -140,7 +140,7 @@ def main(argv=None) -> int:
     for k, (label, effects) in enumerate(plan()):
         if (label, effects) not in todo:
             continue
-        folder = work / label.replace(":", "_").replace("+", "_and_")
+        folder = lab_folder(work, label)
         out = folder / "diagnosis.json"
         truth_case, variant = lab_case(case, k, label, effects)
         first = set_aside(folder) if args.rejudge and out.exists() else None
@@ -175,10 +175,9 @@ def main(argv=None) -> int:
             (folder / "diagnosis.txt").write_text(diag.describe() + "\n")
         rows.append(row_of(label, out, variant))
         print_row(rows[-1])
-    earlier = [row_of(label, out, "")
-               for label, _ in plan() if (label, _) not in todo
-               for out in [work / label.replace(":", "_").replace("+", "_and_")
-                           / "diagnosis.json"] if out.exists()]
+    records = [(label, lab_folder(work, label) / "diagnosis.json")
+               for label, effects in plan() if (label, effects) not in todo]
+    earlier = [row_of(label, out, "") for label, out in records if out.exists()]
     if earlier:
         print(f"and {len(earlier)} labs diagnosed earlier in {work} (counted below):")
         for r in earlier:
@@ -187,6 +186,11 @@ def main(argv=None) -> int:
     if unmade:
         print(f"no lab made ({len(unmade)}): " + "; ".join(f"{lab}: {why}" for lab, why in unmade))
     return 0
+
+
+def lab_folder(work: Path, label: str) -> Path:
+    """A lab's folder in the work directory ("wall_friction:strong" -> wall_friction_strong)."""
+    return work / label.replace(":", "_").replace("+", "_and_")
 
 
 def row_of(label: str, out: Path, variant: str) -> dict:

@@ -49,7 +49,7 @@ from liggghts_oedo.analysis.parse import iter_dump, parse_table  # noqa: E402
 from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.decks.context import render_pack, render_test  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
-from liggghts_oedo.engine.simulation import compress, pack  # noqa: E402
+from liggghts_oedo.engine.simulation import analyse, compress, pack  # noqa: E402
 
 ROWS: list[tuple[str, str, str, str]] = []
 
@@ -282,7 +282,6 @@ def bench_ring(tmp: Path):
 
 # (plate speed factor, below this stress in Pa): the seating stage's variants
 SEATING_BOOSTS = ((5, 1e4), (2, 1e3))
-AREA_KEY = "sig_top equal v_f_top/"
 
 
 def seating_deck(deck: str, factor: float, below: float) -> str:
@@ -296,18 +295,17 @@ def seating_deck(deck: str, factor: float, below: float) -> str:
         old, f"variable        boost equal 1+{factor - 1:g}*(v_sig_top<{below:g})\n", 1)
 
 
-def reload_strain(table: Path, area: float) -> tuple[int, int, float]:
-    """(steps, seating steps, strain from seating where the last stage first reaches 99 %
-    of its peak stress) of a test table."""
-    t = parse_table(table)
-    stage = t["stage"].to_numpy()
-    z = t["plate_z_m"].to_numpy()
-    zseat = z[stage == 0][-1]
-    last = stage == stage.max()
-    sig = t["top_force_N"].to_numpy()[last] / area
-    i = int(np.argmax(sig >= 0.99 * sig.max()))
-    return (int(t["step"].iloc[-1]), int(t["step"].to_numpy()[stage == 0][-1]),
-            float((zseat - z[last][i]) / zseat))
+def reload_strain(case: Case, run_dir: Path) -> tuple[int, int, float, bool]:
+    """(steps, seating steps, strain where the last stage first reaches 99 % of its peak
+    stress, whether the run passes the energy gate) of a test run, as the package analyses
+    it."""
+    res = analyse(case, run_dir)
+    c = res.curve
+    last = c[c["stage"] == c["stage"].max()]
+    stress = last["axial_stress_MPa"].to_numpy()
+    i = int(np.argmax(stress >= 0.99 * stress.max()))
+    return (int(c["step"].iloc[-1]), int(c["step"].iloc[0]),
+            float(last["axial_strain"].iloc[i]), bool(res.summary["valid"]))
 
 
 def bench_seating(tmp: Path, seeds: int = 3):
@@ -320,8 +318,7 @@ def bench_seating(tmp: Path, seeds: int = 3):
         tdir = compress(case, store, pack_dir=pack(case, store, progress=False),
                         progress=False)
         deck = (tdir / "oedometer.in").read_text()
-        area = float(re.search(AREA_KEY + r"([0-9.eE+-]+)", deck).group(1))
-        rendered.append(reload_strain(tdir / "test_table.txt", area))
+        rendered.append(reload_strain(case, tdir))
         for factor, below in SEATING_BOOSTS:
             d = tmp / f"seating_{factor:g}x_{below:g}Pa_seed{k}"
             d.mkdir(parents=True, exist_ok=True)
@@ -330,7 +327,7 @@ def bench_seating(tmp: Path, seeds: int = 3):
             (d / "oedometer.in").write_text(seating_deck(deck, factor, below))
             subprocess.run(["liggghts", "-in", "oedometer.in", "-log", "log.liggghts"],
                            cwd=d, check=True, stdout=subprocess.DEVNULL)
-            variants[(factor, below)].append(reload_strain(d / "test_table.txt", area))
+            variants[(factor, below)].append(reload_strain(case, d))
     steps = np.array([r[0] for r in rendered], float)
     share = np.array([r[1] for r in rendered]) / steps
     strain = np.array([r[2] for r in rendered])
@@ -344,7 +341,8 @@ def bench_seating(tmp: Path, seeds: int = 3):
             f"{np.median([g[0] for g in got]):.0f}", f"{np.median(steps):.0f}",
             float(np.median(ratio)),
             f"strain at the reload's peak moved {', '.join(f'{m:+.1%}' for m in moved)}; "
-            f"the packings' scatter there {scatter:.1%}")
+            f"the packings' scatter there {scatter:.1%}; energy gate passed by "
+            f"{sum(g[3] for g in got)} of {len(got)}")
 
 
 def main():
