@@ -11,12 +11,15 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import SMALL_CASE
 from helpers.compare import lab  # noqa: F401
 from helpers.labs import META, elog_curve, model_from, protocol_curve, write_lab
 
+from liggghts_oedo.case.schema import Case
 from liggghts_oedo.lab.compare import (
     REGIONS,
     ComparisonError,
+    cell_mismatch,
     compare,
     plot_comparison,
     plot_compression,
@@ -190,3 +193,18 @@ def test_lateral_stress_read_and_compared(tmp_path):
     assert doc["compression"]["difference"]["K0_virgin"] == pytest.approx(0.1)
     assert "lateral stress misfit" in cmp.describe()
     assert compare(model_from(lab), lab).lateral_error is None   # the model has none
+
+
+def test_a_lab_cell_of_another_width_in_particle_diameters_is_named(tmp_path):
+    case = Case.load(SMALL_CASE)          # 6 mm ring, 0.7 mm spheres: 8.6 d50 across
+    same = read_lab(write_lab(tmp_path / "same"))
+    assert cell_mismatch(case, same) is None
+    wide = read_lab(write_lab(tmp_path / "wide", meta={
+        **META, "specimen": {**META["specimen"], "diameter_mm": 7.5}}))
+    words = cell_mismatch(case, wide)
+    assert "7.5 mm across (10.7 d50)" in words and "the model's 6 mm (8.6 d50)" in words
+    assert "weighs more in the model" in words
+    # the same 6 mm cell with grains half the size is twice as wide in d50
+    fine = read_lab(write_lab(tmp_path / "fine", meta={
+        **META, "particles": {**META["particles"], "sizes_mm": [0.35]}}))
+    assert "(17.1 d50)" in cell_mismatch(case, fine)

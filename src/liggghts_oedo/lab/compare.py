@@ -48,6 +48,7 @@ from liggghts_oedo.analysis.compression import (
 from liggghts_oedo.analysis.curve import constrained_modulus
 from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.core.format import number
+from liggghts_oedo.core.psd import PSD
 from liggghts_oedo.lab.format import LATERAL, STRAIN, STRESS, LabTest, branch_ranges
 from liggghts_oedo.report.plots import (  # plt: pyplot on the headless backend plots chose
     _branches,
@@ -323,7 +324,7 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
     lab's (``align_toe``), reported beside the headline as ``toe_corrected_error``.
     """
     curve, n_model, case = _model_parts(model)
-    warnings = _path_warnings(case, lab)
+    warnings = _path_warnings(case, lab) + [w for w in [cell_mismatch(case, lab)] if w]
     m_br = branch_ranges(curve["stage"].to_numpy(), curve["branch"].to_numpy())
     l_br = lab.branches()
     warnings += _branch_warnings(m_br, l_br, lab)
@@ -501,6 +502,31 @@ def _path_warnings(case, lab: LabTest) -> list[str]:
         return []
     return [f"the case's stages ({', '.join(s.label() for s in ms)}) are not the lab's "
             f"({', '.join(lab.stage_labels())}): not the same stress path"]
+
+
+CELL_MISMATCH = 0.05    # relative difference in cell width (in d50) worth a word
+
+
+def cell_mismatch(case, lab: LabTest) -> str | None:
+    """Plain words when the lab states a cell that is wider or narrower, in particle
+    diameters, than the model's: the loose layer at the wall is a larger share of a
+    narrower cell, so porosity and stiffness differ for a reason no contact parameter or
+    effect holds, and a fitted one may stand in for the cell."""
+    D_lab = lab.specimen.get("diameter_m")
+    if case is None or D_lab is None:
+        return None
+    d_model = case.psd.percentile_diameter(50)
+    sizes = lab.particles.get("sizes_m")
+    d_lab = (PSD(tuple(sizes), tuple(lab.particles["fractions"])).percentile_diameter(50)
+             if sizes else d_model)
+    w_lab, w_model = D_lab / d_lab, case["specimen.cell_diameter"] / d_model
+    if abs(w_model / w_lab - 1) <= CELL_MISMATCH:
+        return None
+    return (f"the lab's cell is {D_lab * 1e3:.4g} mm across ({w_lab:.1f} d50), the model's "
+            f"{case['specimen.cell_diameter'] * 1e3:.4g} mm ({w_model:.1f} d50): the wall's "
+            f"loose layer weighs {'more' if w_model < w_lab else 'less'} in the model, so "
+            "porosity and stiffness differ for a reason no fitted parameter or effect holds "
+            "(case-from-lab gives the model the lab's cell, up to --max-particles)")
 
 
 def same_stress_path(case, lab: LabTest) -> bool:

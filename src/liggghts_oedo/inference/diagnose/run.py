@@ -73,6 +73,7 @@ from liggghts_oedo.inference.diagnose.views import (
     VIEWS,
     Profiles,
 )
+from liggghts_oedo.lab.compare import cell_mismatch
 from liggghts_oedo.lab.format import LabTest, case_from_lab
 
 SETTLE = LOCAL_RANGE   # the baseline's search stops where calibrate's would turn local
@@ -338,6 +339,9 @@ def baseline_failures(base: Baseline, profiles: Profiles, lab: LabTest, case: Ca
     loose = porosity_unmatched(base.porosity_search)
     if loose:
         failures.insert(0, loose)
+    cell = cell_mismatch(case, lab)
+    if cell:
+        failures.insert(0, cell)
     return best_m, base_cmp, failures
 
 
