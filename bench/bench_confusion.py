@@ -137,6 +137,7 @@ def main(argv=None) -> int:
     print(f"case {case.name} ({args.case}); {len(todo)} labs; noise {args.noise:.2%}; "
           f"work in {work}")
     rows, unmade = [], []
+    code = code_commit()    # the code loaded now, whatever the checkout becomes during the run
     for k, (label, effects) in enumerate(plan()):
         if (label, effects) not in todo:
             continue
@@ -168,7 +169,7 @@ def main(argv=None) -> int:
                 executor.close()
             record = diag.to_json()
             record["variant"] = variant
-            record["code"] = code_commit()
+            record["code"] = code
             record["first_minutes"] = (first.get("first_minutes", first["minutes"]) if first
                                        else record["minutes"])
             out.write_text(json.dumps(record, indent=1, default=float) + "\n")

@@ -379,7 +379,10 @@ def main():
     print(f"\n{'benchmark'.ljust(w)}  {'ours':>14}  {'reference':>14}  ratio")
     for name, ours, theirs, ratio in ROWS:
         print(f"{name.ljust(w)}  {ours:>14}  {theirs:>14}  {ratio}")
-    print(f"\nrerun: .venv/bin/python bench/run.py --only {args.only} --case {args.case}"
+    # --case only where a bench reads it: mpi, ring and seating build their own cases
+    uses_case = bool(only & {"overhead", "throughput", "parse"})
+    print(f"\nrerun: .venv/bin/python bench/run.py --only {args.only}"
+          + (f" --case {args.case}" if uses_case else "")
           + (f" --work {args.work}" if args.work else ""))
     print(f"date: {time.strftime('%Y-%m-%d %H:%M')}, cores: {os.cpu_count()}")
 
