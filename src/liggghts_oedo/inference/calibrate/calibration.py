@@ -31,7 +31,7 @@ from liggghts_oedo.inference.calibrate.parameters import (
     modulus_exponent,
 )
 from liggghts_oedo.inference.calibrate.report import Calibration, Sensitivity
-from liggghts_oedo.lab.compare import same_stress_path
+from liggghts_oedo.lab.compare import cell_mismatch, same_stress_path
 from liggghts_oedo.lab.noise import lab_noise
 
 
@@ -111,6 +111,9 @@ def calibrate(case: Case, lab, params=("youngs_modulus",), *, store=None, profil
     beyond = beyond_noise_note(run.after.error, noise)
     if beyond:
         run.notes.append(beyond)
+    cell = cell_mismatch(case, lab)
+    if cell:
+        run.notes.append(cell)
     return Calibration(   # the counts after the sensitivity's runs
         case=calibrated, parameters=values, error_before=before.error,
         error_after=run.after.error, before=before, after=run.after,
