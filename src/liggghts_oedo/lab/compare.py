@@ -526,7 +526,8 @@ def cell_mismatch(case, lab: LabTest) -> str | None:
             f"{case['specimen.cell_diameter'] * 1e3:.4g} mm ({w_model:.1f} d50): the wall's "
             f"loose layer weighs {'more' if w_model < w_lab else 'less'} in the model, so "
             "porosity and stiffness differ for a reason no fitted parameter or effect holds "
-            "(case-from-lab gives the model the lab's cell, up to --max-particles)")
+            "(case-from-lab gives the model the lab's cell up to --max-particles, and a "
+            "narrower one, with this difference, beyond)")
 
 
 def same_stress_path(case, lab: LabTest) -> bool:
