@@ -63,8 +63,15 @@ from liggghts_oedo.inference.diagnose import (
     strength_parameter,
     with_strain_limit,
 )
-from liggghts_oedo.inference.diagnose.fit import PACK_KEY, StrengthSearch, fitted_run
+from liggghts_oedo.inference.diagnose.features import feature_residual
+from liggghts_oedo.inference.diagnose.fit import (
+    PACK_KEY,
+    StrengthSearch,
+    fitted_run,
+    packs_anew,
+)
 from liggghts_oedo.inference.diagnose.pairs import fit_pair
+from liggghts_oedo.inference.diagnose.verdict import SIGNATURE_VETO
 from liggghts_oedo.lab.compare import compare
 
 DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
@@ -722,6 +729,32 @@ def test_the_baselines_features_come_from_its_best_modulus_curve_in_each_view():
     curves = baseline_curves(base, Prof())
     assert curves == {"measured": "y at its best modulus, measured view",
                       "toe": "z at its best modulus, toe view"}
+
+
+def test_a_candidate_that_moves_the_porosity_matches_it_and_a_matched_porosity_is_no_evidence():
+    """An effect that declares the initial porosity among its features moves it (rolling
+    resistance loosens the pour, a preload densifies the specimen before its record): its
+    fit matches the lab's porosity at each strength, on packings of its own. Where the
+    baseline's packing friction reached the lab's porosity, what is left of the miss is
+    the search's tolerance and enters no signature: a preloaded lab matched to 0.003 once
+    vetoed the preloading candidate (score -0.22)."""
+    moving = {n for n, e in CATALOGUE.items() if e.moves_porosity}
+    assert moving == {"rolling_resistance", "preloading"}
+    assert packs_anew("rolling_resistance", None)           # it acts on the packing deck
+    assert packs_anew("preloading", 0.44) and not packs_anew("preloading", None)
+    assert not packs_anew("wall_friction", 0.44)
+    # the baseline matched to 0.003 on the dense side; a little less strain kept after
+    # the first unload in the lab, as a preload leaves
+    lab = {"initial_porosity": 0.4393, "permanent_strain_ratio": 0.495, "loop_width": None}
+    base = {"initial_porosity": 0.4363, "permanent_strain_ratio": 0.500, "loop_width": 0.01}
+    free = feature_residual(lab, base)
+    assert free["initial_porosity"] == pytest.approx(0.003)
+    assert free["loop_width"] is None
+    kept = feature_residual(lab, base, matched=("initial_porosity",))
+    assert kept["initial_porosity"] is None
+    assert kept["permanent_strain_ratio"] == pytest.approx(-0.005)
+    pre = CATALOGUE["preloading"]
+    assert pre.signature_score(free) < SIGNATURE_VETO < 0 < pre.signature_score(kept)
 
 
 def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_strength():

@@ -110,6 +110,13 @@ class Effect:
     # its first law): a diagnosis asked for one law tries them all (family_members)
     family: str = ""
 
+    @property
+    def moves_porosity(self) -> bool:
+        """Its strength changes the initial porosity the record starts at (declared as a
+        feature it moves): a fit matches the lab's porosity at each strength by the
+        packing friction, as the baseline's does without it."""
+        return "initial_porosity" in self.signature_features
+
     def fit_parameters(self) -> dict:
         """The parameters a calibration should vary (``fit=True``)."""
         return {k: p for k, p in self.parameters.items() if p.fit}

@@ -74,6 +74,14 @@ def feature_evidence(eff, residual: dict, scales: dict, base: dict, fitted: dict
     return float(best), note
 
 
+def feature_residual(lab: dict, base: dict, matched=()) -> dict:
+    """feature -> lab minus baseline, None where either lacks it or where the baseline
+    was calibrated to match it (``matched``: its leftover miss is the calibration's
+    tolerance, no evidence for or against an effect)."""
+    return {k: (None if lab.get(k) is None or base.get(k) is None or k in matched
+                else lab[k] - base[k]) for k in lab}
+
+
 def porosity_unmatched(ps, tol: float = FEATURE_SCALES["initial_porosity"]) -> str | None:
     """Plain words when no packing friction tried gave the lab's initial porosity."""
     if ps is None or abs(ps.porosity - ps.target) <= tol:

@@ -11,11 +11,12 @@ for both when they nearly agree; none where it promises less than one run's pack
 scatter), up to FIT_ROUNDS times, and once more at a judged run's best
 modulus where that lies on the edge of its local span: the modulus moves by profiles,
 the strength by runs. The candidate's error in each view is that of its best run there,
-at that run's best modulus. A candidate that acts on the packing (rolling resistance)
-packs each strength at the packing friction that gives the lab's initial porosity with
-the effect on, where the baseline matched it: the friction the baseline chose without
-the effect loosens a pack that has it, and would push the fit to the strength at which
-the two together happen to give the lab's porosity. Effects that need no DEM run
+at that run's best modulus. A candidate that moves the initial porosity (rolling
+resistance loosens the pour, a preload densifies the specimen before its record) packs
+each strength at the packing friction that gives the lab's initial porosity with the
+effect on, where the baseline matched it: the friction the baseline chose without the
+effect would leave the pack looser or denser than the lab, and push the fit to the
+strength at which the two together happen to give the lab's porosity. Effects that need no DEM run
 (apparatus compliance) are fitted on the baseline runs alone, and one run at the fitted
 modulus joins them.
 """
@@ -100,6 +101,13 @@ def evaluate_batch(obj: LabObjective, batch: list[dict], log=print,
     return [e for e in obj.evaluate_each(batch, on_failure=left_out) if e is not None]
 
 
+def packs_anew(name: str, porosity: float | None) -> bool:
+    """Whether a candidate's runs are on packings of their own: it acts on the packing,
+    or it moves the initial porosity and matches the lab's (``porosity``) at each strength."""
+    eff = CATALOGUE[name]
+    return eff.affects_packing or (porosity is not None and eff.moves_porosity)
+
+
 def candidate_objective(name: str, case: Case, lab: LabTest, runner: Runner) -> LabObjective:
     """The objective a DEM candidate's runs go through: its case stopped at the lab's
     strain limit, on the baseline's packing unless the effect packs anew."""
@@ -150,7 +158,7 @@ def fit_effect(name: str, base_case: Case, lab: LabTest, baseline_evs: list, run
         pp = PostprocessedFit(name, case, key, par, lab, span, exponent, profiles.local)
         return pp.run(baseline_evs, baseline_error, runner, log)
     search = StrengthSearch(name, key, par, features, Profiles(lab, exponent, span), profiles,
-                            porosity=porosity if eff.affects_packing else None)
+                            porosity=porosity if eff.moves_porosity else None)
     return search.run(case, lab, E0, E1, baseline_error, runner, log)
 
 
@@ -282,11 +290,11 @@ class StrengthSearch:
     def run(self, case: Case, lab: LabTest, E0: float, E1: float, baseline_error: float,
             runner: Runner, log) -> Fit:
         """Run the search (class doc) and give the fit."""
-        eff, name, key, pname = self.eff, self.name, self.key, self.pname
+        name, key, pname = self.name, self.key, self.pname
         obj = candidate_objective(name, case, lab, runner)
         # the pool runs the longest chain first: a candidate that packs anew for every run
-        # (rolling resistance) goes ahead of the others' runs of the same stage
-        lead = 1 if eff.affects_packing else 0
+        # (rolling resistance, a porosity matched) goes ahead of the others' runs of the stage
+        lead = 1 if packs_anew(name, self.porosity) else 0
         obj.priority = lead
         evs = self.grid(obj, E0, E1, log)
         if not evs:

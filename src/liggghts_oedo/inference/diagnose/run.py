@@ -47,6 +47,7 @@ from liggghts_oedo.inference.diagnose.features import (
     feature_chi2,
     feature_evidence,
     feature_misses,
+    feature_residual,
     porosity_unmatched,
 )
 from liggghts_oedo.inference.diagnose.fit import (
@@ -55,6 +56,7 @@ from liggghts_oedo.inference.diagnose.fit import (
     evaluate_batch,
     fit_effect,
     fitted_run,
+    packs_anew,
 )
 from liggghts_oedo.inference.diagnose.floor import NoiseFloor, against_run, noise_floor
 from liggghts_oedo.inference.diagnose.pairs import needs_pairs, pair_candidates
@@ -204,10 +206,16 @@ class CandidateFitter:
         self.lab_feats = curve_features(lab.curve)
         curves = baseline_curves(base, profiles)
         self.base_feats = curve_features(curves["measured"])
-        self.residual = {k: (None if self.lab_feats.get(k) is None
-                             or self.base_feats.get(k) is None
-                             else self.lab_feats[k] - self.base_feats[k])
-                         for k in self.lab_feats}
+        # the lab's porosity where the baseline's packing friction was searched for it: a
+        # candidate that moves the porosity matches it at each strength. Where the
+        # baseline reached it, its leftover miss is the search's tolerance: no evidence
+        # for or against an effect (its signature, its feature z)
+        ps = base.porosity_search
+        self.porosity = lab.initial_porosity if ps is not None else None
+        self.residual = feature_residual(
+            self.lab_feats, self.base_feats,
+            matched=("initial_porosity",) if ps is not None and porosity_unmatched(ps) is None
+            else ())
         # view -> the baseline's feature chi2 (the same curve as its error in that view)
         self.chi2_base = {v: feature_chi2(self.lab_feats, floor.scales, c)
                           for v, c in curves.items()}
@@ -244,8 +252,7 @@ class CandidateFitter:
                          profiles=self.profiles,
                          features=FeatureTarget(self.lab_feats, floor.scales, floor.floors,
                                                 floor.packing),
-                         porosity=(self.lab.initial_porosity
-                                   if base.porosity_search is not None else None))
+                         porosity=self.porosity)
         fit = replace(fit, error_before=self.e0)
         return Candidate(name, fit, self.evidence(name, fit))
 
@@ -346,13 +353,14 @@ def baseline_failures(base: Baseline, profiles: Profiles, lab: LabTest, case: Ca
 
 
 def with_packing_baselines(cands: list, e0s: dict, seed_done: list,
-                           profiles: Profiles) -> list:
-    """A candidate that packs anew for each run draws as many packings as it has runs:
-    its baseline is the best of the baseline's packings (its own and the other seeds', at
+                           profiles: Profiles, porosity: float | None) -> list:
+    """A candidate that packs anew for each run (:func:`.fit.packs_anew`, ``porosity``
+    the lab's where the baseline matched it) draws as many packings as it has runs: its
+    baseline is the best of the baseline's packings (its own and the other seeds', at
     its modulus, profiled), or it wins by the packing lottery."""
     e0_packings = {v: min([e0s[v]] + [profiles(e, v)[1] for e in seed_done]) for v in VIEWS}
     return [replace(c, evidence=replace(c.evidence, baseline_views=dict(e0_packings)))
-            if CATALOGUE[c.effect].affects_packing else c for c in cands]
+            if c.effect in CATALOGUE and packs_anew(c.effect, porosity) else c for c in cands]
 
 
 def diagnose(lab: LabTest, case: Case | None = None, effects=None, **kwargs) -> Diagnosis:
@@ -399,7 +407,7 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
     runs += sum(c.fit.runs for c in cands)
     packs |= {str(p) for c in cands for p in c.fit.packings}   # rolling resistance packs its own
     seed_done = [e for e in seed_evs if e.result is not None]
-    cands = with_packing_baselines(cands, e0s, seed_done, profiles)
+    cands = with_packing_baselines(cands, e0s, seed_done, profiles, fitter.porosity)
     null = floor.null(fitter.n_features)
     verdict, cands = judge(cands, e0s, floor.floors, floor.dof, null)
     cands, spent = with_own_floors(cands, fitter, executor)
