@@ -736,8 +736,8 @@ def test_a_candidate_that_moves_the_porosity_matches_it_and_a_matched_porosity_i
     resistance loosens the pour, a preload densifies the specimen before its record): its
     fit matches the lab's porosity at each strength, on packings of its own. Where the
     baseline's packing friction reached the lab's porosity, what is left of the miss is
-    the search's tolerance and enters no signature: a preloaded lab matched to 0.003 once
-    vetoed the preloading candidate (score -0.22)."""
+    the search's tolerance and enters no signature: 0.003 of it alone would veto the
+    preloading candidate."""
     moving = {n for n, e in CATALOGUE.items() if e.moves_porosity}
     assert moving == {"rolling_resistance", "preloading"}
     assert packs_anew("rolling_resistance", None)           # it acts on the packing deck
