@@ -48,8 +48,14 @@ from liggghts_oedo.analysis.compression import (
 from liggghts_oedo.analysis.curve import constrained_modulus
 from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.core.format import number
-from liggghts_oedo.core.psd import PSD
-from liggghts_oedo.lab.format import LATERAL, STRAIN, STRESS, LabTest, branch_ranges
+from liggghts_oedo.lab.format import (
+    LATERAL,
+    STRAIN,
+    STRESS,
+    LabTest,
+    branch_ranges,
+    lab_psd,
+)
 from liggghts_oedo.report.plots import (  # plt: pyplot on the headless backend plots chose
     _branches,
     e_log_stress,
@@ -324,7 +330,8 @@ def compare(model, lab: LabTest, *, modulus_range=None, label: str | None = None
     lab's (``align_toe``), reported beside the headline as ``toe_corrected_error``.
     """
     curve, n_model, case = _model_parts(model)
-    warnings = _path_warnings(case, lab) + [w for w in [cell_mismatch(case, lab)] if w]
+    cell = cell_mismatch(case, lab)
+    warnings = _path_warnings(case, lab) + ([cell] if cell else [])
     m_br = branch_ranges(curve["stage"].to_numpy(), curve["branch"].to_numpy())
     l_br = lab.branches()
     warnings += _branch_warnings(m_br, l_br, lab)
@@ -516,9 +523,7 @@ def cell_mismatch(case, lab: LabTest) -> str | None:
     if case is None or D_lab is None:
         return None
     d_model = case.psd.percentile_diameter(50)
-    sizes = lab.particles.get("sizes_m")
-    d_lab = (PSD(tuple(sizes), tuple(lab.particles["fractions"])).percentile_diameter(50)
-             if sizes else d_model)
+    d_lab = lab_psd(lab.particles, case).percentile_diameter(50)
     w_lab, w_model = D_lab / d_lab, case["specimen.cell_diameter"] / d_model
     if abs(w_model / w_lab - 1) <= CELL_MISMATCH:
         return None

@@ -585,7 +585,8 @@ MAX_PARTICLES = 3000
 MIN_CELL_DIAMETERS = 12      # scaled-down cell keeps at least this many d50 across
 
 
-def _lab_psd(particles: dict, template_case: Case | None):
+def lab_psd(particles: dict, template_case: Case | None):
+    """The lab's PSD (its particles.sizes_mm and fractions), else the case's."""
     if "sizes_m" in particles:
         return PSD(tuple(particles["sizes_m"]), tuple(particles["fractions"]))
     return template_case.psd
@@ -633,7 +634,7 @@ def case_from_lab(lab: LabTest, template_case: Case | None = None, *,
         notes.append("no template case: particle Young's modulus starts at "
                      f"{NO_TEMPLATE_MODULUS / 1e9:g} GPa (calibrate it)")
     sp = _lab_specimen(lab, template_case, max_particles, notes, src)
-    psd = _lab_psd(lab.particles, template_case)
+    psd = lab_psd(lab.particles, template_case)
     _check_sizes(lab, psd, sp["diameter_m"], src)
     cell = _cell(psd, sp, max_particles, notes)
     if "loading_rate_m_s" in lab.test:
@@ -661,7 +662,7 @@ def _lab_specimen(lab: LabTest, template_case: Case | None, max_particles: int,
     when what the case needs is missing."""
     sp, pa = lab.specimen, lab.particles
     if not ("diameter_m" in sp and "height_m" in sp) and ("sizes_m" in pa or template_case):
-        sp = representative_specimen(_lab_psd(pa, template_case), lab.initial_porosity,
+        sp = representative_specimen(lab_psd(pa, template_case), lab.initial_porosity,
                                      max_particles, notes)
     missing = [k for k, have in (("specimen.diameter_mm", "diameter_m" in sp),
                                  ("specimen.height_mm", "height_m" in sp),

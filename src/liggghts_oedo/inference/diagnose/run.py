@@ -360,7 +360,7 @@ def with_packing_baselines(cands: list, e0s: dict, seed_done: list,
     its modulus, profiled), or it wins by the packing lottery."""
     e0_packings = {v: min([e0s[v]] + [profiles(e, v)[1] for e in seed_done]) for v in VIEWS}
     return [replace(c, evidence=replace(c.evidence, baseline_views=dict(e0_packings)))
-            if c.effect in CATALOGUE and packs_anew(c.effect, porosity) else c for c in cands]
+            if packs_anew(c.effect, porosity) else c for c in cands]
 
 
 def diagnose(lab: LabTest, case: Case | None = None, effects=None, **kwargs) -> Diagnosis:
