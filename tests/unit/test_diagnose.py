@@ -71,16 +71,17 @@ from liggghts_oedo.inference.diagnose.fit import (
     packs_anew,
 )
 from liggghts_oedo.inference.diagnose.pairs import fit_pair
-from liggghts_oedo.inference.diagnose.verdict import SIGNATURE_VETO
+from liggghts_oedo.inference.diagnose.verdict import LEVEL, SIGNATURE_VETO, contradicts
 from liggghts_oedo.lab.compare import compare
 
 DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
 
 
 def cand(name, after, sig=0.5, evidence=0.0, note="", parameters=None, added=1, views=None,
-         fits=None, baseline_views=None, chi2=None, own_floors=None):
+         fits=None, baseline_views=None, chi2=None, own_floors=None, sig_z=1.0):
     return Candidate(name, Fit(0.0, after, parameters or {}, added, views or {}, fits or {}),
-                     Evidence(signature_score=sig, feature_evidence=evidence, feature_note=note,
+                     Evidence(signature_score=sig, signature_z=sig_z, feature_evidence=evidence,
+                              feature_note=note,
                               feature_chi2=chi2 or {}, baseline_views=baseline_views or {},
                               own_floors=own_floors or {}))
 
@@ -140,7 +141,7 @@ def test_a_contradicting_signature_is_not_a_verdict_and_the_miss_is_unexplained(
     contradicts the lab: no effect is named, and "none" (nothing to explain) would be
     wrong: the answer is "unexplained", with where the baseline fails and the nearest
     candidate in words."""
-    verdict, ranked = judge([cand("apparatus_compliance", 0.02, sig=-0.9)], e0=0.30,
+    verdict, ranked = judge([cand("apparatus_compliance", 0.02, sig=-0.9, sig_z=-3.0)], e0=0.30,
                             floor=0.02, dof=5)
     assert verdict == "unexplained" and "contradicts" in ranked[0].why
     lines = no_effect_lines(verdict, ranked, 0.30, 0.02,
@@ -371,7 +372,7 @@ def test_a_candidate_is_asked_to_reach_the_floor_of_its_own_model():
     assert own.floor_in("toe", 0.0288) == 0.0700 and own.floor_in("x", 0.0288) == 0.0288
     assert own.floor_in("measured", 0.2) == 0.2
     # refused for its signature as well: not short of the floor alone, no runs asked
-    vetoed = viewed("particle_crushing", 0.0826, 0.0900, sig=-0.9)
+    vetoed = viewed("particle_crushing", 0.0826, 0.0900, sig=-0.9, sig_z=-3.0)
     assert not judge([vetoed], e0, floor, dof=3)[1][0].judgement.short_of_floor
 
 
@@ -736,8 +737,8 @@ def test_a_candidate_that_moves_the_porosity_matches_it_and_a_matched_porosity_i
     resistance loosens the pour, a preload densifies the specimen before its record): its
     fit matches the lab's porosity at each strength, on packings of its own. Where the
     baseline's packing friction reached the lab's porosity, what is left of the miss is
-    the search's tolerance and enters no signature: 0.003 of it alone would veto the
-    preloading candidate."""
+    the search's tolerance and enters no signature: 0.003 of it alone would count
+    against the preloading candidate."""
     moving = {n for n, e in CATALOGUE.items() if e.moves_porosity}
     assert moving == {"rolling_resistance", "preloading"}
     assert packs_anew("rolling_resistance", None)           # it acts on the packing deck
@@ -754,7 +755,35 @@ def test_a_candidate_that_moves_the_porosity_matches_it_and_a_matched_porosity_i
     assert kept["initial_porosity"] is None
     assert kept["permanent_strain_ratio"] == pytest.approx(-0.005)
     pre = CATALOGUE["preloading"]
-    assert pre.signature_score(free) < SIGNATURE_VETO < 0 < pre.signature_score(kept)
+    assert pre.signature_z(free) < 0 < pre.signature_z(kept)
+
+
+def test_a_signature_vetoes_a_candidate_only_beyond_noise():
+    """A candidate is not fitted when its declared features go against the lab by more
+    than noise alone puts them in LEVEL of labs. Lab and baseline are each one packing:
+    drawn so, without the effect, the veto falls in 5 % of labs for every signature in the
+    catalogue; with the effect it falls more rarely; and the strong preload's record (its
+    one feature 0.3 of a packing scatter the wrong way) is fitted, as 3 scatters is not."""
+    rng = np.random.default_rng(7)
+    n = 20000
+    for name, eff in CATALOGUE.items():
+        if not eff.signature_features:
+            continue
+        scales = {f: 0.01 * (k + 1) for k, f in enumerate(eff.signature_features)}
+        draws = {f: s * (rng.standard_normal(n) - rng.standard_normal(n))
+                 for f, s in scales.items()}
+        z = np.array([eff.signature_z({f: d[i] for f, d in draws.items()}, scales)
+                      for i in range(n)])
+        assert abs(np.mean(z < SIGNATURE_VETO) - LEVEL) < 0.01, name
+        shifted = {f: d + eff.signature_features[f] * scales[f] for f, d in draws.items()}
+        z1 = np.array([eff.signature_z({f: d[i] for f, d in shifted.items()}, scales)
+                       for i in range(n)])
+        assert np.mean(z1 < SIGNATURE_VETO) < 0.5 * LEVEL, name
+    pre = CATALOGUE["preloading"]
+    scale = {"permanent_strain_ratio": 0.03}
+    assert not contradicts(pre.signature_z({"permanent_strain_ratio": 0.009}, scale))
+    assert contradicts(pre.signature_z({"permanent_strain_ratio": 0.09}, scale))
+    assert pre.signature_z({}) == 0.0
 
 
 def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_strength():

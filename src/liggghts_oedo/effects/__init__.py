@@ -20,6 +20,7 @@ from liggghts_oedo.effects.catalogue import (  # noqa: F401
     family_of,
     packing_relevant,
     register,
+    signature_z,
 )
 from liggghts_oedo.effects.signatures import FEATURES, curve_features, residual_features  # noqa: F401
 

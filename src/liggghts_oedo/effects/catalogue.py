@@ -140,6 +140,24 @@ class Effect:
             terms.append(direction * math.tanh(r / scales[feat]))
         return sum(terms) / len(terms) if terms else 0.0
 
+    def signature_z(self, residual: dict, scales: dict | None = None) -> float:
+        """How far a lab-minus-model feature residual lies along this signature, in
+        standard errors of noise alone: ``signature_z`` of its declared features."""
+        return signature_z(self.signature_features, residual, scales)
+
+
+def signature_z(features: dict, residual: dict, scales: dict | None = None) -> float:
+    """sum(direction x residual / (sqrt 2 x scale)) / sqrt(n) over the ``features``
+    (feature -> +1 / -1) the residual shows: standard normal under noise alone when each
+    scale is the feature's packing-to-packing standard deviation, since lab and model are
+    each one packing (their difference has sqrt 2 times its scatter). 0.0 when no feature
+    can be checked; negative where the lab goes against the signature."""
+    scales = {**FEATURE_SCALES, **(scales or {})}
+    terms = [direction * r / (math.sqrt(2.0) * scales[feat])
+             for feat, direction in features.items()
+             if (r := residual.get(feat)) is not None and math.isfinite(r)]
+    return sum(terms) / math.sqrt(len(terms)) if terms else 0.0
+
 
 class EffectModule(Protocol):
     """What a module of this package provides to be an effect: ``EFFECT``, its

@@ -39,7 +39,7 @@ FEATURES = ("permanent_strain_ratio", "unload_stiffness_ratio", "loop_width",
             "stiffness_growth", "bottom_top_ratio", "initial_porosity")
 
 # The size of a residual that counts as clear when nothing better (packing
-# scatter, lab noise) is known: used by Effect.signature_score.
+# scatter, lab noise) is known: used by Effect.signature_score and signature_z.
 FEATURE_SCALES = {
     "permanent_strain_ratio": 0.05,
     "unload_stiffness_ratio": 0.2,

@@ -228,7 +228,8 @@ def judge_view(c: AcrossCandidate, v: str, e0s, floors, dofs) -> AcrossCandidate
     t = c.trend[v]
     one = replace(c, fit=replace(c.fit, views={v: c.fit.views[v]}, fits={v: c.fit.fits[v]}),
                   evidence=Evidence(
-                      signature_score=1.0 if t["alpha"] > 0 else -1.0, feature_evidence=t["z"],
+                      signature_score=1.0 if t["alpha"] > 0 else -1.0,
+                      signature_z=float(t["z"]), feature_evidence=t["z"],
                       feature_note=(f"modulus trend: alpha = {t['alpha']:.3g} +- "
                                     f"{t['alpha_se']:.2g}, {t['z']:.1f} standard errors"),
                       # the trend, in its standard errors, is the chi2 it explains
@@ -279,6 +280,9 @@ def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dic
               sum(c.fit.added_parameters for _, c in pairs), views)
     evidence = Evidence(signature_score=float(np.mean([c.evidence.signature_score
                                                        for _, c in pairs])),
+                        # independent specimens: their z summed over sqrt(n) stays standard
+                        signature_z=float(np.sum([c.evidence.signature_z for _, c in pairs])
+                                          / np.sqrt(len(pairs))),
                         feature_evidence=max([c.evidence.feature_evidence for c in named],
                                              default=0.0),
                         feature_note="; ".join(c.evidence.feature_note for c in named

@@ -49,6 +49,7 @@ class Fit:
 class Evidence:
     """The candidate's curve features against the lab's and the baseline's."""
     signature_score: float = 0.0        # Effect.signature_score of lab - baseline
+    signature_z: float = 0.0            # Effect.signature_z of lab - baseline
     feature_evidence: float = 0.0       # largest declared feature moved, in packing scatters
     feature_note: str = ""
     feature_chi2: dict = field(default_factory=dict)    # view -> chi2_features - baseline's
@@ -138,7 +139,8 @@ class Candidate:
                           for k, (a, b) in self.views.items()}, "scored_in_view": self.view,
                 "added_parameters": f.added_parameters, "aic": self.aic,
                 "p_noise": None if self.judgement is None else self.judgement.p,
-                "signature_score": ev.signature_score, "significant": self.significant,
+                "signature_score": ev.signature_score, "signature_z": ev.signature_z,
+                "significant": self.significant,
                 "feature_evidence": ev.feature_evidence, "feature_note": ev.feature_note,
                 "feature_chi2_change": ev.feature_chi2,
                 "own_floors": ev.own_floors,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from liggghts_oedo.effects import CATALOGUE
+from liggghts_oedo.effects import CATALOGUE, signature_z
 from liggghts_oedo.inference.calibrate import (
     modulus_exponent,
 )
@@ -136,7 +136,7 @@ def pair_candidates(singles: list, names: list, fitter, runner: Runner, log) -> 
 
 def pair_evidence(a: Candidate, b: str, fit: Fit, fitter) -> Evidence:
     """A pair's features against the lab's: its feature chi2 in each view; its signature
-    score the mean of its two effects'; A's baseline (the best of the baseline's
+    score the mean of its two effects', its signature z over the features either declares; A's baseline (the best of the baseline's
     packings where A packs anew)."""
     scales = fitter.floor.scales
     chi2 = {v: feature_chi2(fitter.lab_feats, scales, f.comparison.model_curve)
@@ -144,5 +144,8 @@ def pair_evidence(a: Candidate, b: str, fit: Fit, fitter) -> Evidence:
             if f.comparison is not None and f.comparison.model_curve is not None}
     score = 0.5 * (a.evidence.signature_score
                    + float(CATALOGUE[b].signature_score(fitter.residual, scales)))
-    return replace(a.evidence, signature_score=score, feature_chi2=chi2, feature_evidence=0.0,
-                   feature_note="")
+    # the features either declares, A's direction where both do
+    both = {**CATALOGUE[b].signature_features, **CATALOGUE[a.effect].signature_features}
+    return replace(a.evidence, signature_score=score,
+                   signature_z=float(signature_z(both, fitter.residual, scales)),
+                   feature_chi2=chi2, feature_evidence=0.0, feature_note="")

@@ -38,7 +38,7 @@ def ranking_line(c: Candidate) -> str:
     """One row of the ranking table."""
     mark = "*" if c.significant else " "
     return (f"{mark}{c.effect:<25}{error_cell(c, 'measured', 9)}{error_cell(c, 'toe', 10)}"
-            f"{c.aic:>10.1f}{c.evidence.signature_score:>+11.2f}  "
+            f"{c.aic:>10.1f}{c.evidence.signature_z:>+13.2f}  "
             + ", ".join(f"{k.split('.')[-1]} = {quantity(k, v)}" for k, v in c.parameters.items()))
 
 
@@ -116,8 +116,8 @@ class Diagnosis:
 
     def describe(self) -> str:
         lines = self.header_lines()
-        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'IC change':>10}{'signature':>11}"
-                     f"  parameters")
+        lines.append(f"{'effect':<26}{'measured':>9}{'toe view':>10}{'IC change':>10}"
+                     f"{'signature z':>13}  parameters")
         lines += [ranking_line(c) for c in self.ranking]
         lines += self.verdict_lines()
         if self.false_positive_rate is not None:

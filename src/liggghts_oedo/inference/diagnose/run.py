@@ -6,8 +6,8 @@
    beside the other seeds). Where it still fails is put in plain words.
 2. **Noise.** Lab noise and packing scatter, in both views (:mod:`.floor`).
 3. **Candidates.** Each effect's strength calibrated together with the modulus
-   (:mod:`.fit`). A candidate whose signature contradicts the lab (score below
-   ``SIGNATURE_VETO``) is not fitted: the verdict rule would refuse it anyway; nor is
+   (:mod:`.fit`). A candidate whose signature contradicts the lab beyond noise
+   (``verdict.SIGNATURE_VETO``) is not fitted: the verdict rule would refuse it anyway; nor is
    one that needs more size classes than the specimen has (``Effect.min_sizes``: a
    size-dependent modulus on a one-size pack is another modulus; across specimens of
    several sizes it is judged by ``across.py``).
@@ -64,7 +64,8 @@ from liggghts_oedo.inference.diagnose.report import Diagnosis
 from liggghts_oedo.inference.diagnose.strength import grid_values, strength_parameter
 from liggghts_oedo.inference.diagnose.verdict import (
     NO_EFFECT,
-    SIGNATURE_VETO,
+    contradiction,
+    contradicts,
     false_positive_rate,
     judge,
 )
@@ -230,14 +231,15 @@ class CandidateFitter:
                    "their calibrated moduli (diagnose several labs at once)")
             self.log(f"candidate {name}: {why}")
             return Candidate(name, Fit(self.e0, float("inf"), skipped=why))
-        score = float(CATALOGUE[name].signature_score(self.residual, self.floor.scales))
-        if score < SIGNATURE_VETO:
+        eff, scales = CATALOGUE[name], self.floor.scales
+        z = float(eff.signature_z(self.residual, scales))
+        if contradicts(z):
             # the verdict rule would refuse it whatever its fit: no runs spent on it
-            self.log(f"candidate {name}: not fitted, its signature contradicts the lab "
-                     f"(score {score:+.2f})")
-            return Candidate(name, Fit(self.e0, float("inf"), skipped=(
-                f"not fitted: its signature contradicts the lab (score {score:+.2f})")),
-                Evidence(signature_score=score))
+            why = f"not fitted: {contradiction(z)}"
+            self.log(f"candidate {name}: {why}")
+            return Candidate(name, Fit(self.e0, float("inf"), skipped=why),
+                             Evidence(signature_score=float(eff.signature_score(
+                                 self.residual, scales)), signature_z=z))
         return None
 
     def __call__(self, name: str) -> Candidate:
@@ -269,8 +271,9 @@ class CandidateFitter:
             if cmp_v is not None and cmp_v.model_curve is not None:
                 chi2[v] = (feature_chi2(self.lab_feats, scales, cmp_v.model_curve)
                            - self.chi2_base[v])
-        score = float(CATALOGUE[name].signature_score(self.residual, scales))
-        return Evidence(score, z, note, chi2)
+        eff = CATALOGUE[name]
+        return Evidence(float(eff.signature_score(self.residual, scales)),
+                        float(eff.signature_z(self.residual, scales)), z, note, chi2)
 
 
 def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:

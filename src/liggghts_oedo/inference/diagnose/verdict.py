@@ -4,8 +4,8 @@
 criterion IC = nu (error / noise floor)^2 + chi2_features + 2 k below the baseline's by
 more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its fit
 comes within twice its model's noise floor (WITHIN) in the view it is scored in, its
-signature does not contradict the lab and it is not fitted to the value at which it does
-nothing; otherwise the answer is "none" when the baseline is within twice its noise floor
+signature does not contradict the lab beyond noise (SIGNATURE_VETO) and it is not fitted to
+the value at which it does nothing; otherwise the answer is "none" when the baseline is within twice its noise floor
 in some view and "unexplained" when it is not.
 
 - nu is the independent evidence a curve error holds (:func:`.floor.misfit_dof`,
@@ -28,6 +28,11 @@ in some view and "unexplained" when it is not.
 - "none" asks the baseline to fit in one view only: seating is the least reproducible
   part of a packing, and a control's own packing can miss by several floors as measured
   and fit with its toe mapped (the words then say so);
+- the signature contradicts the lab when the lab-minus-baseline residual of the features
+  the effect declares lies against their directions by more than noise alone puts them
+  in LEVEL of labs (``Effect.signature_z``, standard normal without the effect): a true
+  effect is refused for its signature in at most that share of labs, and a one-feature
+  signature a fraction of a packing scatter off is no evidence against it;
 - a pair of effects (:mod:`.pairs`) must besides lower the IC below its first effect's
   alone by the same margin. The rule's false-positive rate on them is LEVEL by construction,
   and each candidate's p says how often noise alone falls as far as it did.
@@ -36,6 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from statistics import NormalDist
 
 import numpy as np
 
@@ -51,9 +57,20 @@ from liggghts_oedo.inference.diagnose.floor import NullModel
 
 LEVEL = 0.05            # the false-positive rate the rule allows on controls
 FEATURE_Z = 4.0         # a feature trend this many standard errors is clear (across specimens)
-SIGNATURE_VETO = -0.2   # a signature score below this contradicts the lab
+SIGNATURE_VETO = NormalDist().inv_cdf(LEVEL)   # a signature z below this contradicts the lab
 WITHIN = 2.0            # a model within this many noise floors fits the lab
 NO_EFFECT = ("none", "unexplained")     # verdicts that name no effect
+
+
+def contradicts(z: float) -> bool:
+    """Whether a signature z (``Effect.signature_z``) contradicts the lab beyond noise."""
+    return z < SIGNATURE_VETO
+
+
+def contradiction(z: float) -> str:
+    """The words for a contradicting signature."""
+    return (f"its signature contradicts the lab ({-z:.1f} standard errors against it; noise "
+            f"alone goes {-SIGNATURE_VETO:.2f} against a true effect in {LEVEL:.0%} of labs)")
 
 
 def within_floor(error: float, floor: float) -> bool:
@@ -147,9 +164,8 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
         reasons.append(f"it leaves {d['after']:.2%} in the {view} view, "
                        f"{d['after'] / d['floor']:.1f} x its floor of {d['floor']:.2%}: it "
                        "does not close the gap")
-    if c.evidence.signature_score < SIGNATURE_VETO:
-        reasons.append(f"its signature contradicts the lab (score "
-                       f"{c.evidence.signature_score:+.2f})")
+    if contradicts(c.evidence.signature_z):
+        reasons.append(contradiction(c.evidence.signature_z))
     off = fitted_off(c)
     if off:
         reasons.append(off)
