@@ -136,8 +136,8 @@ def pair_candidates(singles: list, names: list, fitter, runner: Runner, log) -> 
 
 def pair_evidence(a: Candidate, b: str, fit: Fit, fitter) -> Evidence:
     """A pair's features against the lab's: its feature chi2 in each view; its signature
-    score the mean of its two effects', its signature z over the features either declares; A's baseline (the best of the baseline's
-    packings where A packs anew)."""
+    score the mean of its two effects', its signature z over the features either
+    declares; A's baseline (the best of the baseline's packings where A packs anew)."""
     scales = fitter.floor.scales
     chi2 = {v: feature_chi2(fitter.lab_feats, scales, f.comparison.model_curve)
             - fitter.chi2_base[v] for v, f in fit.fits.items()
