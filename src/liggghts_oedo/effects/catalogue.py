@@ -131,13 +131,7 @@ class Effect:
         direction * tanh(residual / scale); the score is their mean, in
         [-1, 1], and 0.0 when no declared feature can be checked.
         """
-        scales = {**FEATURE_SCALES, **(scales or {})}
-        terms = []
-        for feat, direction in self.signature_features.items():
-            r = residual.get(feat)
-            if r is None or not math.isfinite(r):
-                continue
-            terms.append(direction * math.tanh(r / scales[feat]))
+        terms = [math.tanh(x) for x in signed_misses(self.signature_features, residual, scales)]
         return sum(terms) / len(terms) if terms else 0.0
 
     def signature_z(self, residual: dict, scales: dict | None = None) -> float:
@@ -146,17 +140,23 @@ class Effect:
         return signature_z(self.signature_features, residual, scales)
 
 
+def signed_misses(features: dict, residual: dict, scales: dict | None = None) -> list:
+    """direction x residual / scale for each of the ``features`` (feature -> +1 / -1) the
+    residual shows (None and non-finite skipped); ``scales`` default
+    ``signatures.FEATURE_SCALES``."""
+    scales = {**FEATURE_SCALES, **(scales or {})}
+    return [direction * r / scales[feat] for feat, direction in features.items()
+            if (r := residual.get(feat)) is not None and math.isfinite(r)]
+
+
 def signature_z(features: dict, residual: dict, scales: dict | None = None) -> float:
     """sum(direction x residual / (sqrt 2 x scale)) / sqrt(n) over the ``features``
     (feature -> +1 / -1) the residual shows: standard normal under noise alone when each
     scale is the feature's packing-to-packing standard deviation, since lab and model are
     each one packing (their difference has sqrt 2 times its scatter). 0.0 when no feature
     can be checked; negative where the lab goes against the signature."""
-    scales = {**FEATURE_SCALES, **(scales or {})}
-    terms = [direction * r / (math.sqrt(2.0) * scales[feat])
-             for feat, direction in features.items()
-             if (r := residual.get(feat)) is not None and math.isfinite(r)]
-    return sum(terms) / math.sqrt(len(terms)) if terms else 0.0
+    terms = signed_misses(features, residual, scales)
+    return sum(terms) / math.sqrt(2.0 * len(terms)) if terms else 0.0
 
 
 class EffectModule(Protocol):

@@ -231,16 +231,20 @@ class CandidateFitter:
                    "their calibrated moduli (diagnose several labs at once)")
             self.log(f"candidate {name}: {why}")
             return Candidate(name, Fit(self.e0, float("inf"), skipped=why))
-        eff, scales = CATALOGUE[name], self.floor.scales
-        z = float(eff.signature_z(self.residual, scales))
-        if contradicts(z):
+        sig = self.signature(name)
+        if contradicts(sig.signature_z):
             # the verdict rule would refuse it whatever its fit: no runs spent on it
-            why = f"not fitted: {contradiction(z)}"
+            why = f"not fitted: {contradiction(sig.signature_z)}"
             self.log(f"candidate {name}: {why}")
-            return Candidate(name, Fit(self.e0, float("inf"), skipped=why),
-                             Evidence(signature_score=float(eff.signature_score(
-                                 self.residual, scales)), signature_z=z))
+            return Candidate(name, Fit(self.e0, float("inf"), skipped=why), sig)
         return None
+
+    def signature(self, name: str) -> Evidence:
+        """The lab-minus-baseline residual read along the effect's signature: its score
+        and its z (the veto's statistic)."""
+        eff, scales = CATALOGUE[name], self.floor.scales
+        return Evidence(signature_score=float(eff.signature_score(self.residual, scales)),
+                        signature_z=float(eff.signature_z(self.residual, scales)))
 
     def __call__(self, name: str) -> Candidate:
         skipped = self.skip(name)
@@ -271,9 +275,8 @@ class CandidateFitter:
             if cmp_v is not None and cmp_v.model_curve is not None:
                 chi2[v] = (feature_chi2(self.lab_feats, scales, cmp_v.model_curve)
                            - self.chi2_base[v])
-        eff = CATALOGUE[name]
-        return Evidence(float(eff.signature_score(self.residual, scales)),
-                        float(eff.signature_z(self.residual, scales)), z, note, chi2)
+        return replace(self.signature(name), feature_evidence=z, feature_note=note,
+                       feature_chi2=chi2)
 
 
 def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
