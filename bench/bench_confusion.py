@@ -25,7 +25,8 @@ the commit that made it (``code``).
 Printed, over every lab of the plan whose record is in the work directory (those of
 earlier runs too, listed apart): the confusion matrix (rows truth, columns verdict), the false-positive rate on
 controls (an effect named where there is none), the share of labs whose verdict is
-right, the median error fall of the named verdicts (error before / after), and the
+right, the verdicts not told apart from another candidate (and whether the truth is
+among them), the median error fall of the named verdicts (error before / after), and the
 median compressions and minutes per diagnosis.
 """
 from __future__ import annotations
@@ -203,13 +204,15 @@ def row_of(label: str, out: Path, variant: str) -> dict:
     return {"label": label, "truth": truth_of(label), "verdict": d["verdict"],
             "variant": d.get("variant", variant), "runs": d["runs"],
             "minutes": d.get("first_minutes", d["minutes"]), "fall": fall,
-            "fp_rate": d.get("false_positive_rate"), "code": d.get("code", "unknown")}
+            "fp_rate": d.get("false_positive_rate"), "code": d.get("code", "unknown"),
+            "rivals": [r["effect"] for r in d.get("not_told_apart", [])]}
 
 
 def print_row(r: dict) -> None:
     print(f"  {r['label']:<42} {r['variant']:<16} verdict {r['verdict']:<30} "
           f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  "
-          f"{r['runs']} compressions, {r['minutes']:.1f} min (code {r['code']})", flush=True)
+          + (f"(not told apart from {', '.join(r['rivals'])}) " if r["rivals"] else "")
+          + f"{r['runs']} compressions, {r['minutes']:.1f} min (code {r['code']})", flush=True)
 
 
 def code_commit() -> str:
@@ -259,6 +262,12 @@ def report(rows: list) -> None:
               f"(the rule states {statistics.median(r['fp_rate'] or 0 for r in controls):.0%})")
     n_right = sum(right(r["truth"], r["verdict"]) for r in rows)
     print(f"right: {n_right} of {len(rows)}")
+    split = [r for r in rows if r["rivals"]]
+    if split:
+        held = sum(any(right(r["truth"], v) for v in [r["verdict"]] + r["rivals"]) for r in split)
+        print(f"verdicts not told apart from another candidate: {len(split)}, the truth among "
+              f"them in {held} (the verdict itself right in "
+              f"{sum(right(r['truth'], r['verdict']) for r in split)})")
     falls = [r["fall"] for r in rows if r["fall"]]
     if falls:
         print(f"median error fall of the named verdicts: {statistics.median(falls):.2f}-fold")

@@ -60,6 +60,7 @@ from liggghts_oedo.inference.diagnose import (
     no_effect_lines,
     porosity_unmatched,
     realisation_shapes,
+    rivals,
     strength_parameter,
     with_strain_limit,
 )
@@ -293,6 +294,45 @@ def test_the_rule_names_an_effect_on_controls_at_its_stated_false_positive_rate(
     verdict, ranked = judge([cand("wall_friction", 0.005)] + cands[1:], 0.06, floor, nu)
     assert verdict == "wall_friction" and ranked[0].judgement.p < 0.001
     assert "noise alone falls this far in 0.0% of controls" in ranked[0].why
+
+
+def named(name, aic, added=1):
+    """A candidate the rule names, with its IC change, scored in the measured view."""
+    return replace(cand(name, 0.01, added=added), judgement=Judgement(
+        aic, True, "", "measured", {}, 0.02, 0.01, {}))
+
+
+def test_two_equally_good_candidates_are_told_apart_only_in_level_of_labs():
+    """Two fits explaining the lab equally well: their IC changes share the baseline's
+    terms and differ by w (X_A - X_B) + chi2 features - lab noise gained, X ~ chi2_m, as
+    the null model says. rivals reports the second beside the first in 1 - LEVEL of such
+    labs; a candidate far behind the first, or one the rule does not name, is not."""
+    rng = np.random.default_rng(5)
+    m, w, nf, n = 3.0, 0.8, 5, 3000
+    null = NullModel({"measured": m}, {"measured": w}, n_features=nf)
+    apart = 0
+    for _ in range(n):
+        ic = [-40 + w * rng.chisquare(m) + rng.chisquare(nf) - (1 - w) * rng.chisquare(1) + 2
+              for _ in range(2)]
+        ranked = sorted([named("bedding", ic[0]), named("rolling_resistance", ic[1])],
+                        key=lambda c: c.aic)
+        apart += not rivals(ranked, null)
+    se = math.sqrt(LEVEL * (1 - LEVEL) / n)
+    assert apart / n == pytest.approx(LEVEL, abs=4 * se)
+    ranked = [named("bedding", -16.2), named("rolling_resistance", -13.8)]
+    [r] = rivals(ranked, null)
+    assert r.effect == "rolling_resistance" and r.p > 0.5
+    diag = Diagnosis("bedding", {"error": 0.02, "parameters": {}}, ranked, {"floor": 0.01},
+                     [], 0, 0, 0.0, rivals=[r])
+    [words] = [x for x in diag.verdict_lines() if "not told apart" in x]
+    assert "rolling_resistance (IC change -13.8, 2.4 above" in words
+    assert diag.to_json()["not_told_apart"] == [r.to_json()]
+    assert rivals([named("wall_friction", -321.9), named("rolling_resistance", -16.4)],
+                  null) == []
+    unnamed = replace(named("preloading", -15.0), judgement=replace(
+        named("preloading", -15.0).judgement, significant=False))
+    assert rivals([named("bedding", -16.2), unnamed], null) == []
+    assert rivals([unnamed, named("bedding", -16.2)], null) == []     # no verdict, no rival
 
 
 def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():

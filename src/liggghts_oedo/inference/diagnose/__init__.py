@@ -61,8 +61,10 @@ from liggghts_oedo.inference.diagnose.verdict import (
     LEVEL,
     NO_EFFECT,
     SIGNATURE_VETO,
+    Rival,
     false_positive_rate,
     judge,
+    rivals,
     verdict_of,
 )
 from liggghts_oedo.inference.diagnose.views import (
@@ -99,6 +101,7 @@ __all__ = [
     "Judgement",
     "NoiseFloor",
     "Profiles",
+    "Rival",
     "Runner",
     "ViewFit",
     "add_effect_command",
@@ -115,6 +118,7 @@ __all__ = [
     "fit_effect",
     "grid_values",
     "judge",
+    "rivals",
     "no_effect_lines",
     "verdict_of",
     "NO_EFFECT",

@@ -124,6 +124,30 @@ class NullModel:
         return null_falls(views, int(self.n_features), tuple(added), draws, seed)
 
 
+    def separations(self, view: str, added: tuple, draws: int = 20000,
+                    seed: int = 1) -> np.ndarray:
+        """IC(A) - IC(B) of two fits, adding ``added`` = (k_A, k_B) parameters, that are
+        realisations of one model scored in ``view``: how far apart noise alone puts two
+        candidates that explain the lab equally well (the baseline's terms cancel)."""
+        return null_separations(float(self.shapes[view]), float(self.weight[view]),
+                                int(self.n_features), tuple(added), draws, seed)
+
+
+@functools.lru_cache(maxsize=64)
+def null_separations(m: float, w: float, nf: int, added: tuple, draws: int,
+                     seed: int) -> np.ndarray:
+    """:meth:`NullModel.separations` (cached)."""
+    rng = np.random.default_rng(seed)
+    ka, kb = (float(k) for k in added)
+    curve = w * (rng.chisquare(m, draws) - rng.chisquare(m, draws))
+    feats = rng.chisquare(nf, draws) - rng.chisquare(nf, draws) if nf else 0.0
+    gain = (1 - w) * ((rng.chisquare(ka, draws) if ka else 0.0)
+                      - (rng.chisquare(kb, draws) if kb else 0.0))
+    out = curve + feats - gain + 2 * (ka - kb)
+    out.setflags(write=False)
+    return out
+
+
 @functools.lru_cache(maxsize=64)
 def null_falls(views: tuple, nf: int, added: tuple, draws: int, seed: int) -> np.ndarray:
     """:meth:`NullModel.falls` for views ((m, w), ...) (cached: a diagnosis and its

@@ -57,10 +57,12 @@ class Diagnosis:
     baseline_comparison: Comparison | None = None
     notes: list = field(default_factory=list)
     false_positive_rate: float | None = None   # verdict.false_positive_rate on controls like it
+    rivals: list = field(default_factory=list)  # verdict.Rival: not told apart from the verdict
 
     def to_json(self) -> dict:
         return {"verdict": self.verdict, "false_positive_rate": self.false_positive_rate,
                 "baseline": self.baseline,
+                "not_told_apart": [r.to_json() for r in self.rivals],
                 "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
                 "failures": self.failures, "runs": self.runs, "packings": self.packings,
                 "minutes": self.wall_s / 60, "notes": self.notes}
@@ -100,6 +102,11 @@ class Diagnosis:
             lines = [f"verdict: {self.verdict} - its declared features decide, not its curve: "
                      f"the error rises from {before:.2%} to {after:.2%} ({best.view} view)",
                      f"  why: {best.why}"]
+        if self.rivals:
+            lines.append("  not told apart from: " + "; ".join(
+                f"{r.effect} (IC change {r.aic:+.1f}, {r.aic - best.aic:.1f} above: two fits "
+                f"of one model lie this far apart in {r.p:.0%} of labs)" for r in self.rivals)
+                + ". The lab does not decide between them; the verdict is the lower IC")
         m = best.views.get("measured")
         if best.view != "measured" and m:
             lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")

@@ -16,7 +16,7 @@
 5. **Pairs** where the best single leaves the residual above twice its floor: each fitted
    candidate with each effect that acts on the curve alone, on its runs (:mod:`.pairs`).
 6. **Ranking and verdict** by one rule (:mod:`.verdict`), with its false-positive rate
-   on controls drawn from this floor.
+   on controls drawn from this floor and the candidates the lab does not tell from it.
 """
 from __future__ import annotations
 
@@ -68,6 +68,7 @@ from liggghts_oedo.inference.diagnose.verdict import (
     contradicts,
     false_positive_rate,
     judge,
+    rivals,
 )
 from liggghts_oedo.inference.diagnose.views import (
     E_KEY,
@@ -432,6 +433,6 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
                     E_KEY: tidy(profiles(best_m, "measured")[0])},
                 "runs_at_modulus": base_case[E_KEY]}
     diag = Diagnosis(verdict, baseline, cands, noise, failures, runs, len(packs),
-                     time.time() - t0, base_cmp, notes, fp)
+                     time.time() - t0, base_cmp, notes, fp, rivals(cands, null))
     return diag, BaselineRuns([e for e in base.runs if e.result is not None], seed_done,
                               profiles, base_case)

@@ -33,6 +33,9 @@ in some view and "unexplained" when it is not.
   in LEVEL of labs (``Effect.signature_z``, standard normal without the effect): a true
   effect is refused for its signature in at most that share of labs, and a one-feature
   signature a fraction of a packing scatter off is no evidence against it;
+- a named effect is not told apart from another the rule also names when their ICs lie
+  closer than two fits of one model lie in LEVEL of labs (:func:`rivals`, from the same
+  null model): both are reported, the first named, the other beside it;
 - a pair of effects (:mod:`.pairs`) must besides lower the IC below its first effect's
   alone by the same margin. The rule's false-positive rate on them is LEVEL by construction,
   and each candidate's p says how often noise alone falls as far as it did.
@@ -40,7 +43,7 @@ in some view and "unexplained" when it is not.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from statistics import NormalDist
 
 import numpy as np
@@ -184,6 +187,35 @@ def verdict_of(ranked: list, e0s: dict, floors: dict) -> str:
         return ranked[0].effect
     within = any(within_floor(b, floors[v]) for v, b in e0s.items() if v in floors)
     return "none" if within or not e0s else "unexplained"
+
+
+@dataclass(frozen=True)
+class Rival:
+    """A candidate the rule names too whose IC lies within noise of the named one's."""
+    effect: str
+    aic: float          # its IC change against the baseline
+    p: float            # how often two fits of one model lie at least this far apart
+
+    def to_json(self) -> dict:
+        return {"effect": self.effect, "aic": self.aic, "p_noise": self.p}
+
+
+def rivals(ranked: list, null: NullModel) -> list[Rival]:
+    """The candidates the lab does not tell from the named one (``ranked[0]``): each other
+    candidate the rule names whose IC lies closer to the named one's than noise alone puts
+    two fits of one model (scored in the named one's view) in LEVEL of labs, so that two
+    equally good candidates are told apart in at most LEVEL of labs."""
+    if not ranked or not ranked[0].significant:
+        return []
+    best, out = ranked[0], []
+    for c in ranked[1:]:
+        if not c.significant or not math.isfinite(c.aic):
+            continue
+        d = null.separations(best.view, (best.fit.added_parameters, c.fit.added_parameters))
+        p = float(np.mean(np.abs(d) >= c.aic - best.aic))
+        if p >= LEVEL:
+            out.append(Rival(c.effect, c.aic, p))
+    return out
 
 
 def rule_threshold(cands: list, null: NullModel) -> tuple[float, np.ndarray]:
