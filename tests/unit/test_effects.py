@@ -25,7 +25,7 @@ from liggghts_oedo.case.effect_table import write_effect
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli.effects import add_commands
 from liggghts_oedo.core.errors import CaseError
-from liggghts_oedo.core.format import quantity
+from liggghts_oedo.core.format import quantity, short_name
 from liggghts_oedo.decks.context import render_pack, render_test
 from liggghts_oedo.decks.context import test_context as oedometer_context  # not a test
 from liggghts_oedo.effects import (
@@ -155,6 +155,15 @@ def test_each_parameter_with_a_unit_is_printed_in_it(name):
         if spec.kind in ("pressure", "length") and spec.default > 0:
             shown = quantity(f"effects.{name}.{p}", spec.default)
             assert shown.endswith(("MPa", "GPa", "mm")), (name, p, shown)
+
+
+def test_a_fitted_parameter_list_never_prints_two_frictions_alike():
+    # a rolling-resistance fit lists its packing friction beside a wall friction's row
+    assert short_name("effects.wall_friction.friction") == "friction"
+    assert short_name("packing.friction") == "packing_friction"
+    assert short_name("particle.youngs_modulus") == "youngs_modulus"
+    names = [short_name(f"effects.{n}.{p}") for n in NAMES for p in CATALOGUE[n].parameters]
+    assert "packing_friction" not in names
 
 
 def test_a_signature_feature_outside_the_vocabulary_is_refused():

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from liggghts_oedo.core.format import quantity
+from liggghts_oedo.core.format import quantity, short_name
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.effects.size_dependent_stiffness import reference_diameter
 from liggghts_oedo.inference.calibrate import tidy
@@ -367,7 +367,7 @@ class SpecimensDiagnosis:
         lines = [f"verdict: {self.verdict} - the RMS error over the specimens falls from "
                  f"{best.error_before:.2%} to {best.error_after:.2%} "
                  f"({best.error_before / best.error_after:.1f}-fold, {best.view} view); "
-                 + ", ".join(f"{k.split('.')[-1]} = {quantity(k, v)}"
+                 + ", ".join(f"{short_name(k)} = {quantity(k, v)}"
                              for k, v in best.parameters.items())]
         if best.effect == ACROSS:
             lines.append(f"  add it: {add_effect_command(ACROSS, best.parameters)} (and "

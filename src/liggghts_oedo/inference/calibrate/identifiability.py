@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from liggghts_oedo.core.format import short_name
+
 FLAT = 0.25          # a direction free over a quarter of the search range is flat
 
 
@@ -50,7 +52,7 @@ class Identifiability:
     def describe(self, fmt) -> list[str]:
         lines = []
         for d in self.flat:
-            combo = " ".join(f"{w:+.2f} {k.split('.')[-1]}" for k, w in d.weights.items()
+            combo = " ".join(f"{w:+.2f} {short_name(k)}" for k, w in d.weights.items()
                              if abs(w) >= 0.1)
             lines.append(f"not identifiable: along ({combo}) in the search's coordinates the "
                          f"error stays within the noise floor ({self.floor:.2%}) over "

@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass, field
 
 from liggghts_oedo.case.effect_table import format_param
-from liggghts_oedo.core.format import quantity
+from liggghts_oedo.core.format import quantity, short_name
 from liggghts_oedo.effects import CATALOGUE, family_of
 from liggghts_oedo.inference.diagnose.candidate import PAIR, Candidate, effects_of
 from liggghts_oedo.inference.diagnose.verdict import NO_EFFECT, within_floor
@@ -39,7 +39,7 @@ def ranking_line(c: Candidate) -> str:
     mark = "*" if c.significant else " "
     return (f"{mark}{c.effect:<25}{error_cell(c, 'measured', 9)}{error_cell(c, 'toe', 10)}"
             f"{c.aic:>10.1f}{c.evidence.signature_z:>+13.2f}  "
-            + ", ".join(f"{k.split('.')[-1]} = {quantity(k, v)}" for k, v in c.parameters.items()))
+            + ", ".join(f"{short_name(k)} = {quantity(k, v)}" for k, v in c.parameters.items()))
 
 
 @dataclass
