@@ -335,6 +335,29 @@ def test_two_equally_good_candidates_are_told_apart_only_in_level_of_labs():
     assert rivals([unnamed, named("bedding", -16.2)], null) == []     # no verdict, no rival
 
 
+def test_rivals_are_told_whether_a_lateral_stress_measurement_would_separate_them():
+    """K0 on first loading (above 0.2 x its peak, the unload ignored) from the lateral
+    stress: rivals 0.10 apart against packings 0.01 apart are told apart, 0.01 apart not."""
+    from liggghts_oedo.effects.signatures import first_loading_k0
+    from liggghts_oedo.inference.diagnose.features import k0_contrast
+
+    def with_k0(k0):
+        c = stand_in_curve(30e9)
+        return c.assign(lateral_stress_MPa=k0 * c["axial_stress_MPa"])
+    c = with_k0(0.45)
+    c.loc[c.index[-40:], "lateral_stress_MPa"] = 0.0     # later branches do not count
+    assert first_loading_k0(c) == pytest.approx(0.45)
+    assert first_loading_k0(stand_in_curve(30e9)) is None
+    packings = [with_k0(k) for k in (0.45, 0.46, 0.44)]
+    far = k0_contrast("bedding", with_k0(0.45), "rolling_resistance", with_k0(0.35), packings)
+    assert "0.450 with bedding, 0.350 with rolling_resistance" in far
+    assert "would tell them apart (7.1 standard errors)" in far
+    near = k0_contrast("bedding", with_k0(0.45), "preloading", with_k0(0.44), packings)
+    assert "would not tell them apart either" in near
+    assert k0_contrast("bedding", stand_in_curve(30e9), "preloading", with_k0(0.44),
+                       packings) == ""
+
+
 def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():
     eff = CATALOGUE["wall_friction"]             # declares bottom_top_ratio: -1
     residual = {"bottom_top_ratio": -0.40}

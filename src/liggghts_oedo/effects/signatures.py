@@ -158,6 +158,28 @@ def _loop_width(eps, sig, unload, reload, top_point, end_point) -> float | None:
     return float(np.nanmean(gap) / (e_top - e_end)) if np.isfinite(gap).any() else None
 
 
+def first_loading_k0(curve: pd.DataFrame) -> float | None:
+    """Median K0 on the first loading above 0.2 x its peak stress: the curve's own ``K0``
+    column, else ``lateral_stress_MPa`` over the axial stress; None without either. Not a
+    signature feature (most labs do not measure it): it says whether measuring the
+    lateral stress would tell two candidates apart."""
+    sig = curve["axial_stress_MPa"].to_numpy(float)
+    if "K0" in curve:
+        k0 = curve["K0"].to_numpy(float)
+    elif "lateral_stress_MPa" in curve:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k0 = curve["lateral_stress_MPa"].to_numpy(float) / sig
+    else:
+        return None
+    labels = (curve["branch"].to_numpy() if "branch" in curve else branch_labels(sig))
+    loads = _blocks(labels, "load")
+    if not loads:
+        return None
+    a, b = loads[0]
+    keep = (sig[a:b] > 0.2 * np.max(sig[a:b])) & np.isfinite(k0[a:b])
+    return float(np.median(k0[a:b][keep])) if keep.any() else None
+
+
 def curve_features(curve: pd.DataFrame) -> dict:
     """The signature features of one curve (see the module docstring)."""
     eps = curve["axial_strain"].to_numpy(float)

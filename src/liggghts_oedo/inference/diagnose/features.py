@@ -12,7 +12,11 @@ import math
 import numpy as np
 import pandas as pd
 
-from liggghts_oedo.effects.signatures import FEATURE_SCALES, curve_features
+from liggghts_oedo.effects.signatures import (
+    FEATURE_SCALES,
+    curve_features,
+    first_loading_k0,
+)
 from liggghts_oedo.lab.compare import LEVELS, Comparison
 from liggghts_oedo.lab.format import STRESS, LabTest
 
@@ -44,6 +48,22 @@ def feature_z(eff, lab_feats: dict, scales: dict, model_curve) -> dict:
 def mean_square(z: dict) -> float:
     """Mean square of feature misses ({feature: z}; 0 when none can be measured)."""
     return float(np.mean(np.square(list(z.values())))) if z else 0.0
+
+
+def k0_contrast(named: str, named_curve, rival: str, rival_curve, packing_curves) -> str:
+    """Words on whether measuring the lateral stress would tell two candidates apart:
+    their first-loading K0 against the scatter of K0 between the baseline's packings (two
+    realisations differ by sqrt 2 of it); empty when a curve lacks the lateral stress."""
+    ka, kb = (first_loading_k0(c) if c is not None else None for c in (named_curve, rival_curve))
+    ks = [k for k in (first_loading_k0(c) for c in packing_curves) if k is not None]
+    if ka is None or kb is None or len(ks) < 2:
+        return ""
+    scatter = max(float(np.std(ks, ddof=1)), 1e-3)
+    z = abs(ka - kb) / (math.sqrt(2) * scatter)
+    return (f"K0 on first loading {ka:.3f} with {named}, {kb:.3f} with {rival} (packings "
+            f"scatter {scatter:.3f}): a lateral-stress measurement "
+            + ("would tell them apart" if z > 2 else "would not tell them apart either")
+            + f" ({z:.1f} standard errors)")
 
 
 def feature_misfit(eff, lab_feats: dict, scales: dict, model_curve) -> float:

@@ -107,6 +107,7 @@ class Diagnosis:
                 f"{r.effect} (IC change {r.aic:+.1f}, {r.aic - best.aic:.1f} above: two fits "
                 f"of one model lie this far apart in {r.p:.0%} of labs)" for r in self.rivals)
                 + ". The lab does not decide between them; the verdict is the lower IC")
+            lines += [f"    {r.apart}" for r in self.rivals if r.apart]
         m = best.views.get("measured")
         if best.view != "measured" and m:
             lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")

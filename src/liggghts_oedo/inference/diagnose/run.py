@@ -26,6 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.columns import LATERAL
 from liggghts_oedo.core.errors import OedoError
 from liggghts_oedo.effects import CATALOGUE, family_members
 from liggghts_oedo.effects.signatures import curve_features
@@ -48,6 +49,7 @@ from liggghts_oedo.inference.diagnose.features import (
     feature_evidence,
     feature_misses,
     feature_residual,
+    k0_contrast,
     porosity_unmatched,
 )
 from liggghts_oedo.inference.diagnose.fit import (
@@ -376,6 +378,19 @@ def diagnose(lab: LabTest, case: Case | None = None, effects=None, **kwargs) -> 
     return diagnose_with_runs(lab, case, effects, **kwargs)[0]
 
 
+def told_apart_by(rivals: list, ranked: list, lab: LabTest, packings: list) -> list:
+    """The rivals, each with words on whether the lateral stress, where the lab did not
+    measure it, would tell it from the verdict (``ranked[0]``)."""
+    if not rivals or LATERAL in lab.curve or "K0" in lab.curve:
+        return rivals
+    curves = {c.effect: c.comparison.model_curve if c.comparison is not None else None
+              for c in ranked}
+    packing_curves = [e.result.curve for e in packings if e.result is not None]
+    return [replace(r, apart=k0_contrast(ranked[0].effect, curves[ranked[0].effect], r.effect,
+                                         curves.get(r.effect), packing_curves))
+            for r in rivals]
+
+
 def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, store=None,
                        profile=None, executor=None, seeds: int = 2,
                        packing_friction: bool = True, max_runs: int = 5,
@@ -433,6 +448,7 @@ def diagnose_with_runs(lab: LabTest, case: Case | None = None, effects=None, *, 
                     E_KEY: tidy(profiles(best_m, "measured")[0])},
                 "runs_at_modulus": base_case[E_KEY]}
     diag = Diagnosis(verdict, baseline, cands, noise, failures, runs, len(packs),
-                     time.time() - t0, base_cmp, notes, fp, rivals(cands, null))
+                     time.time() - t0, base_cmp, notes, fp,
+                     told_apart_by(rivals(cands, null), cands, lab, [base.best] + seed_done))
     return diag, BaselineRuns([e for e in base.runs if e.result is not None], seed_done,
                               profiles, base_case)

@@ -195,9 +195,11 @@ class Rival:
     effect: str
     aic: float          # its IC change against the baseline
     p: float            # how often two fits of one model lie at least this far apart
+    apart: str = ""     # words on a measurement that would tell the two apart
 
     def to_json(self) -> dict:
-        return {"effect": self.effect, "aic": self.aic, "p_noise": self.p}
+        return {"effect": self.effect, "aic": self.aic, "p_noise": self.p,
+                "tell_apart": self.apart}
 
 
 def rivals(ranked: list, null: NullModel) -> list[Rival]:
