@@ -302,6 +302,23 @@ def named(name, aic, added=1):
         aic, True, "", "measured", {}, 0.02, 0.01, {}))
 
 
+def test_a_verdict_within_only_its_own_models_floor_says_so():
+    """A fit leaving 7.85 % against a baseline floor of 1.28 %, named because its own
+    model's realisations scatter by 4.33 %: the words give both floors; a fit within
+    twice the baseline's floor, or judged in it, adds nothing."""
+    def diag(after, own):
+        c = Candidate("preloading", Fit(0.1156, after), Evidence(own_floors={"measured": own}),
+                      Judgement(-45.8, True, "", "measured", {}, 0.1156, after, {}))
+        return Diagnosis("preloading", {"error": 0.1156, "parameters": {}}, [c],
+                         {"floor": 0.0128, "views": {"measured": {"floor": 0.0128}}}, [],
+                         0, 0, 0.0).verdict_lines()
+    [words] = [x for x in diag(0.0785, 0.0433) if "own model's floor" in x]
+    assert "it leaves 7.85%, 6.1 x the baseline's floor of 1.28%" in words
+    assert "own model's floor of 4.33%" in words and "3.4 times" in words
+    assert not any("own model's floor" in x for x in diag(0.0200, 0.0433))
+    assert not any("own model's floor" in x for x in diag(0.0785, 0.0100))
+
+
 def test_two_equally_good_candidates_are_told_apart_only_in_level_of_labs():
     """Two fits explaining the lab equally well: their IC changes share the baseline's
     terms and differ by w (X_A - X_B) + chi2 features - lab noise gained, X ~ chi2_m, as

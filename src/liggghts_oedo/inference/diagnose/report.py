@@ -102,6 +102,9 @@ class Diagnosis:
             lines = [f"verdict: {self.verdict} - its declared features decide, not its curve: "
                      f"the error rises from {before:.2%} to {after:.2%} ({best.view} view)",
                      f"  why: {best.why}"]
+        own = own_floor_words(best, self.noise)
+        if own:
+            lines.append(f"  {own}")
         if self.rivals:
             lines.append("  not told apart from: " + "; ".join(
                 f"{r.effect} (IC change {r.aic:+.1f}, {r.aic - best.aic:.1f} above: two fits "
@@ -135,6 +138,21 @@ class Diagnosis:
         lines.append(f"{self.runs} compressions, {self.packings} packings, "
                      f"{self.wall_s / 60:.1f} min")
         return "\n".join(lines)
+
+
+def own_floor_words(best: Candidate, noise: dict) -> str:
+    """Words when the verdict leaves more than twice the baseline's floor and is within
+    twice its own model's only (its realisations on the other packings scatter more): the
+    user should know the verdict rests on a model that reproduces itself less well."""
+    base = noise.get("views", {}).get(best.view, {}).get("floor", noise.get("floor"))
+    own = best.evidence.own_floors.get(best.view)
+    after = best.error_after
+    if not base or not own or own <= base or within_floor(after, base):
+        return ""
+    return (f"it leaves {after:.2%}, {after / base:.1f} x the baseline's floor of {base:.2%} "
+            f"in the {best.view} view, and is named within twice its own model's floor of "
+            f"{own:.2%} (its fit run on the other packings scatters {own / base:.1f} times as "
+            "much as the baseline's): the verdict rests on that larger floor")
 
 
 def no_effect_lines(verdict: str, ranking: list, error: float, floor: float,
