@@ -303,20 +303,44 @@ def named(name, aic, added=1):
 
 
 def test_a_verdict_within_only_its_own_models_floor_says_so():
-    """A fit leaving 7.85 % against a baseline floor of 1.28 %, named because its own
-    model's realisations scatter by 4.33 %: the words give both floors; a fit within
-    twice the baseline's floor, or judged in it, adds nothing."""
-    def diag(after, own):
-        c = Candidate("preloading", Fit(0.1156, after), Evidence(own_floors={"measured": own}),
-                      Judgement(-45.8, True, "", "measured", {}, 0.1156, after, {}))
+    """A fit leaving 6 % against a baseline floor of 1.28 %, named because its own model's
+    realisations scatter by 4.33 % (at least 3.19 %): the words give the floors; a fit
+    within twice the baseline's floor, or judged in it, adds nothing."""
+    def diag(after, own, low):
+        c = Candidate("preloading", Fit(0.1156, after), Evidence(
+            own_floors={"measured": own}, own_floors_low={"measured": low}),
+            Judgement(-45.8, True, "", "measured", {}, 0.1156, after, {}))
         return Diagnosis("preloading", {"error": 0.1156, "parameters": {}}, [c],
                          {"floor": 0.0128, "views": {"measured": {"floor": 0.0128}}}, [],
                          0, 0, 0.0).verdict_lines()
-    [words] = [x for x in diag(0.0785, 0.0433) if "own model's floor" in x]
-    assert "it leaves 7.85%, 6.1 x the baseline's floor of 1.28%" in words
-    assert "own model's floor of 4.33%" in words and "3.4 times" in words
-    assert not any("own model's floor" in x for x in diag(0.0200, 0.0433))
-    assert not any("own model's floor" in x for x in diag(0.0785, 0.0100))
+    [words] = [x for x in diag(0.0600, 0.0433, 0.0319) if "own model's floor" in x]
+    assert "it leaves 6.00%, 4.7 x the baseline's floor of 1.28%" in words
+    assert "3.4 times" in words and "4.33%, at least 3.19%" in words
+    assert not any("own model's floor" in x for x in diag(0.0200, 0.0433, 0.0319))
+    assert not any("own model's floor" in x for x in diag(0.0785, 0.0100, 0.0100))
+
+
+def test_a_fit_is_not_made_to_close_the_gap_by_an_irreproducible_model():
+    """What a fit may leave is twice the lower confidence bound of its own model's floor
+    (its IC still in the point estimate): 7.85 % is beyond twice 3.19 % and is refused
+    for it, whatever its IC; the same floor measured on many packings (bound 4.33 %)
+    lets it through. of_model's bound is at most the estimate and grows to it with the
+    misfits measured."""
+    own = Evidence(own_floors={"measured": 0.0433}, own_floors_low={"measured": 0.0319})
+    c = Candidate("preloading", Fit(0.1156, 0.0785), own)
+    verdict, [j] = judge([c], 0.1156, 0.0128, 6.0)
+    assert verdict == "unexplained" and not j.significant and j.judgement.short_of_floor
+    assert "x its floor of 3.19% (its own model's 4.33% at least" in j.why
+    sure = replace(c, evidence=replace(own, own_floors_low={"measured": 0.0433}))
+    assert judge([sure], 0.1156, 0.0128, 6.0)[0] == "preloading"
+    floor = NoiseFloor(0.005, 0.0, {"measured": 0.01}, {"measured": 0.0112}, {}, {}, {}, 0, 2,
+                       100.0, {}, {"measured": 5.0}, {"measured": 6.0})
+    few, many = [0.06, 0.062], [0.06, 0.062] * 20
+    point = floor.of_model({"measured": few})["measured"]
+    low_few = floor.of_model({"measured": few}, low=LEVEL)["measured"]
+    low_many = floor.of_model({"measured": many}, low=LEVEL)["measured"]
+    assert low_few < low_many < point
+    assert low_many == pytest.approx(point, rel=0.1)
 
 
 def test_two_equally_good_candidates_are_told_apart_only_in_level_of_labs():
@@ -439,8 +463,11 @@ def test_a_candidate_is_asked_to_reach_the_floor_of_its_own_model():
     verdict, [judged] = judge([crushing], e0, floor, dof=3)
     assert verdict == "unexplained" and judged.judgement.short_of_floor
     assert "2.6 x its floor of 3.12%" in judged.why
+    # its lower bound on two packings of three shapes each: 6.8 % x sqrt(6 / 12.6), with
+    # the lab's noise
     own = replace(crushing, evidence=replace(crushing.evidence,
-                                             own_floors={"measured": 0.0736, "toe": 0.0700}))
+                                             own_floors={"measured": 0.0736, "toe": 0.0700},
+                                             own_floors_low={"measured": 0.0545, "toe": 0.052}))
     verdict, [judged] = judge([own], e0, floor, dof=3)
     assert verdict == "particle_crushing" and not judged.judgement.short_of_floor
     assert own.floor_in("measured", 0.0312) == 0.0736
@@ -469,7 +496,8 @@ def test_own_floors_are_measured_for_the_singles_short_of_the_floor_alone(monkey
     asked, said = [], []
     monkeypatch.setattr(run, "own_floors",
                         lambda c, fitter: (asked.append(c.effect)
-                                           or ({"measured": 0.0736, "toe": 0.07}, 2)))
+                                           or ({"measured": 0.0736, "toe": 0.07},
+                                               {"measured": 0.0545, "toe": 0.052}, 2)))
     fitter = SimpleNamespace(log=said.append, floor=SimpleNamespace(floors=floor))
     out, spent = run.with_own_floors(cands, fitter, None)
     assert asked == ["particle_crushing"] and spent == 2
@@ -477,8 +505,9 @@ def test_own_floors_are_measured_for_the_singles_short_of_the_floor_alone(monkey
     assert got == {"particle_crushing": {"measured": 0.0736, "toe": 0.07}, "wall_friction": {},
                    "particle_crushing+bedding": {}}
     assert said == ["  particle_crushing: the floor of its own model in the measured view "
-                    "7.36% (the baseline's 3.12%)", "  particle_crushing: the floor of its own "
-                    "model in the toe view 7.00% (the baseline's 2.88%)"]
+                    "7.36%, at least 5.45% (the baseline's 3.12%)", "  particle_crushing: the "
+                    "floor of its own model in the toe view 7.00%, at least 5.20% (the "
+                    "baseline's 2.88%)"]
     assert judge(out, e0, floor, dof=3)[0] == "particle_crushing"
     # a named candidate with a lower IC: the short one could not change the verdict
     named = judge(cands + [viewed("contact_plasticity", 0.040, 0.040)], e0, floor, dof=3)[1]
@@ -519,8 +548,9 @@ def test_own_floors_profile_the_fit_on_the_other_packings(tmp_path, monkeypatch,
     monkeypatch.setattr(fit, "candidate_objective", lambda *a: StandInObjective(
         lambda seed: 0.0 if seed is None else scatter * (seed / 1000 - 1)))
     floor = SimpleNamespace(lab=0.003, packing={"measured": 0.01, "toe": 0.008},
-                            floors={"measured": 0.0104, "toe": 0.0085})
-    floor.of_model = lambda m: NoiseFloor.of_model(floor, m)
+                            floors={"measured": 0.0104, "toe": 0.0085},
+                            shapes={"measured": 3.0, "toe": 3.0})
+    floor.of_model = lambda m, low=None: NoiseFloor.of_model(floor, m, low)
     fitter = SimpleNamespace(base=SimpleNamespace(case=Case.load(SMALL_CASE),
                                                   seed_values=seeds),
                              lab=lab, runner=None, log=lambda *a: None, floor=floor,
@@ -529,14 +559,15 @@ def test_own_floors_profile_the_fit_on_the_other_packings(tmp_path, monkeypatch,
     c = judge([viewed("contact_plasticity", 0.05, 0.05, fits={
         v: ViewFit({E_KEY: 30e9, key: 0.3}, run_modulus=30e9) for v in ("measured", "toe")})],
         {"measured": 0.2, "toe": 0.2}, floor.floors, dof=3)[1][0]
-    got, spent = run.own_floors(c, fitter)
+    got, low, spent = run.own_floors(c, fitter)
     assert spent == 2 and set(got) == {"measured", "toe"}
+    assert all(low[v] <= got[v] for v in got)
     if scatter == 0.0:
         assert got == {"measured": pytest.approx(0.0104, abs=1e-4),
                        "toe": pytest.approx(0.0085, abs=1e-4)}
     else:
         assert got["measured"] > 0.02 and got["toe"] > 0.02, got
-    assert run.own_floors(replace(c, effect="apparatus_compliance"), fitter) == ({}, 0)
+    assert run.own_floors(replace(c, effect="apparatus_compliance"), fitter) == ({}, {}, 0)
 
 
 def test_the_floor_of_a_model_takes_the_larger_packing_scatter():

@@ -55,6 +55,7 @@ class Evidence:
     feature_chi2: dict = field(default_factory=dict)    # view -> chi2_features - baseline's
     baseline_views: dict = field(default_factory=dict)  # view -> its own baseline error
     own_floors: dict = field(default_factory=dict)      # view -> the floor its model shows
+    own_floors_low: dict = field(default_factory=dict)  # view -> its lower confidence bound
 
 
 @dataclass(frozen=True)
@@ -120,9 +121,17 @@ class Candidate:
         return "" if self.judgement is None else self.judgement.why
 
     def floor_in(self, view: str, baseline_floor: float) -> float:
-        """The noise floor its fit is asked to reach in a view: the baseline's, or its own
-        model's where that was measured and is larger."""
+        """The noise floor its IC is measured in, in a view: the baseline's, or its own
+        model's where that was measured and is larger (a model that scatters widely
+        falls far by luck, and its fall is counted in its own unit)."""
         return max(baseline_floor, self.evidence.own_floors.get(view, 0.0))
+
+    def gap_floor_in(self, view: str, baseline_floor: float) -> float:
+        """The noise floor its fit must come within twice of, in a view: the baseline's,
+        or the lower confidence bound of its own model's where that is larger. A scatter
+        measured on a few packings relaxes the test only as far as they show beyond
+        doubt: a model is not made to fit by being irreproducible."""
+        return max(baseline_floor, self.evidence.own_floors_low.get(view, 0.0))
 
     def error_in(self, view: str) -> float | None:
         """Its error after the fit in one view (error_after for the measured view when it
@@ -143,7 +152,7 @@ class Candidate:
                 "significant": self.significant,
                 "feature_evidence": ev.feature_evidence, "feature_note": ev.feature_note,
                 "feature_chi2_change": ev.feature_chi2,
-                "own_floors": ev.own_floors,
+                "own_floors": ev.own_floors, "own_floors_low": ev.own_floors_low,
                 "run_errors": {k: {"error": v.run_error, "modulus": v.run_modulus}
                                for k, v in f.fits.items()},
                 "searched_bounds": f.searched,

@@ -22,6 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import chi2
 
 from liggghts_oedo.effects.signatures import FEATURE_SCALES, curve_features
 from liggghts_oedo.inference.diagnose.views import (
@@ -189,11 +190,21 @@ class NoiseFloor:
                          / max(self.floors[v] ** 2, 1e-30)) for v in self.dof}
         return NullModel(dict(self.shapes), weight, n_features)
 
-    def of_model(self, misfits: dict) -> dict:
+    def of_model(self, misfits: dict, low: float | None = None) -> dict:
         """view -> the floor of a model whose runs on the other packings miss its own
         best run by ``misfits`` (view -> list): lab noise with the larger of its packing
-        scatter and the baseline's (a model is never asked to beat the baseline's)."""
-        return {v: math.hypot(self.lab, max(self.packing[v], pair_rms(d)))
+        scatter and the baseline's (a model is never asked to beat the baseline's).
+
+        With ``low`` (a probability), the scatter is its lower confidence bound at that
+        level: n misfits of m shapes each hold n m degrees of freedom (chi2), and a few
+        packings show a scatter at least this large in all but ``low`` of cases."""
+        def scatter(v, d):
+            s = pair_rms(d)
+            if low is not None:
+                dof = len(d) * float(self.shapes.get(v, 1.0))
+                s *= math.sqrt(dof / float(chi2.ppf(1 - low, dof)))
+            return s
+        return {v: math.hypot(self.lab, max(self.packing[v], scatter(v, d)))
                 for v, d in misfits.items() if d}
 
     def to_json(self, baseline_errors: dict, baseline_run_error: float,

@@ -49,7 +49,7 @@ def needs_pairs(ranked: list, floors: dict) -> bool:
     """Whether the best judged single leaves the residual above twice its view's floor."""
     best = next((c for c in ranked if not c.fit.skipped and math.isfinite(c.error_after)), None)
     return best is not None and not within_floor(
-        best.error_after, best.floor_in(best.view, floors.get(best.view, 0.0)))
+        best.error_after, best.gap_floor_in(best.view, floors.get(best.view, 0.0)))
 
 
 class PairFit(PostprocessedFit):

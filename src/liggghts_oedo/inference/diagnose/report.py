@@ -146,13 +146,15 @@ def own_floor_words(best: Candidate, noise: dict) -> str:
     user should know the verdict rests on a model that reproduces itself less well."""
     base = noise.get("views", {}).get(best.view, {}).get("floor", noise.get("floor"))
     own = best.evidence.own_floors.get(best.view)
+    low = best.evidence.own_floors_low.get(best.view, own)
     after = best.error_after
     if not base or not own or own <= base or within_floor(after, base):
         return ""
     return (f"it leaves {after:.2%}, {after / base:.1f} x the baseline's floor of {base:.2%} "
-            f"in the {best.view} view, and is named within twice its own model's floor of "
-            f"{own:.2%} (its fit run on the other packings scatters {own / base:.1f} times as "
-            "much as the baseline's): the verdict rests on that larger floor")
+            f"in the {best.view} view, and is named within twice its own model's floor "
+            f"(its fit run on the other packings scatters {own / base:.1f} times as much as "
+            f"the baseline's: {own:.2%}, at least {low:.2%}): the verdict rests on that "
+            "larger floor")
 
 
 def no_effect_lines(verdict: str, ranking: list, error: float, floor: float,

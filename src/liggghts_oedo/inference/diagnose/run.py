@@ -65,6 +65,7 @@ from liggghts_oedo.inference.diagnose.pairs import needs_pairs, pair_candidates
 from liggghts_oedo.inference.diagnose.report import Diagnosis
 from liggghts_oedo.inference.diagnose.strength import grid_values, strength_parameter
 from liggghts_oedo.inference.diagnose.verdict import (
+    LEVEL,
     NO_EFFECT,
     contradiction,
     contradicts,
@@ -282,8 +283,9 @@ class CandidateFitter:
                        feature_chi2=chi2)
 
 
-def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
-    """(view -> the floor of the candidate's own model, the compressions it took): its
+def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, dict, int]:
+    """(view -> the floor of the candidate's own model, view -> its lower confidence
+    bound at LEVEL (:meth:`.floor.NoiseFloor.of_model`), the compressions it took): its
     fitted run in its judged view made again on each of the baseline's other packings
     (seeds), each profiled against that run in every view as :func:`.floor.noise_floor`
     profiles the baseline's seeds (one compression a seed, side by side): the scatter of
@@ -292,16 +294,18 @@ def own_floors(c: Candidate, fitter: CandidateFitter) -> tuple[dict, int]:
     view, base = c.view, fitter.base
     vf = c.fit.fits.get(view)
     if not CATALOGUE[c.effect].needs_dem or vf is None or vf.run_modulus is None:
-        return {}, 0
+        return {}, {}, 0
     obj, vals = fitted_run(c.effect, vf, base.case, fitter.lab, fitter.runner)
     best = obj.evaluate(vals)
     seeds = evaluate_batch(obj, [{**vals, **s} for s in base.seed_values], fitter.log)
     spent = obj.compressions - 1        # its best run is among its fit's already
     if best.result is None:
-        return {}, spent
+        return {}, {}, spent
     fits = against_run([e for e in seeds if e.result is not None], best, fitter.lab,
                        fitter.profiles.exponent, vf.run_modulus, f"{c.effect} fit")
-    return fitter.floor.of_model({v: [err for _, err in f] for v, f in fits.items()}), spent
+    misfits = {v: [err for _, err in f] for v, f in fits.items()}
+    return (fitter.floor.of_model(misfits), fitter.floor.of_model(misfits, low=LEVEL),
+            spent)
 
 
 def with_own_floors(cands: list, fitter: CandidateFitter, executor) -> tuple[list, int]:
@@ -319,13 +323,14 @@ def with_own_floors(cands: list, fitter: CandidateFitter, executor) -> tuple[lis
     with ThreadPoolExecutor(max_workers=max(1, min(jobs, len(short)))) as pool:
         got = dict(zip([c.effect for c in short],
                        pool.map(lambda c: own_floors(c, fitter), short)))
-    for name, (f, _) in got.items():
+    for name, (f, low, _) in got.items():
         for v, x in f.items():
-            fitter.log(f"  {name}: the floor of its own model in the {v} view {x:.2%} "
-                       f"(the baseline's {fitter.floor.floors[v]:.2%})")
-    return ([replace(c, evidence=replace(c.evidence, own_floors=got[c.effect][0]))
+            fitter.log(f"  {name}: the floor of its own model in the {v} view {x:.2%}, at "
+                       f"least {low[v]:.2%} (the baseline's {fitter.floor.floors[v]:.2%})")
+    return ([replace(c, evidence=replace(c.evidence, own_floors=got[c.effect][0],
+                                         own_floors_low=got[c.effect][1]))
              if c.effect in got else c for c in cands],
-            sum(n for _, n in got.values()))
+            sum(n for *_, n in got.values()))
 
 
 def fit_candidates(fitter: CandidateFitter, names: list, executor) -> list:

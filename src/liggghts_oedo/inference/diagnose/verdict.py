@@ -23,8 +23,9 @@ in some view and "unexplained" when it is not.
   floor it is judged in is that of its own model (``Evidence.own_floors``): an effect
   whose realisations scatter more than the baseline's (crushing: each packing breaks
   its own grains) has its fit run on the other packings, and the larger scatter is the
-  unit of both what it leaves and how far it falls (a model that scatters widely can
-  fall far by luck);
+  unit of how far it falls (a model that scatters widely can fall far by luck) and, at
+  its lower confidence bound on those few packings (``own_floors_low``, LEVEL), of what
+  it may leave (a model is not made to fit by being irreproducible);
 - "none" asks the baseline to fit in one view only: seating is the least reproducible
   part of a packing, and a control's own packing can miss by several floors as measured
   and fit with its toe mapped (the words then say so);
@@ -122,6 +123,7 @@ def per_view(c: Candidate, e0s: dict, floors: dict, dofs: dict) -> dict:
         curve = nu * ((a / f) ** 2 - (b / f) ** 2)
         feats = c.evidence.feature_chi2.get(v, 0.0)
         out[v] = {"before": b, "after": a, "floor": f, "dof": nu, "curve": curve,
+                  "gap_floor": c.gap_floor_in(v, floors[v]),
                   "features": feats, "aic": curve + feats + 2 * c.fit.added_parameters}
     return out
 
@@ -162,11 +164,13 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
                                                for v, x in views.items()]
     if reasons:
         reasons.append(f"noise alone falls this far in {p:.0%} of controls like this")
-    short = not within_floor(d["after"], d["floor"])
+    short = not within_floor(d["after"], d["gap_floor"])
     if short:
+        bound = (f" (its own model's {d['floor']:.2%} at least, on the packings it was "
+                 "measured on)" if d["gap_floor"] < d["floor"] else "")
         reasons.append(f"it leaves {d['after']:.2%} in the {view} view, "
-                       f"{d['after'] / d['floor']:.1f} x its floor of {d['floor']:.2%}: it "
-                       "does not close the gap")
+                       f"{d['after'] / d['gap_floor']:.1f} x its floor of "
+                       f"{d['gap_floor']:.2%}{bound}: it does not close the gap")
     if contradicts(c.evidence.signature_z):
         reasons.append(contradiction(c.evidence.signature_z))
     off = fitted_off(c)
