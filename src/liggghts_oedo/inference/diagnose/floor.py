@@ -124,7 +124,6 @@ class NullModel:
         views = tuple((float(self.shapes[v]), float(self.weight[v])) for v in self.shapes)
         return null_falls(views, int(self.n_features), tuple(added), draws, seed)
 
-
     def separations(self, view: str, added: tuple, draws: int = 20000,
                     seed: int = 1) -> np.ndarray:
         """IC(A) - IC(B) of two fits, adding ``added`` = (k_A, k_B) parameters, that are
@@ -134,17 +133,26 @@ class NullModel:
                                 int(self.n_features), tuple(added), draws, seed)
 
 
+def ic_difference(rng, m: float, w: float, nf: int, ka, kb, shape_a, shape_b) -> np.ndarray:
+    """IC(A) - IC(B) of two independent realisations under the null (:class:`NullModel`):
+    the curve terms w (X_A - X_B), X ~ chi2_m, the feature terms chi2_nf each, the lab
+    noise each fit's k parameters absorb, (1 - w) chi2_k, and 2 (k_A - k_B); a side with
+    k = 0 (the baseline) absorbs none. ``shape_a``/``shape_b`` broadcast (several
+    candidates against one baseline)."""
+    curve = w * (rng.chisquare(m, shape_a) - rng.chisquare(m, shape_b))
+    feats = rng.chisquare(nf, shape_a) - rng.chisquare(nf, shape_b) if nf else 0.0
+
+    def gain(k, shape):
+        return (1 - w) * rng.chisquare(k, shape) if np.all(np.asarray(k) > 0) else 0.0
+    return curve + feats - (gain(ka, shape_a) - gain(kb, shape_b)) + 2 * (ka - kb)
+
+
 @functools.lru_cache(maxsize=64)
 def null_separations(m: float, w: float, nf: int, added: tuple, draws: int,
                      seed: int) -> np.ndarray:
     """:meth:`NullModel.separations` (cached)."""
-    rng = np.random.default_rng(seed)
     ka, kb = (float(k) for k in added)
-    curve = w * (rng.chisquare(m, draws) - rng.chisquare(m, draws))
-    feats = rng.chisquare(nf, draws) - rng.chisquare(nf, draws) if nf else 0.0
-    gain = (1 - w) * ((rng.chisquare(ka, draws) if ka else 0.0)
-                      - (rng.chisquare(kb, draws) if kb else 0.0))
-    out = curve + feats - gain + 2 * (ka - kb)
+    out = ic_difference(np.random.default_rng(seed), m, w, nf, ka, kb, draws, draws)
     out.setflags(write=False)
     return out
 
@@ -158,11 +166,8 @@ def null_falls(views: tuple, nf: int, added: tuple, draws: int, seed: int) -> np
     best = np.full(draws, np.inf)
     if len(k):
         for m, w in views:
-            curve = w * (rng.chisquare(m, (draws, len(k))) - rng.chisquare(m, (draws, 1)))
-            feats = (rng.chisquare(nf, (draws, len(k))) - rng.chisquare(nf, (draws, 1))
-                     if nf else 0.0)
-            gain = (1 - w) * rng.chisquare(k, (draws, len(k)))
-            best = np.minimum(best, (curve + feats - gain + 2 * k).min(axis=1))
+            falls = ic_difference(rng, m, w, nf, k, 0.0, (draws, len(k)), (draws, 1))
+            best = np.minimum(best, falls.min(axis=1))
     best.setflags(write=False)
     return best
 
