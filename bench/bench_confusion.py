@@ -24,7 +24,9 @@ the commit that made it (``code``).
 
 Printed, over every lab of the plan whose record is in the work directory (those of
 earlier runs too, listed apart): the confusion matrix (rows truth, columns verdict), the false-positive rate on
-controls (an effect named where there is none), the share of labs whose verdict is
+controls (an effect named where there is none) with the null's p of each control's lowest
+IC (how often noise alone falls that far: uniform if the null the rule's threshold comes
+from is right, high if it is conservative), the share of labs whose verdict is
 right, the verdicts not told apart from another candidate (and whether the truth is
 among them), the median error fall of the named verdicts (error before / after), and the
 median compressions and minutes per diagnosis.
@@ -205,7 +207,11 @@ def row_of(label: str, out: Path, variant: str) -> dict:
             "variant": d.get("variant", variant), "runs": d["runs"],
             "minutes": d.get("first_minutes", d["minutes"]), "fall": fall,
             "fp_rate": d.get("false_positive_rate"), "code": d.get("code", "unknown"),
-            "rivals": [r["effect"] for r in d.get("not_told_apart", [])]}
+            "rivals": [r["effect"] for r in d.get("not_told_apart", [])],
+            # how often noise alone falls as far as the lowest IC did (its null's p)
+            "p_lowest": min((c["p_noise"] for c in d["ranking"]
+                             if c.get("p_noise") is not None and c["p_noise"] == c["p_noise"]),
+                            default=None)}
 
 
 def print_row(r: dict) -> None:
@@ -260,6 +266,14 @@ def report(rows: list) -> None:
         wrong = sum(r["verdict"] not in NO_EFFECT for r in controls)
         print(f"false positives on controls: {wrong} of {len(controls)} "
               f"(the rule states {statistics.median(r['fp_rate'] or 0 for r in controls):.0%})")
+        ps = sorted(r["p_lowest"] for r in controls if r["p_lowest"] is not None)
+        if ps:
+            # each control's lowest IC under its own null: uniform on 0..1 if the null the
+            # rule's threshold comes from is right, high if it is conservative; a false
+            # positive is a p below the rule's LEVEL
+            print("the null's p of each control's lowest IC: " + ", ".join(f"{p:.2f}" for p in ps)
+                  + f" (median {statistics.median(ps):.2f}; uniform on 0..1 if the rule's null "
+                  "is right, higher where it is conservative)")
     n_right = sum(right(r["truth"], r["verdict"]) for r in rows)
     print(f"right: {n_right} of {len(rows)}")
     split = [r for r in rows if r["rivals"]]
