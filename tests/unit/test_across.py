@@ -19,6 +19,7 @@ from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.across import (
     ACROSS,
     MIN_MODULUS_SCATTER,
+    SpecimensDiagnosis,
     across_candidate,
     diagnose_specimens,
     joint_candidates,
@@ -32,6 +33,7 @@ from liggghts_oedo.inference.diagnose import (
     Diagnosis,
     DiagnosisError,
     Fit,
+    Rival,
 )
 
 MM = 1e-3
@@ -147,6 +149,31 @@ def test_a_specimens_effect_counts_across_them_only_where_named_and_clear_over_a
     [j] = joint_candidates([specimen("none", 0.06, 0.015), specimen("none", 0.05, 0.015)],
                            ["a", "b"], floors, dofs)
     assert not j.significant
+
+
+def test_the_across_threshold_is_the_lowest_fall_over_every_candidate_and_both_views():
+    """An effect both specimens named, RMS 3.18 -> 1.5 % against a floor of 1.5 % at
+    nu = 2 a view: IC 2 (1 - 4.49) + 4 = -3.0. Judged as the only candidate it passes
+    the rule's threshold (-1.9); among the nine a diagnosis across specimens fits, over
+    both views, noise alone falls to -4.2 in 5 % of controls, and it does not."""
+    floors = {"measured": 0.015, "toe": 0.015}
+    dofs = {"measured": 2.0, "toe": 2.0}
+    diags = [specimen("contact_plasticity", 0.0318, 0.015)] * 2
+    [alone] = joint_candidates(diags, ["a", "b"], floors, dofs)
+    assert alone.significant and alone.aic == pytest.approx(-2.99, abs=0.01), alone.why
+    [among] = joint_candidates(diags, ["a", "b"], floors, dofs, competing=[2] * 8 + [1])
+    assert not among.significant and "not below -4.2" in among.why
+
+
+def test_a_verdict_across_specimens_names_the_candidates_it_is_not_told_apart_from():
+    floors = {"measured": 0.015, "toe": 0.015}
+    [j] = joint_candidates([specimen("contact_plasticity", 0.06, 0.015)] * 2, ["a", "b"],
+                           floors, {"measured": 2.0, "toe": 2.0})
+    diag = SpecimensDiagnosis("contact_plasticity", {}, [j], {}, [], [], [], {}, 0.0,
+                              [Rival("wall_friction", j.aic + 1.5, 0.62)])
+    [words] = [x for x in diag.verdict_lines() if "not told apart" in x]
+    assert "wall_friction (IC change" in words and "1.5 above" in words
+    assert diag.to_json()["not_told_apart"][0]["effect"] == "wall_friction"
 
 
 def test_one_lab_is_no_diagnosis_across_specimens(tmp_path):

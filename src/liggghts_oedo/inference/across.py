@@ -41,7 +41,9 @@ modulus has from packing to packing.
    floors, significant over them all (one specimen's lucky packing is not the
    material's effect);
 5. the verdict is the first significant candidate by the single-specimen rule's IC (on
-   the RMS errors, nu the specimens' summed), else "none".
+   the RMS errors, nu the specimens' summed), else "none"; another significant candidate
+   whose IC lies within noise of it is reported beside it (:func:`diagnose.rivals`, with
+   the null model the rule judged by), as for one specimen.
 """
 from __future__ import annotations
 
@@ -71,9 +73,13 @@ from liggghts_oedo.inference.diagnose import (
     Fit,
     ViewFit,
     add_effect_command,
+    curve_null,
     diagnose_with_runs,
+    fitted_parameters,
     judge,
     no_effect_lines,
+    rival_lines,
+    rivals,
     scaled_comparison,
     verdict_of,
     view_error,
@@ -223,8 +229,12 @@ def trend_reasons(t: dict, spec) -> list[str]:
     return out
 
 
-def judge_view(c: AcrossCandidate, v: str, e0s, floors, dofs) -> AcrossCandidate:
-    """The across candidate judged in view v alone, its modulus trend the signature."""
+def judge_view(c: AcrossCandidate, v: str, e0s, floors, dofs,
+               competing=None) -> AcrossCandidate:
+    """The across candidate judged in view v alone, its modulus trend the signature; the
+    threshold is the rule's over both views and every candidate of the diagnosis
+    (``competing``, their added parameters; default this one): choosing the view and the
+    candidate after the fact counts against it, as for one specimen."""
     t = c.trend[v]
     one = replace(c, fit=replace(c.fit, views={v: c.fit.views[v]}, fits={v: c.fit.fits[v]}),
                   evidence=Evidence(
@@ -234,7 +244,8 @@ def judge_view(c: AcrossCandidate, v: str, e0s, floors, dofs) -> AcrossCandidate
                                     f"{t['alpha_se']:.2g}, {t['z']:.1f} standard errors"),
                       # the trend, in its standard errors, is the chi2 it explains
                       feature_chi2={v: -float(t["z"]) ** 2 if t["alpha"] > 0 else 0.0}))
-    one = judge([one], {v: e0s[v]}, {v: floors[v]}, {v: dofs[v]})[1][0]
+    one = judge([one], {v: e0s[v]}, {v: floors[v]}, {v: dofs[v]}, curve_null(dofs),
+                competing)[1][0]
     j = one.judgement
     extra = trend_reasons(t, CATALOGUE[ACROSS].parameters["exponent"])
     if extra:
@@ -245,18 +256,19 @@ def judge_view(c: AcrossCandidate, v: str, e0s, floors, dofs) -> AcrossCandidate
     return replace(one, judgement=j)
 
 
-def judge_across(cands, e0s, floors, dofs) -> list:
+def judge_across(cands, e0s, floors, dofs, competing=None) -> list:
     """Each view on its own: :func:`diagnose.judge` on that view's RMS errors, with the
     modulus trend as the signature feature, which must besides reach FEATURE_Z standard
     errors with an exponent within the effect's bounds; the candidate keeps its best
     view (a significant one first, then by AIC). New candidates, unsorted."""
     dofs = dofs if isinstance(dofs, dict) else {v: dofs for v in e0s}
+    competing = fitted_parameters(cands) if competing is None else competing
     out = []
     for c in cands:
         if c.fit.skipped:
             out += judge([c], e0s, floors, dofs)[1]
             continue
-        per_view = [judge_view(c, v, e0s, floors, dofs) for v in c.fit.views]
+        per_view = [judge_view(c, v, e0s, floors, dofs, competing) for v in c.fit.views]
         best = min(per_view, key=lambda x: (not x.significant, x.aic))
         j = replace(best.judgement, views=dict(c.fit.views))
         if not best.significant:
@@ -265,9 +277,10 @@ def judge_across(cands, e0s, floors, dofs) -> list:
     return out
 
 
-def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dict):
+def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dict,
+                    competing=None):
     """One effect the specimens' own diagnoses fitted, judged over them all: pairs of
-    (a specimen's Diagnosis, its candidate)."""
+    (a specimen's Diagnosis, its candidate); ``competing`` as for :func:`judge_view`."""
     views, baseline_views = {}, {}
     for v in VIEWS:
         b = [c.views.get(v, (d.noise["views"][v]["baseline_error"],))[0] for d, c in pairs]
@@ -276,8 +289,7 @@ def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dic
         views[v] = (rms(b), rms(a))
     named = [c for d, c in pairs if d.verdict == name]
     fit = Fit(0.0, 0.0, {f"{n}: {k}": v for n, (_, c) in zip(names, pairs)
-                         for k, v in c.parameters.items()},
-              sum(c.fit.added_parameters for _, c in pairs), views)
+                         for k, v in c.parameters.items()}, joint_parameters(pairs), views)
     evidence = Evidence(signature_score=float(np.mean([c.evidence.signature_score
                                                        for _, c in pairs])),
                         # independent specimens: their z summed over sqrt(n) stays standard
@@ -288,7 +300,8 @@ def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dic
                         feature_note="; ".join(c.evidence.feature_note for c in named
                                                if c.evidence.feature_note),
                         baseline_views=baseline_views)
-    [j] = judge([Candidate(name, fit, evidence)], baseline_views, floors, dofs)[1]
+    [j] = judge([Candidate(name, fit, evidence)], baseline_views, floors, dofs,
+                competing=competing)[1]
     # judged on the specimens' RMS errors against their RMS floors, and named alone in
     # at least one of them: one lucky specimen is not the material's effect
     verdict = j.judgement
@@ -298,18 +311,31 @@ def joint_candidate(name: str, pairs: list, names: list, floors: dict, dofs: dic
         f"the verdict of {len(named)} of {len(pairs)} specimens; RMS over them: " + verdict.why)))
 
 
-def joint_candidates(diags, names, floors: dict, dofs: dict) -> list:
+def joint_parameters(pairs: list) -> int:
+    """The parameters an effect fitted on every specimen adds: each specimen's own."""
+    return sum(c.fit.added_parameters for _, c in pairs)
+
+
+def joint_fits(diags) -> dict:
+    """effect -> [(a specimen's Diagnosis, its candidate)] for each effect every
+    specimen's own diagnosis fitted (the size-dependent modulus aside: across the
+    specimens it is the across candidate)."""
+    own = {}
+    for d in diags:
+        for c in d.ranking:
+            if c.effect != ACROSS:
+                own.setdefault(c.effect, []).append((d, c))
+    return {name: pairs for name, pairs in own.items()
+            if len(pairs) >= len(diags) and not all(c.fit.skipped for _, c in pairs)}
+
+
+def joint_candidates(diags, names, floors: dict, dofs: dict, competing=None) -> list:
     """The effects the specimens' own diagnoses (Diagnosis each) fitted, over all
     specimens (module doc, step 4): RMS errors before (each specimen's own baseline, as
     its judgement had it) and after, judged against the RMS floors, and counted only
     where at least one specimen named it."""
-    own = {}
-    for d in diags:
-        for c in d.ranking:
-            if c.effect != ACROSS:      # across the specimens it is the candidate above
-                own.setdefault(c.effect, []).append((d, c))
-    return [joint_candidate(name, pairs, names, floors, dofs) for name, pairs in own.items()
-            if len(pairs) >= len(diags) and not all(c.fit.skipped for _, c in pairs)]
+    return [joint_candidate(name, pairs, names, floors, dofs, competing)
+            for name, pairs in joint_fits(diags).items()]
 
 
 @dataclass
@@ -325,6 +351,7 @@ class SpecimensDiagnosis:
     labs: list
     trend: dict
     wall_s: float
+    rivals: list = field(default_factory=list)  # verdict.Rival: not told apart from the verdict
 
     @property
     def runs(self) -> int:
@@ -339,6 +366,7 @@ class SpecimensDiagnosis:
                 "ranking": [c.to_json() for c in self.ranking], "noise": self.noise,
                 "modulus_trend": self.trend, "runs": self.runs, "packings": self.packings,
                 "minutes": self.wall_s / 60,
+                "not_told_apart": [r.to_json() for r in self.rivals],
                 "specimens": {n: s.diagnosis.to_json()
                               for n, s in zip(self.names, self.specimens)}}
 
@@ -369,6 +397,7 @@ class SpecimensDiagnosis:
                  f"({best.error_before / best.error_after:.1f}-fold, {best.view} view); "
                  + ", ".join(f"{short_name(k)} = {quantity(k, v)}"
                              for k, v in best.parameters.items())]
+        lines += rival_lines(best, self.rivals)
         if best.effect == ACROSS:
             lines.append(f"  add it: {add_effect_command(ACROSS, best.parameters)} (and "
                          f"particle.youngs_modulus = {quantity(E_KEY, best.parameters[E_KEY])}, "
@@ -477,10 +506,16 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
         cands.append(c)
 
     # 4. the specimens' own candidates; 5. the verdict
-    joint = joint_candidates(diags, names, floors, dofs)
-    ranking = sorted(judge_across(cands, e0s, floors, dofs) + joint,
+    # every candidate competes for the verdict: the threshold is the lowest fall noise
+    # alone gives over all of them, whichever is judged
+    competing = fitted_parameters(cands) + [joint_parameters(p)
+                                            for p in joint_fits(diags).values()]
+    joint = joint_candidates(diags, names, floors, dofs, competing)
+    ranking = sorted(judge_across(cands, e0s, floors, dofs, competing) + joint,
                      key=lambda c: (not c.significant, c.aic))
     verdict = verdict_of(ranking, e0s, floors)
+    # judged without the specimens' features (judge's own null): so are the rivals
+    told_apart = rivals(ranking, curve_null(dofs))
     E_shared = shared["measured"][0]
     baseline = material_baseline(shared, names, specs, labs)
     noise = {"floor": floors["measured"], "views": {v: {"floor": floors[v]} for v in VIEWS},
@@ -488,7 +523,7 @@ def diagnose_specimens(labs, case=None, effects=None, *, log=print,
     log(f"across {len(diags)} specimens: one modulus {E_shared / 1e9:.4g} GPa, RMS error "
         f"{e0s['measured']:.2%}; verdict {verdict}")
     return SpecimensDiagnosis(verdict, baseline, ranking, noise, specs, names, labs, trend,
-                              time.time() - t0)
+                              time.time() - t0, told_apart)
 
 
 def plot_specimens(diag: SpecimensDiagnosis, folder) -> list:

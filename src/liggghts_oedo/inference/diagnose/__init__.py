@@ -40,6 +40,7 @@ from liggghts_oedo.inference.diagnose.report import (
     add_effect_command,
     no_effect_lines,
     plot_diagnosis,
+    rival_lines,
 )
 from liggghts_oedo.inference.diagnose.run import (
     BaselineRuns,
@@ -62,7 +63,9 @@ from liggghts_oedo.inference.diagnose.verdict import (
     NO_EFFECT,
     SIGNATURE_VETO,
     Rival,
+    curve_null,
     false_positive_rate,
+    fitted_parameters,
     judge,
     rivals,
     verdict_of,
@@ -119,6 +122,9 @@ __all__ = [
     "grid_values",
     "judge",
     "rivals",
+    "rival_lines",
+    "curve_null",
+    "fitted_parameters",
     "no_effect_lines",
     "verdict_of",
     "NO_EFFECT",

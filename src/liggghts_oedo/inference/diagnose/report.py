@@ -105,12 +105,7 @@ class Diagnosis:
         own = own_floor_words(best, self.noise)
         if own:
             lines.append(f"  {own}")
-        if self.rivals:
-            lines.append("  not told apart from: " + "; ".join(
-                f"{r.effect} (IC change {r.aic:+.1f}, {r.aic - best.aic:.1f} above: two fits "
-                f"of one model lie this far apart in {r.p:.0%} of labs)" for r in self.rivals)
-                + ". The lab does not decide between them; the verdict is the lower IC")
-            lines += [f"    {r.apart}" for r in self.rivals if r.apart]
+        lines += rival_lines(best, self.rivals)
         m = best.views.get("measured")
         if best.view != "measured" and m:
             lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}")
@@ -155,6 +150,18 @@ def own_floor_words(best: Candidate, noise: dict) -> str:
             f"(its fit run on the other packings scatters {own / base:.1f} times as much as "
             f"the baseline's: {own:.2%}, at least {low:.2%}): the verdict rests on that "
             "larger floor")
+
+
+def rival_lines(best, rivals: list) -> list[str]:
+    """The words for the candidates the lab does not tell from the verdict ``best``
+    (verdict.Rival each; none, no words)."""
+    if not rivals:
+        return []
+    return ["  not told apart from: " + "; ".join(
+        f"{r.effect} (IC change {r.aic:+.1f}, {r.aic - best.aic:.1f} above: two fits "
+        f"of one model lie this far apart in {r.p:.0%} of labs)" for r in rivals)
+        + ". The lab does not decide between them; the verdict is the lower IC"] + [
+        f"    {r.apart}" for r in rivals if r.apart]
 
 
 def no_effect_lines(verdict: str, ranking: list, error: float, floor: float,

@@ -224,11 +224,18 @@ def rivals(ranked: list, null: NullModel) -> list[Rival]:
     return out
 
 
-def rule_threshold(cands: list, null: NullModel) -> tuple[float, np.ndarray]:
+def fitted_parameters(cands: list) -> list[int]:
+    """The parameters each fitted (not skipped) candidate adds."""
+    return [c.fit.added_parameters for c in cands if not c.fit.skipped]
+
+
+def rule_threshold(cands: list, null: NullModel,
+                   competing: list | None = None) -> tuple[float, np.ndarray]:
     """(the IC change below which a candidate is named, the null's lowest IC changes):
     the LEVEL quantile of the lowest change noise alone gives over these fitted
-    candidates, and never above 0 (an effect must lower the IC)."""
-    falls = null.falls([c.fit.added_parameters for c in cands if not c.fit.skipped])
+    candidates (or over candidates adding ``competing`` parameters each), and never
+    above 0 (an effect must lower the IC)."""
+    falls = null.falls(fitted_parameters(cands) if competing is None else list(competing))
     finite = falls[np.isfinite(falls)]
     q = float(np.quantile(finite, LEVEL)) if len(finite) else 0.0
     return min(q, 0.0), falls
@@ -240,18 +247,28 @@ def false_positive_rate(cands: list, null: NullModel) -> float:
     return float(np.mean(falls < threshold))
 
 
-def judge(cands: list, e0, floor, dof, null: NullModel | None = None) -> tuple[str, list]:
+def curve_null(dofs: dict) -> NullModel:
+    """The null model of a floor known only by its evidence: in each view the whole floor
+    one realisation of nu shapes, no features (what :func:`judge` assumes without one)."""
+    return NullModel(dict(dofs), {v: 1.0 for v in dofs}, 0)
+
+
+def judge(cands: list, e0, floor, dof, null: NullModel | None = None,
+          competing: list | None = None) -> tuple[str, list]:
     """Rank the candidates and give the verdict (module doc): (the verdict, new judged
     candidates, best first).
 
     e0, floor and dof (nu) are the baseline error, noise floor and evidence, each a number
     (one view) or a dict view -> number; ``null`` the floor's null model (default: the
     whole floor one realisation of nu shapes, no features). A candidate's error in a view
-    is ``c.views[view][1]`` (``c.error_after`` for the measured view when it has none)."""
+    is ``c.views[view][1]`` (``c.error_after`` for the measured view when it has none).
+    ``competing``: the parameters each candidate of the whole diagnosis adds, where
+    ``cands`` are judged a few at a time (default: ``cands`` are all of them): the
+    threshold is the lowest fall over all of them, whichever is judged."""
     e0s = e0 if isinstance(e0, dict) else {"measured": e0}
     floors, dofs = as_views(floor, e0s), as_views(dof, e0s)
-    null = null or NullModel(dict(dofs), {v: 1.0 for v in dofs}, 0)
-    threshold, falls = rule_threshold(cands, null)
+    null = null or curve_null(dofs)
+    threshold, falls = rule_threshold(cands, null, competing)
     out = [judged(c, e0s, floors, dofs, falls, threshold) for c in cands]
     out = sorted((beyond_its_single(c, out, threshold) for c in out),
                  key=lambda c: (not c.significant, c.aic))
