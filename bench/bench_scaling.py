@@ -21,7 +21,11 @@ At f near 1 both give the realisation scatter (a rerun at another modulus rearra
 otherwise); where a law's misfit grows with |ln f| beyond it, the law fails there. Without
 ``--store`` the runs are made: ``--packings`` packings of the case (other seeds), each
 compressed at the case's modulus x each of ``--factors``; with it, every such pair already
-in that run store is read, nothing run.
+in that run store is read, nothing run. ``--similar-rate`` runs each modulus at the strain
+rate x sqrt(f): time then scales with the modulus too (the timestep does, as the Rayleigh
+time), the whole motion is similar, inertia included, and exact similarity should hold up
+to the pack's own weight and the realisation scatter; where it holds there and not at one
+rate, the difference is inertia.
 """
 from __future__ import annotations
 
@@ -42,10 +46,10 @@ sys.path.insert(0, str(ROOT / "src"))
 from liggghts_oedo.analysis.curve import oedometer_curve  # noqa: E402
 from liggghts_oedo.analysis.parse import TEST_COLUMNS, parse_table, read_data_file  # noqa: E402
 from liggghts_oedo.case.geometry import geometry  # noqa: E402
-from liggghts_oedo.case.schema import Case  # noqa: E402
-from liggghts_oedo.engine.executors import make_executor  # noqa: E402
+from liggghts_oedo.case.schema import DEFAULT_STRAIN_RATE, Case  # noqa: E402
+from liggghts_oedo.engine.executors import CompressJob, make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
-from liggghts_oedo.engine.simulation import compress, stage_directions  # noqa: E402
+from liggghts_oedo.engine.simulation import stage_directions  # noqa: E402
 from liggghts_oedo.inference.calibrate import modulus_exponent, scaled_curve  # noqa: E402
 from liggghts_oedo.inference.diagnose import PROFILE_LOCAL, curve_as_lab  # noqa: E402
 from liggghts_oedo.lab.compare import compare  # noqa: E402
@@ -89,15 +93,22 @@ def stored_ladders(store: Path, template: Case) -> list[list[tuple[Case, Path]]]
     return [sorted(g, key=lambda x: x[0][E_KEY]) for g in groups.values() if len(g) >= 2]
 
 
-def made_ladders(case: Case, packings: int, factors, work: Path, jobs: int):
-    """Run ``packings`` packings (other seeds) each at the case's modulus x each factor."""
+def made_ladders(case: Case, packings: int, factors, work: Path, jobs: int,
+                 similar_rate: bool = False):
+    """Run ``packings`` packings (other seeds) each at the case's modulus x each factor;
+    with ``similar_rate`` at the strain rate x sqrt(factor) as well (time scaled with the
+    modulus: the whole motion similar, inertia included)."""
     store = RunStore(work / "store")
+    speed_key = "test.plate_speed" if case["test.plate_speed"] is not None else "test.strain_rate"
+    speed = case[speed_key] if case[speed_key] is not None else DEFAULT_STRAIN_RATE
     cases = [case.with_values({"packing.seed": case["packing.seed"] + 1000 * k,
-                               E_KEY: case[E_KEY] * f})
+                               E_KEY: case[E_KEY] * f,
+                               **({speed_key: speed * f ** 0.5} if similar_rate else {})})
              for k in range(packings) for f in factors]
     ex = make_executor(jobs)
     try:
-        dirs = list(ex.map(lambda c: compress(c, store=store, profile=Profile()).run_dir, cases))
+        dirs = [Path(r.run_dir) for r in ex.run([CompressJob(c, str(store.root), Profile())
+                                                 for c in cases])]
     finally:
         ex.close()
     n = len(factors)
@@ -142,6 +153,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", help="work directory for the runs made (default: a fresh one)")
     ap.add_argument("--store", help="read the pairs of this run store instead; run nothing")
+    ap.add_argument("--similar-rate", action="store_true",
+                    help="run each modulus at the strain rate x sqrt(factor) (module doc)")
     args = ap.parse_args(argv)
     print(f"$ {' '.join(shlex.quote(a) for a in sys.argv)}")
     case = Case.load(args.case)
@@ -153,7 +166,8 @@ def main(argv=None) -> int:
         except ValueError:
             ap.error(f"--factors: {args.factors!r} is not a comma-separated list of numbers")
         work = Path(args.work or tempfile.mkdtemp(prefix="bench_scaling_"))
-        ladders = made_ladders(case, args.packings, factors, work, args.jobs)
+        ladders = made_ladders(case, args.packings, factors, work, args.jobs,
+                               args.similar_rate)
     print(f"{len(ladders)} packings with plain runs at two moduli or more")
     # the protocol a run posing as the lab is read with: the case's stages
     like = LabTest(name="model", curve=pd.DataFrame(), stages=list(case.stages))
