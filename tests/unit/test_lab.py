@@ -222,3 +222,95 @@ def test_case_from_lab_without_the_specimen_size_gets_a_representative_cell(tmp_
     case = case_from_lab(read_lab(write_lab(tmp_path / "bare", meta=meta)), notes=notes)
     assert case["specimen.particle_count"] == 3000
     assert any("typical value" in n for n in notes)
+
+
+def test_semicolon_and_tab_separated_with_a_decimal_comma_read_as_the_comma_csv(tmp_path):
+    """Lab exports in a European locale: the same curve, semicolon or tab separated, the
+    decimal mark a comma, gives the same numbers as the plain CSV."""
+    plain = read_lab(write_lab(tmp_path / "plain"))
+    for name, sep in (("semicolon", ";"), ("tab", "\t")):
+        folder = write_lab(tmp_path / name)
+        df = pd.read_csv(folder / "curve.csv")
+        df.to_csv(folder / "curve.csv", sep=sep, decimal=",", index=False)
+        assert "," in (folder / "curve.csv").read_text().splitlines()[1]
+        lab = read_lab(folder)
+        pd.testing.assert_frame_equal(lab.curve, plain.curve)
+
+
+def test_a_porosity_in_percent_is_refused_then_declared_and_a_void_ratio_gives_one(tmp_path):
+    e, s = protocol_curve()
+    n = 1 - (1 - 0.45) / (1 - e)
+    folder = write_lab(tmp_path / "pct", extra={"porosity": 100 * n})
+    with pytest.raises(LabDataError, match=r"row 1 \(line 2\), column 'porosity': porosity 45 "
+                       r"is not a fraction.*\"columns\": \{\"porosity\": \"%\"\}"):
+        read_lab(folder)
+    meta = json.loads(json.dumps(META))
+    meta["columns"]["porosity"] = "%"
+    lab = read_lab(write_lab(tmp_path / "pct", extra={"porosity": 100 * n}, meta=meta))
+    assert lab.curve["porosity"].to_numpy() == pytest.approx(n)
+    lab = read_lab(write_lab(tmp_path / "e", extra={"void_ratio": n / (1 - n)}))
+    assert lab.curve["porosity"].to_numpy() == pytest.approx(n)
+    assert any("porosity from the void_ratio column" in x for x in lab.notes)
+    with pytest.raises(LabDataError, match="porosity 1.05 is not a fraction"):
+        read_lab(write_lab(tmp_path / "above", extra={"porosity": n + 0.6}))
+
+
+def test_a_lateral_or_bottom_stress_in_kpa_or_in_tension_is_refused(tmp_path):
+    """The axial stress in MPa, the lateral one written in kPa and undeclared: K0 would be
+    450; the same column negative (tension positive): K0 -0.45. Both name the row, the
+    column and the way out; declared in kPa it reads as K0 0.45."""
+    e, s = protocol_curve()
+    for col in ("lateral_stress_MPa", "bottom_stress_MPa"):
+        with pytest.raises(LabDataError, match=rf"column '{col}': .* x the largest axial stress"
+                           rf".*\"columns\": \{{\"{col}\": \"kPa\"\}}"):
+            read_lab(write_lab(tmp_path / col, extra={col: 450 * s}))
+    with pytest.raises(LabDataError, match="negative beyond noise"):
+        read_lab(write_lab(tmp_path / "neg", extra={"lateral_stress_MPa": -0.45 * s}))
+    meta = json.loads(json.dumps(META))
+    meta["columns"]["lateral_stress_MPa"] = "kPa"
+    lab = read_lab(write_lab(tmp_path / "kpa", extra={"lateral_stress_MPa": 450 * s}, meta=meta))
+    assert (lab.curve["lateral_stress_MPa"] / lab.curve["axial_stress_MPa"]).to_numpy() == \
+        pytest.approx(0.45)
+
+
+def test_rows_out_of_order_repeated_rows_and_a_disagreeing_porosity_are_said(tmp_path):
+    e, s = protocol_curve()
+    rng = np.random.default_rng(0)
+    order = rng.permutation(len(e))
+    lab = read_lab(write_lab(tmp_path / "shuffled", strain=e[order], stress=s[order]))
+    assert any("are the rows in test order" in w for w in lab.warnings)
+    assert not any("test order" in w for w in read_lab(write_lab(tmp_path / "ok")).warnings)
+    rep = np.r_[0, 1, 2, 3, 3, 3, 4:len(e)]
+    lab = read_lab(write_lab(tmp_path / "rep", strain=e[rep], stress=s[rep]))
+    assert len(lab.curve) == len(e) and any("2 rows repeat" in x for x in lab.notes)
+    n = 1 - (1 - 0.40) / (1 - e)
+    lab = read_lab(write_lab(tmp_path / "n0", extra={"porosity": n}))   # meta says 0.45
+    assert any("[specimen.initial_porosity] 0.45 but" in w for w in lab.warnings)
+
+
+def test_stage_targets_with_units_a_seating_stress_above_them_and_a_density_in_g_cm3(tmp_path):
+    meta = json.loads(json.dumps(META))
+    meta["test"]["stages"] = [["load", "5 MPa"], ["unload", "1000 kPa"], ["load", "10 MPa"]]
+    lab = read_lab(write_lab(tmp_path / "units", meta=meta))
+    assert [st.label() for st in lab.stages] == ["load to 5 MPa", "unload to 1 MPa",
+                                                 "load to 10 MPa"]
+    meta = json.loads(json.dumps(META))
+    meta["test"]["seating_stress_kPa"] = 5000
+    with pytest.raises(LabDataError, match=r"\[test.seating_stress_kPa\]: the seating stress "
+                       r"5000 kPa is not below the first stage's target \(load to 5 MPa\)"):
+        read_lab(write_lab(tmp_path / "seat", meta=meta))
+    with pytest.raises(LabDataError, match=r"^--seating-stress: "):
+        read_lab(write_lab(tmp_path / "ok"), seating_stress_kPa=6000)
+    with pytest.raises(LabDataError, match=r"^the stages given \(--lab-stages\) stage 1: "):
+        read_lab(write_lab(tmp_path / "ok"), stages=["load to 5", "unload to 1 MPa"])
+    meta = json.loads(json.dumps(META))
+    meta["particles"]["density_kg_m3"] = 2.023
+    with pytest.raises(LabDataError, match=r"g/cm3\? 2.023 g/cm3 is 2023 kg/m3"):
+        read_lab(write_lab(tmp_path / "rho", meta=meta))
+
+
+def test_compression_prints_the_labs_warnings_as_case_from_lab_does(tmp_path, capsys):
+    e, s = protocol_curve()
+    folder = write_lab(tmp_path / "lab", extra={"porosity": 1 - (1 - 0.40) / (1 - e)})
+    assert main(["compression", str(folder)]) in (0, None)
+    assert "warning: " in capsys.readouterr().err

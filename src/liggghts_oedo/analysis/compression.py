@@ -231,7 +231,9 @@ class CompressionCurve:
     def describe(self) -> str:
         """A few lines for the printed result."""
         f = number
-        lines = [f"  compression (void ratio from the {self.void_ratio_source}):"]
+        known = not self.void_ratio_source.startswith("no ")
+        lines = [f"  compression (void ratio from the {self.void_ratio_source}):" if known
+                 else f"  compression (no void ratio: {self.void_ratio_source}):"]
         if self.Cc is not None:
             lo, hi = self.Cc_range_MPa
             lines.append(f"    Cc {f(self.Cc, '.4f')} (first loading, {lo:.3g}-{hi:.3g} MPa)")

@@ -177,7 +177,8 @@ class Stage:
 
 def parse_stage(text: str) -> Stage:
     if isinstance(text, (list, tuple)) and len(text) == 2:   # ["load", 10] in MPa
-        text = f"{text[0]} to {text[1]} MPa"
+        unit = "" if isinstance(text[1], str) else " MPa"    # ["load", "10 MPa"] as given
+        text = f"{text[0]} to {text[1]}{unit}"
     if not isinstance(text, str):
         raise ValueError(f"stage {text!r} is not a string like \"load to 10 MPa\"")
     m = STAGE_RE.match(text)
@@ -288,7 +289,8 @@ def _in_bounds(f: Field, raw, value: float, file, key) -> float:
     lo, hi = f.bounds
     if value != value or (lo is not None and value < lo) or (hi is not None and value > hi):
         unit = SI_UNIT.get(f.kind, "SI units")
-        raise CaseError(file, key, f"{raw!r} is out of range; valid: "
+        shown = f"{raw:~P}" if hasattr(raw, "magnitude") else repr(raw)
+        raise CaseError(file, key, f"{shown} is out of range; valid: "
                         f"{lo if lo is not None else '-inf'} .. "
                         f"{hi if hi is not None else 'inf'} ({unit})")
     return value

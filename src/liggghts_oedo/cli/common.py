@@ -8,6 +8,7 @@ each command module's ``add_commands`` so every such command spells the options 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from liggghts_oedo.cli import options
 from liggghts_oedo.engine.runner import Profile, RunStore
@@ -67,6 +68,14 @@ def add_lab_options(p: argparse.ArgumentParser):
     g.add_argument("--seating-stress", type=options.seating_stress_kpa, metavar="STRESS",
                    help='seating stress of the lab test, e.g. "50 kPa" (a bare number is kPa; '
                    "default: meta.json, else the first stress of the curve)")
+
+
+def print_lab_notes(lab) -> None:
+    """A lab's notes on stdout, its warnings (what may be right but looks wrong) on stderr."""
+    for n in lab.notes:
+        print(f"note: {n}")
+    for w in lab.warnings:
+        print(f"liggghts-oedo: warning: {w}", file=sys.stderr)
 
 
 def lab_from(args: argparse.Namespace, path=None):

@@ -8,7 +8,13 @@ from pathlib import Path
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
-from liggghts_oedo.cli.common import add_lab_options, lab_from, profile_from, store_from
+from liggghts_oedo.cli.common import (
+    add_lab_options,
+    lab_from,
+    print_lab_notes,
+    profile_from,
+    store_from,
+)
 from liggghts_oedo.core.errors import OedoError, UsageError
 from liggghts_oedo.engine.executors import make_executor
 from liggghts_oedo.engine.results import (
@@ -60,19 +66,12 @@ def _set_values(case, items):
     return case.with_values(changes) if changes else case
 
 
-def _print_notes(lab):
-    for n in lab.notes:
-        print(f"note: {n}")
-    for w in lab.warnings:
-        print(f"liggghts-oedo: warning: {w}", file=sys.stderr)
-
-
 # ---------------------------------------------------------------------------
 
 def cmd_case_from_lab(args):
     out = OutputFile(args.output, force=args.force)
     lab = lab_from(args)
-    _print_notes(lab)
+    print_lab_notes(lab)
     template = Case.load(args.template) if args.template else None
     notes = []
     case = case_from_lab(lab, template, max_particles=args.max_particles, name=args.name,
@@ -89,7 +88,7 @@ def _lab_and_case(args):
     """The lab of --lab and the case of CASE with --set, on the lab's stages with
     --use-lab-stages."""
     lab = lab_from(args)
-    _print_notes(lab)
+    print_lab_notes(lab)
     case = _set_values(Case.load(args.case), args.set)
     if args.use_lab_stages:
         case = case.with_values({"test.stages": lab.stage_labels(),
@@ -189,7 +188,7 @@ def cmd_sweep(args):
         raise UsageError("sweep needs at least one --set key=lo:hi:n (or key=a,b,c)")
     lab = lab_from(args) if args.lab else None
     if lab is not None:
-        _print_notes(lab)
+        print_lab_notes(lab)
     keys = list(grid)
     folder = ResultFolder(args.output or Path("results") /
                           f"{case.name}-sweep-{'-'.join(k.split('.')[-1] for k in keys)}",

@@ -11,7 +11,7 @@ from liggghts_oedo.analysis.compression import analyse_compression, with_void_ra
 from liggghts_oedo.api import compression
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
-from liggghts_oedo.cli.common import add_lab_options, lab_from
+from liggghts_oedo.cli.common import add_lab_options, lab_from, print_lab_notes
 from liggghts_oedo.engine.results import ResultFolder, output_file, write_json
 from liggghts_oedo.report.paraview import export_run
 from liggghts_oedo.report.plots import e_log_stress
@@ -29,28 +29,28 @@ def mpa_range(text: str) -> tuple[float, float]:
 
 
 def compression_of_path(path, args, modulus_range=None):
-    """(label, curve to plot, CompressionCurve, notes) of a result folder (curve.csv, over
-    its case.toml's modulus range) or of a lab folder or CSV (read with the lab options
-    of ``args``)."""
+    """(label, curve to plot, CompressionCurve, the LabTest or None) of a result folder
+    (curve.csv, over its case.toml's modulus range) or of a lab folder or CSV (read with
+    the lab options of ``args``)."""
     path = Path(path)
     if path.is_dir() and (path / "summary.json").exists():
         case = path / "case.toml"
         rng = modulus_range or (Case.load(case)["analysis.modulus_stress_range"]
                                 if case.exists() else (2e6, 10e6))
         curve = pd.read_csv(path / "curve.csv")
-        return path.name, curve, analyse_compression(curve, modulus_range=rng), []
+        return path.name, curve, analyse_compression(curve, modulus_range=rng), None
     lab = lab_from(args, path)
     n0 = lab.initial_porosity
     curve = with_void_ratio(lab.curve, None if n0 is None else n0 / (1 - n0))
-    return lab.name, curve, compression(lab, modulus_range), lab.notes
+    return lab.name, curve, compression(lab, modulus_range), lab
 
 
 def cmd_compression(args):
     folder = ResultFolder(args.output, force=args.force) if args.output else None
     json_out = output_file(args.json, args.force, "--json")
-    name, curve, comp, notes = compression_of_path(args.path, args, args.modulus_range)
-    for n in notes:
-        print(f"note: {n}")
+    name, curve, comp, lab = compression_of_path(args.path, args, args.modulus_range)
+    if lab is not None:
+        print_lab_notes(lab)
     print(f"{name}:")
     print(comp.describe())
     if json_out:

@@ -4,9 +4,10 @@ A lab folder holds
 
 - ``curve.csv``: rows in test order (loading, unloading and reloading all
   included); columns ``axial_strain`` (dimensionless, from the seating point)
-  and ``axial_stress_MPa``; optional ``bottom_stress_MPa``, ``porosity`` and
-  ``lateral_stress_MPa`` (the ring's radial stress, for K0).
-  Other columns are ignored.
+  and ``axial_stress_MPa``; optional ``bottom_stress_MPa``, ``porosity`` (or
+  ``void_ratio``) and ``lateral_stress_MPa`` (the ring's radial stress, for K0).
+  Other columns are ignored. Comma, semicolon or tab separated (a decimal comma
+  with the latter two).
 - ``meta.json``::
 
     {"specimen": {"diameter_mm": 6, "height_mm": 5.8, "initial_porosity": 0.454},
@@ -17,7 +18,9 @@ A lab folder holds
      "columns": {"axial_strain": "1", "axial_stress_MPa": "MPa"}}
 
   Stage targets are in MPa. ``columns`` gives the unit of each column
-  ("1" or "-" dimensionless, "%" percent; "MPa", "kPa", "Pa", "GPa").
+  ("1" or "-" dimensionless, "%" percent, for the strain and the porosity; "MPa",
+  "kPa", "Pa", "GPa" for the stresses, the bottom and lateral ones in the axial
+  stress's unit unless declared).
 
 A plain CSV without meta.json is read with column names and units given by
 the caller (the command line's ``--strain-column``, ``--stress-unit``...);
@@ -32,6 +35,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,7 +55,8 @@ from liggghts_oedo.core.errors import LabDataError
 from liggghts_oedo.core.psd import PSD
 from liggghts_oedo.core.units import SI_UNIT, ureg
 
-OPTIONAL = ("bottom_stress_MPa", "porosity", LATERAL)
+OPTIONAL = ("bottom_stress_MPa", "porosity", "void_ratio", LATERAL)
+SIDE_STRESSES = ("bottom_stress_MPa", LATERAL)
 
 STRAIN_UNITS = {"1": 1.0, "-": 1.0, "": 1.0, "dimensionless": 1.0, "fraction": 1.0,
                 "%": 0.01, "percent": 0.01, "pct": 0.01, "permil": 1e-3, "‰": 1e-3}
@@ -69,6 +74,10 @@ MIN_PLAUSIBLE_STRAIN = 1e-3   # a largest strain below this is a unit mistake (o
 POROSITY_STRAIN_RATIO = (0.7, 1.4)   # strain column / strain from the porosity column
 OUTLIER_SIGMAS = 10.0         # robust sigmas off the running median that make an outlier
 OUTLIER_RANGE = 0.05          # ... and at least this fraction of the strain range
+SIDE_STRESS_RATIO = 10.0      # a bottom or lateral stress this many times the axial is a unit
+SIDE_STRESS_NOISE = 0.1       # ... and one below -this x the largest axial stress, no noise
+POROSITY_AGREEMENT = 0.01     # meta.json's initial porosity against the column's first
+REVERSALS_PER_STAGE = 3       # stress reversals beyond this many a declared stage: disorder
 
 # The keys meta.json may hold, by section ("columns" maps the CSV's own column names).
 META_KEYS = {
@@ -156,25 +165,79 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     if test_meta.get("type", "oedometer") != "oedometer":
         _fail(mfile, f"[test.type] is {test_meta['type']!r}; only \"oedometer\" tests are read")
     _to_units(curve, csv_path, columns, (strain_col, s_unit), (stress_col, p_unit))
+    notes = []
 
-    stage_list = _stages(stages if stages is not None else test_meta.get("stages"), mfile)
+    declared = stages is not None or test_meta.get("stages") is not None
+    stage_list = (_stages(stages, "the stages given (--lab-stages)") if stages is not None
+                  else _stages(test_meta.get("stages"), f"{mfile}: [test.stages]"))
     _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
     warnings = _strain_warnings(curve, csv_path, strain_col, s_unit)
     _check_stress(curve, csv_path, stress_col, stage_list, p_unit)
-    notes = []
+    _check_other_columns(curve, csv_path, notes)
     test = _test_conditions(test_meta, mfile, curve, seating_stress_kPa, notes)
     if stage_list is None:
         stage_list = stages_from_reversals(curve[STRESS].to_numpy())
         notes.append("stages found from the stress reversals: " +
                      ", ".join(s.label() for s in stage_list))
+    _check_seating(test["seating_stress_Pa"], stage_list, seating_stress_kPa is not None, mfile)
+    warnings += _order_warnings(curve, csv_path, stage_list, declared)
+    warnings += _porosity_warnings(curve, specimen, mfile, csv_path)
     cuts = split_stages(curve[STRESS].to_numpy(), stage_list, csv_path)
     stage_col = np.zeros(len(curve), int)
     for k, (a, b) in enumerate(cuts, start=1):
         stage_col[a:b] = k
     curve["stage"] = stage_col
     curve["branch"] = branch_names(stage_list, stage_col)
+    curve = _without_repeats(curve, notes)
     return LabTest(name=name, curve=curve, stages=stage_list, path=path, specimen=specimen,
                    particles=particles, test=test, notes=notes, warnings=warnings)
+
+
+def _check_seating(seating_Pa: float, stages: list, given: bool, mfile):
+    """The seating stress, where the record starts, lies below the first stage's target."""
+    first = stages[0].target if stages else None
+    if first is not None and seating_Pa >= first:
+        where = "--seating-stress" if given else f"{mfile}: [test.seating_stress_kPa]"
+        raise LabDataError(f"{where}: the seating stress {seating_Pa / 1e3:g} kPa is not below "
+                           f"the first stage's target ({stages[0].label()}): the seating "
+                           "stress is where the record starts, before the first loading")
+
+
+def _order_warnings(curve: pd.DataFrame, file, stages: list, declared: bool) -> list[str]:
+    """A stress that reverses many times more often than the declared stages do: rows out
+    of test order, or another protocol than the one declared."""
+    if not declared:
+        return []
+    found = len(stages_from_reversals(curve[STRESS].to_numpy()))
+    if found <= REVERSALS_PER_STAGE * len(stages):
+        return []
+    return [f"{file}: the stress reverses by more than 5 % of its range {found - 1} times, "
+            f"the {len(stages)} stages declared {len(stages) - 1} times: are the rows in test "
+            "order (the package does not sort them), and is the protocol the one declared?"]
+
+
+def _porosity_warnings(curve: pd.DataFrame, specimen: dict, mfile, file) -> list[str]:
+    """meta.json's initial porosity against the porosity column's first row."""
+    n0 = specimen.get("initial_porosity")
+    if n0 is None or "porosity" not in curve:
+        return []
+    first = float(curve["porosity"].iloc[0])
+    if abs(first - n0) <= POROSITY_AGREEMENT:
+        return []
+    return [f"{mfile}: [specimen.initial_porosity] {n0:g} but {file}'s porosity column starts "
+            f"at {first:.4g}: the specimen's porosity (case-from-lab) is meta.json's, the void "
+            "ratios (compression) the column's; make them agree"]
+
+
+def _without_repeats(curve: pd.DataFrame, notes: list) -> pd.DataFrame:
+    """The curve with each row that repeats the strain and stress of the row before it
+    dropped (a logger's repeated record holds no new point, and counts twice in a fit)."""
+    rep = (curve[STRAIN].diff() == 0) & (curve[STRESS].diff() == 0)
+    if not rep.any():
+        return curve
+    notes.append(f"{int(rep.sum())} rows repeat the strain and stress of the row before "
+                 "them: kept once")
+    return curve[~rep].reset_index(drop=True)
 
 
 def _lab_files(path: Path, meta: dict | None) -> tuple[Path, Path | None, str, dict]:
@@ -238,10 +301,57 @@ def _to_units(curve: pd.DataFrame, csv_path: Path, columns: dict, strain: tuple,
                                                  "strain")
     stress_factor = _unit_factor(p_unit, STRESS_UNITS, csv_path, stress_col, "stress")
     curve[STRESS] = curve[STRESS] * stress_factor
-    for col in ("bottom_stress_MPa", LATERAL):   # in the axial stress's unit unless declared
+    for col in SIDE_STRESSES:   # in the axial stress's unit unless declared
         if col in curve:
             curve[col] *= _unit_factor(columns.get(col, p_unit), STRESS_UNITS, csv_path, col,
                                        "stress")
+    if "porosity" in curve:     # a fraction, or declared in percent
+        curve["porosity"] *= _unit_factor(columns.get("porosity"), STRAIN_UNITS, csv_path,
+                                          "porosity", "porosity")
+    if "void_ratio" in curve:
+        _unit_factor(columns.get("void_ratio"), {k: v for k, v in STRAIN_UNITS.items()
+                                                  if v == 1.0}, csv_path, "void_ratio",
+                     "void ratio")
+
+
+def _check_other_columns(curve: pd.DataFrame, csv_path: Path, notes: list):
+    """The optional columns, in their units, against what they can be: a porosity is a
+    fraction, a void ratio positive, a bottom or lateral stress neither a large negative
+    nor many times the axial stress (each names its row and how to declare the unit). A
+    void ratio without a porosity gives the porosity, said in ``notes``."""
+    hint = "declare its unit in meta.json, e.g. \"columns\": {{\"{c}\": \"{u}\"}}"
+    if "porosity" in curve:
+        n = curve["porosity"].to_numpy()
+        bad = np.nonzero(~((n > 0) & (n < 1)))[0]
+        if bad.size:
+            i = int(bad[0])
+            more = (f"; a porosity in percent? {hint.format(c='porosity', u='%')}"
+                    if 1 <= n[i] < 100 else "")
+            _fail(csv_path, f"porosity {n[i]:g} is not a fraction in (0, 1){more}",
+                  row=i, column="porosity")
+    if "void_ratio" in curve:
+        e = curve["void_ratio"].to_numpy()
+        bad = np.nonzero(~(e > 0))[0]
+        if bad.size:
+            _fail(csv_path, f"void ratio {e[bad[0]]:g} is not positive", row=int(bad[0]),
+                  column="void_ratio")
+        if "porosity" not in curve:
+            curve["porosity"] = e / (1 + e)
+            notes.append("porosity from the void_ratio column, n = e / (1 + e)")
+    top = float(curve[STRESS].max())
+    for col in [c for c in SIDE_STRESSES if c in curve]:
+        v = curve[col].to_numpy()
+        i = int(np.argmax(v))
+        if v[i] > SIDE_STRESS_RATIO * top:
+            _fail(csv_path, f"{col} {v[i]:g} MPa is {v[i] / top:.0f} x the largest axial "
+                  f"stress ({top:g} MPa): a column in kPa read as MPa? "
+                  + hint.format(c=col, u="kPa"), row=i, column=col)
+        j = int(np.argmin(v))
+        if v[j] < -SIDE_STRESS_NOISE * top:
+            _fail(csv_path, f"{col} {v[j]:g} MPa is negative beyond noise ({SIDE_STRESS_NOISE:.0%} "
+                  f"of the largest axial stress, {top:g} MPa): the plates and the ring are "
+                  "pressed, not pulled (a sign convention with tension positive? write "
+                  "compression positive)", row=j, column=col)
 
 
 def _test_conditions(test_meta: dict, mfile, curve: pd.DataFrame,
@@ -268,11 +378,40 @@ def _test_conditions(test_meta: dict, mfile, curve: pd.DataFrame,
     return test
 
 
+def csv_dialect(text: str) -> tuple[str, str]:
+    """(separator, decimal mark) of a CSV from its first lines: the separator among comma,
+    semicolon and tab that splits the header and every following line alike (a comma
+    first), and a decimal comma where the separator is not a comma and the numbers
+    carry one."""
+    lines = [x for x in text.splitlines() if x.strip() and not x.lstrip().startswith("#")][:6]
+    if not lines:
+        return ",", "."
+    header, rows = lines[0], lines[1:]
+    for sep in (",", ";", "\t"):
+        n = header.count(sep)
+        if n and all(r.count(sep) == n for r in rows):
+            break
+    else:
+        counts = {d: header.count(d) for d in (",", ";", "\t")}
+        sep = max(counts, key=counts.get) if max(counts.values()) else ","
+    decimal = "," if sep != "," and any(re.search(r"\d,\d", r) for r in rows) else "."
+    return sep, decimal
+
+
 def _read_csv(path: Path) -> pd.DataFrame:
     try:
-        table = pd.read_csv(path, comment="#", skipinitialspace=True)
+        head = path.read_bytes()[:16384].decode("utf-8-sig", errors="replace")
+    except IsADirectoryError:
+        raise LabDataError(f"{path}: is a folder, not a CSV file") from None
+    except OSError as exc:
+        raise LabDataError(f"{path}: cannot be read: {exc.strerror}") from None
+    sep, decimal = csv_dialect(head)
+    try:
+        table = pd.read_csv(path, comment="#", skipinitialspace=True, sep=sep, decimal=decimal)
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise LabDataError(f"{path}: cannot read as CSV ({exc})") from None
+        shown = {",": "comma", ";": "semicolon", "\t": "tab"}[sep]
+        raise LabDataError(f"{path}: cannot read as a {shown}-separated CSV (a row with more "
+                           f"fields than the header?): {str(exc).strip()}") from None
     except pd.errors.EmptyDataError:
         raise LabDataError(f"{path}: the file is empty") from None
     table.columns = [str(c).strip().lstrip("\ufeff") for c in table.columns]
@@ -453,6 +592,11 @@ def _particles(meta, file) -> dict:
         out["fractions"] = [float(fr[i]) / sum(fr) for i in order]
     if "density_kg_m3" in sec:
         out["density"] = _positive(sec, "density_kg_m3", file, "particles")
+        if not 100 <= out["density"] <= 30000:
+            hint = (f" (g/cm3? {out['density']:g} g/cm3 is {out['density'] * 1000:g} kg/m3)"
+                    if out["density"] < 100 else "")
+            raise LabDataError(f"{file}: [particles.density_kg_m3] {out['density']:g} kg/m3 is "
+                               f"no grain density (100-30000 kg/m3){hint}")
     for key, lo, hi in (("poisson_ratio", 0.0, 0.499), ("friction", 0.0, 10.0)):
         if sec.get(key) is not None:
             v = sec[key]
@@ -465,11 +609,13 @@ def _particles(meta, file) -> dict:
     return out
 
 
-def _stages(raw, file) -> list | None:
+def _stages(raw, where) -> list | None:
+    """The stages of a lab test; ``where`` names where they were given (a file's key, or
+    an option)."""
     if raw is None:
         return None
     if not isinstance(raw, list) or not raw:
-        raise LabDataError(f"{file}: [test.stages] must be a list like "
+        raise LabDataError(f"{where} must be a list like "
                            "[[\"load\", 5], [\"unload\", 1], [\"load\", 10]] (MPa)")
     out = []
     for i, st in enumerate(raw, start=1):
@@ -479,13 +625,12 @@ def _stages(raw, file) -> list | None:
             else:
                 stage = parse_stage(st)
         except ValueError as exc:
-            raise LabDataError(f"{file}: [test.stages] stage {i}: {exc}") from None
+            raise LabDataError(f"{where} stage {i}: {exc}") from None
         if stage.kind != "stress":
-            raise LabDataError(f"{file}: [test.stages] stage {i}: lab stages are stress "
-                               "targets in MPa")
+            raise LabDataError(f"{where} stage {i}: lab stages are stress targets in MPa")
         out.append(stage)
     if out[0].direction != "load":
-        raise LabDataError(f"{file}: [test.stages] the first stage must be a load stage")
+        raise LabDataError(f"{where}: the first stage must be a load stage")
     return out
 
 
