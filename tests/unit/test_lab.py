@@ -314,3 +314,12 @@ def test_compression_prints_the_labs_warnings_as_case_from_lab_does(tmp_path, ca
     folder = write_lab(tmp_path / "lab", extra={"porosity": 1 - (1 - 0.40) / (1 - e)})
     assert main(["compression", str(folder)]) in (0, None)
     assert "warning: " in capsys.readouterr().err
+
+
+def test_a_record_starting_far_above_its_seating_stress_is_said(tmp_path):
+    e, s = protocol_curve()
+    keep = np.arange(len(s)) >= 20      # the first 20 rows cut: it starts near 1 MPa
+    lab = read_lab(write_lab(tmp_path / "cut", strain=e[keep] - e[keep][0], stress=s[keep]))
+    [w] = [w for w in lab.warnings if "does not start at seating" in w]
+    assert "preloading" in w
+    assert not any("does not start" in w for w in read_lab(write_lab(tmp_path / "ok")).warnings)

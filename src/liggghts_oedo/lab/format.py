@@ -78,6 +78,7 @@ SIDE_STRESS_RATIO = 10.0      # a bottom or lateral stress this many times the a
 SIDE_STRESS_NOISE = 0.1       # ... and one below -this x the largest axial stress, no noise
 POROSITY_AGREEMENT = 0.01     # meta.json's initial porosity against the column's first
 REVERSALS_PER_STAGE = 3       # stress reversals beyond this many a declared stage: disorder
+START_RATIO = 5.0             # a first stress this many seating stresses up: not from seating
 
 # The keys meta.json may hold, by section ("columns" maps the CSV's own column names).
 META_KEYS = {
@@ -182,6 +183,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     _check_seating(test["seating_stress_Pa"], stage_list, seating_stress_kPa is not None, mfile)
     warnings += _order_warnings(curve, csv_path, stage_list, declared)
     warnings += _porosity_warnings(curve, specimen, mfile, csv_path)
+    warnings += _start_warnings(curve, test["seating_stress_Pa"], csv_path)
     cuts = split_stages(curve[STRESS].to_numpy(), stage_list, csv_path)
     stage_col = np.zeros(len(curve), int)
     for k, (a, b) in enumerate(cuts, start=1):
@@ -227,6 +229,18 @@ def _porosity_warnings(curve: pd.DataFrame, specimen: dict, mfile, file) -> list
     return [f"{mfile}: [specimen.initial_porosity] {n0:g} but {file}'s porosity column starts "
             f"at {first:.4g}: the specimen's porosity (case-from-lab) is meta.json's, the void "
             "ratios (compression) the column's; make them agree"]
+
+
+def _start_warnings(curve: pd.DataFrame, seating_Pa: float, file) -> list[str]:
+    """A record whose first stress lies far above the seating stress does not start at
+    seating: a stress history before it (a preload) is likely."""
+    first = float(curve[STRESS].iloc[0]) * 1e6
+    if seating_Pa <= 0 or first <= START_RATIO * seating_Pa:
+        return []
+    return [f"{file}: the first stress, {first / 1e6:.4g} MPa, is {first / seating_Pa:.0f} x "
+            f"the seating stress ({seating_Pa / 1e3:g} kPa): the record does not start at "
+            "seating; if the specimen was loaded before it, its first branch is a reload (the "
+            "diagnosis's preloading candidate models such a history)"]
 
 
 def _without_repeats(curve: pd.DataFrame, notes: list) -> pd.DataFrame:
