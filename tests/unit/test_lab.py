@@ -280,6 +280,12 @@ def test_rows_out_of_order_repeated_rows_and_a_disagreeing_porosity_are_said(tmp
     lab = read_lab(write_lab(tmp_path / "shuffled", strain=e[order], stress=s[order]))
     assert any("are the rows in test order" in w for w in lab.warnings)
     assert not any("test order" in w for w in read_lab(write_lab(tmp_path / "ok")).warnings)
+    # a crushing specimen: its stress drops by 10 % of the range again and again on
+    # loading while its strain keeps growing; the rows are in order
+    drops = s.copy()
+    drops[5:55:5] *= 0.2
+    lab = read_lab(write_lab(tmp_path / "drops", stress=np.maximum(drops, 0.06)))
+    assert not any("test order" in w for w in lab.warnings)
     rep = np.r_[0, 1, 2, 3, 3, 3, 4:len(e)]
     lab = read_lab(write_lab(tmp_path / "rep", strain=e[rep], stress=s[rep]))
     assert len(lab.curve) == len(e) and any("2 rows repeat" in x for x in lab.notes)

@@ -206,14 +206,16 @@ def _check_seating(seating_Pa: float, stages: list, given: bool, mfile):
 
 
 def _order_warnings(curve: pd.DataFrame, file, stages: list, declared: bool) -> list[str]:
-    """A stress that reverses many times more often than the declared stages do: rows out
-    of test order, or another protocol than the one declared."""
+    """A strain that reverses many times more often than the declared stages make it:
+    rows out of test order, or another protocol than the one declared. (The strain, not
+    the stress: a crushing specimen's stress drops again and again while it keeps
+    compressing.)"""
     if not declared:
         return []
-    found = len(stages_from_reversals(curve[STRESS].to_numpy()))
+    found = len(stages_from_reversals(curve[STRAIN].to_numpy()))
     if found <= REVERSALS_PER_STAGE * len(stages):
         return []
-    return [f"{file}: the stress reverses by more than 5 % of its range {found - 1} times, "
+    return [f"{file}: the strain reverses by more than 5 % of its range {found - 1} times, "
             f"the {len(stages)} stages declared {len(stages) - 1} times: are the rows in test "
             "order (the package does not sort them), and is the protocol the one declared?"]
 
