@@ -218,7 +218,9 @@ def test_a_fit_that_leaves_several_floors_is_not_named():
     apparatus compliance halves the measured miss, a fall far beyond noise, but leaves
     3.7 floors: it is not named, the verdict is "none" and its words say where the
     baseline misses. The same fit leaving 1.7 floors is named; with the baseline
-    outside its floor in both views the miss is unexplained."""
+    outside its floor in both views, the fit is named in the view where it comes within
+    its floor (the toe view), and where it comes within it in neither the miss is
+    unexplained."""
     e0 = {"measured": 0.1156, "toe": 0.0209}
     floor = {"measured": 0.0144, "toe": 0.0122}
     verdict, ranked = judge([viewed("apparatus_compliance", 0.0534, 0.0136),
@@ -237,7 +239,10 @@ def test_a_fit_that_leaves_several_floors_is_not_named():
     closer = viewed("apparatus_compliance", 0.025, 0.0136)
     assert judge([closer], e0, floor, dof=3)[0] == "apparatus_compliance"
     e0["toe"] = 0.05
-    assert judge(ranked, e0, floor, dof=3)[0] == "unexplained"
+    verdict, [named, _] = judge(ranked, e0, floor, dof=3)
+    assert verdict == "apparatus_compliance" and named.view == "toe", named.why
+    far = viewed("apparatus_compliance", 0.0534, 0.040)
+    assert judge([far], e0, floor, dof=3)[0] == "unexplained"
 
 
 def test_a_feature_match_counts_on_a_curve_at_its_noise_if_the_curve_stays_there():

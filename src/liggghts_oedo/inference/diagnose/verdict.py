@@ -1,19 +1,22 @@
 """Ranking and verdict: which candidate, if any, explains the residual.
 
-**The rule, in one sentence.** An effect is named when its fit lowers the information
-criterion IC = nu (error / noise floor)^2 + chi2_features + 2 k below the baseline's by
-more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL), its fit
-comes within twice its model's noise floor (WITHIN) in the view it is scored in, its
-signature does not contradict the lab beyond noise (SIGNATURE_VETO) and it is not fitted to
-the value at which it does nothing; otherwise the answer is "none" when the baseline is within twice its noise floor
-in some view and "unexplained" when it is not.
+**The rule, in one sentence.** An effect is named when, in one view, its fit lowers the
+information criterion IC = nu (error / noise floor)^2 + chi2_features + 2 k below the
+baseline's by more than noise alone lowers it in 95 % of diagnoses like this one (LEVEL)
+and comes within twice its model's noise floor (WITHIN), its signature does not
+contradict the lab beyond noise (SIGNATURE_VETO) and it is not fitted to the value at which
+it does nothing; otherwise the answer is "none" when the baseline is within twice its noise
+floor in some view and "unexplained" when it is not.
 
 - nu is the independent evidence a curve error holds (:func:`.floor.misfit_dof`,
   measured from the scatter between the diagnosis' own packings): a realisation of the
   packing is one correlated curve of a few shapes, not n independent points;
 - chi2_features is the sum over every curve feature the lab shows of
   ((lab - model) / packing scatter)^2, the same features for every candidate; k the
-  parameters the effect adds; a candidate is scored in the view most favourable to it;
+  parameters the effect adds; a candidate is scored in the view most favourable to it:
+  of the views where it passes both the threshold and the floor, the lowest IC, else its
+  lowest IC (the threshold is the null's lowest fall over both views, so choosing the
+  view after the fact counts against the rule, and the floor test can only refuse);
 - "diagnoses like this one" are controls drawn from the floor's
   :class:`.floor.NullModel`: the baseline and each fitted candidate independent
   realisations of the effect-free model, scored by the same rule over the same
@@ -147,10 +150,14 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
     views = per_view(c, e0s, floors, dofs)
     if not views:
         return replace(c, judgement=replace(unjudged, why="no error could be measured"))
-    # the view it is scored in: the most favourable; its errors, parameters and curve are
-    # that view's (both are kept in ``views``): a fit judged with the toe mapped may
-    # leave another toe
-    view = min(views, key=lambda v: views[v]["aic"])
+    # the view it is scored in: the most favourable, one where it both falls below the
+    # threshold and leaves less than twice its floor if there is one (the lowest IC among
+    # them), else its lowest IC; its errors, parameters and curve are that view's (both
+    # are kept in ``views``): a fit judged with the toe mapped may leave another toe
+    def passes(v):
+        return views[v]["aic"] < threshold and within_floor(views[v]["after"],
+                                                            views[v]["gap_floor"])
+    view = min(views, key=lambda v: (not passes(v), views[v]["aic"]))
     d = views[view]
     p = float(np.mean(falls <= d["aic"]))
     fit_v = c.fit.fits.get(view)
