@@ -939,3 +939,22 @@ def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_
     assert vals == {E_KEY: 25e9, key: 0.25, PACK_KEY: out[1][PACK_KEY]}
     plain = StrengthSearch("rolling_resistance", key, None, None, None, None)
     assert plain.packed(Objective(), batch, log=lambda *a: None) == batch
+
+
+def test_a_verdict_scored_in_the_toe_view_says_what_it_leaves_as_measured():
+    """Named in the toe view (2.09 -> 1.74 %), the fit leaves 11.60 % as measured against
+    a floor of 1.28 %: the words say 9.1 floors, and that what it explains is in what the
+    toe view maps away; a fit within the floor as measured gets no such words."""
+    def lines(measured_after):
+        c = Candidate("particle_crushing", Fit(0.1156, measured_after), Evidence(),
+                      Judgement(-18.1, True, "", "toe",
+                                {"measured": (0.1156, measured_after), "toe": (0.0209, 0.0174)},
+                                0.0209, 0.0174, {}))
+        return Diagnosis("particle_crushing", {"error": 0.1156, "parameters": {}}, [c],
+                         {"floor": 0.0128, "views": {"measured": {"floor": 0.0128}}}, [],
+                         0, 0, 0.0).verdict_lines()
+    [words] = [x for x in lines(0.1160) if "as measured" in x]
+    assert "11.56% -> 11.60%; it leaves 9.1 x the floor of 1.28% there" in words
+    assert "maps away" in words
+    [words] = [x for x in lines(0.0200) if "as measured" in x]
+    assert "floor" not in words
