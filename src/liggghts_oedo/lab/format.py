@@ -28,7 +28,8 @@ its stages are then found from the stress reversals.
 
 Nothing is converted silently: a strain column that looks like percent or a
 stress column that looks like kPa, while declared otherwise, is an error that
-names the file, the row and the column, and says how to declare the unit.
+names the file, the row and the column, and says how to declare the unit
+(:mod:`.checks`); the stages and branches are :mod:`.stages`.
 """
 from __future__ import annotations
 
@@ -44,7 +45,6 @@ import pandas as pd
 
 from liggghts_oedo.case.schema import (
     Case,
-    Stage,
     _closest,
     check_file_name,
     flat_defaults,
@@ -54,31 +54,34 @@ from liggghts_oedo.core.columns import LATERAL, STRAIN, STRESS, branch_ranges  #
 from liggghts_oedo.core.errors import LabDataError
 from liggghts_oedo.core.psd import PSD
 from liggghts_oedo.core.units import SI_UNIT, ureg
+from liggghts_oedo.lab.checks import (
+    SIDE_STRESSES,
+    check_other_columns,
+    check_seating,
+    check_strain,
+    check_stress,
+    fail_at,
+    porosity_warnings,
+    start_warnings,
+    strain_warnings,
+    without_repeats,
+)
+from liggghts_oedo.lab.stages import (  # noqa: F401 (stages_from_reversals: the lab's API)
+    branch_names,
+    order_warnings,
+    split_stages,
+    stages_from_reversals,
+)
 
 OPTIONAL = ("bottom_stress_MPa", "porosity", "void_ratio", LATERAL)
-SIDE_STRESSES = ("bottom_stress_MPa", LATERAL)
 
 STRAIN_UNITS = {"1": 1.0, "-": 1.0, "": 1.0, "dimensionless": 1.0, "fraction": 1.0,
                 "%": 0.01, "percent": 0.01, "pct": 0.01, "permil": 1e-3, "‰": 1e-3}
 STRESS_UNITS = {"MPa": 1.0, "kPa": 1e-3, "Pa": 1e-6, "GPa": 1e3, "N/mm2": 1.0,
                 "N/mm^2": 1.0, "bar": 0.1, "psi": 6.894757e-3}
 
-# Plausibility limits: an oedometer strain above this (as a fraction) is percent
-# written as a fraction; a stress above this (MPa) is kPa or Pa written as MPa.
-MAX_PLAUSIBLE_STRAIN = 0.5
-MAX_PLAUSIBLE_STRESS_MPA = 2000.0
-STAGE_TOLERANCE = 0.03   # a stage counts as reached within 3 % of its stress span
 DEFAULT_SEATING_KPA = 50.0
 DEFAULT_POROSITY = 0.40      # a representative cell's porosity when the lab states none
-MIN_PLAUSIBLE_STRAIN = 1e-3   # a largest strain below this is a unit mistake (or no test)
-POROSITY_STRAIN_RATIO = (0.7, 1.4)   # strain column / strain from the porosity column
-OUTLIER_SIGMAS = 10.0         # robust sigmas off the running median that make an outlier
-OUTLIER_RANGE = 0.05          # ... and at least this fraction of the strain range
-SIDE_STRESS_RATIO = 10.0      # a bottom or lateral stress this many times the axial is a unit
-SIDE_STRESS_NOISE = 0.1       # ... and one below -this x the largest axial stress, no noise
-POROSITY_AGREEMENT = 0.01     # meta.json's initial porosity against the column's first
-REVERSALS_PER_STAGE = 3       # stress reversals beyond this many a declared stage: disorder
-START_RATIO = 5.0             # a first stress this many seating stresses up: not from seating
 
 # The keys meta.json may hold, by section ("columns" maps the CSV's own column names).
 META_KEYS = {
@@ -126,18 +129,6 @@ class LabTest:
 # ---------------------------------------------------------------------------
 # reading
 
-def _where(file, row=None, column=None) -> str:
-    s = str(file)
-    if row is not None:
-        s += f", row {row + 1} (line {row + 2})"
-    if column is not None:
-        s += f", column {column!r}"
-    return s
-
-
-def _fail(file, msg, row=None, column=None):
-    raise LabDataError(f"{_where(file, row, column)}: {msg}")
-
 
 def read_lab(path, *, strain_column: str | None = None, stress_column: str | None = None,
              strain_unit: str | None = None, stress_unit: str | None = None,
@@ -164,96 +155,35 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     particles = _particles(meta, mfile)
     test_meta = _section(meta, "test", mfile)
     if test_meta.get("type", "oedometer") != "oedometer":
-        _fail(mfile, f"[test.type] is {test_meta['type']!r}; only \"oedometer\" tests are read")
+        fail_at(mfile, f"[test.type] is {test_meta['type']!r}; only \"oedometer\" tests are read")
     _to_units(curve, csv_path, columns, (strain_col, s_unit), (stress_col, p_unit))
     notes = []
 
     declared = stages is not None or test_meta.get("stages") is not None
     stage_list = (_stages(stages, "the stages given (--lab-stages)") if stages is not None
                   else _stages(test_meta.get("stages"), f"{mfile}: [test.stages]"))
-    _check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
-    warnings = _strain_warnings(curve, csv_path, strain_col, s_unit)
-    _check_stress(curve, csv_path, stress_col, stage_list, p_unit)
-    _check_other_columns(curve, csv_path, notes)
+    check_strain(curve, csv_path, strain_col, specimen.get("initial_porosity"), s_unit)
+    warnings = strain_warnings(curve, csv_path, strain_col, s_unit)
+    check_stress(curve, csv_path, stress_col, stage_list, p_unit)
+    check_other_columns(curve, csv_path, notes)
     test = _test_conditions(test_meta, mfile, curve, seating_stress_kPa, notes)
     if stage_list is None:
         stage_list = stages_from_reversals(curve[STRESS].to_numpy())
         notes.append("stages found from the stress reversals: " +
                      ", ".join(s.label() for s in stage_list))
-    _check_seating(test["seating_stress_Pa"], stage_list, seating_stress_kPa is not None, mfile)
-    warnings += _order_warnings(curve, csv_path, stage_list, declared)
-    warnings += _porosity_warnings(curve, specimen, mfile, csv_path)
-    warnings += _start_warnings(curve, test["seating_stress_Pa"], csv_path)
+    check_seating(test["seating_stress_Pa"], stage_list, seating_stress_kPa is not None, mfile)
+    warnings += order_warnings(curve, csv_path, stage_list, declared)
+    warnings += porosity_warnings(curve, specimen, mfile, csv_path)
+    warnings += start_warnings(curve, test["seating_stress_Pa"], csv_path)
     cuts = split_stages(curve[STRESS].to_numpy(), stage_list, csv_path)
     stage_col = np.zeros(len(curve), int)
     for k, (a, b) in enumerate(cuts, start=1):
         stage_col[a:b] = k
     curve["stage"] = stage_col
     curve["branch"] = branch_names(stage_list, stage_col)
-    curve = _without_repeats(curve, notes)
+    curve = without_repeats(curve, notes)
     return LabTest(name=name, curve=curve, stages=stage_list, path=path, specimen=specimen,
                    particles=particles, test=test, notes=notes, warnings=warnings)
-
-
-def _check_seating(seating_Pa: float, stages: list, given: bool, mfile):
-    """The seating stress, where the record starts, lies below the first stage's target."""
-    first = stages[0].target if stages else None
-    if first is not None and seating_Pa >= first:
-        where = "--seating-stress" if given else f"{mfile}: [test.seating_stress_kPa]"
-        raise LabDataError(f"{where}: the seating stress {seating_Pa / 1e3:g} kPa is not below "
-                           f"the first stage's target ({stages[0].label()}): the seating "
-                           "stress is where the record starts, before the first loading")
-
-
-def _order_warnings(curve: pd.DataFrame, file, stages: list, declared: bool) -> list[str]:
-    """A strain that reverses many times more often than the declared stages make it:
-    rows out of test order, or another protocol than the one declared. (The strain, not
-    the stress: a crushing specimen's stress drops again and again while it keeps
-    compressing.)"""
-    if not declared:
-        return []
-    found = len(stages_from_reversals(curve[STRAIN].to_numpy()))
-    if found <= REVERSALS_PER_STAGE * len(stages):
-        return []
-    return [f"{file}: the strain reverses by more than 5 % of its range {found - 1} times, "
-            f"the {len(stages)} stages declared {len(stages) - 1} times: are the rows in test "
-            "order (the package does not sort them), and is the protocol the one declared?"]
-
-
-def _porosity_warnings(curve: pd.DataFrame, specimen: dict, mfile, file) -> list[str]:
-    """meta.json's initial porosity against the porosity column's first row."""
-    n0 = specimen.get("initial_porosity")
-    if n0 is None or "porosity" not in curve:
-        return []
-    first = float(curve["porosity"].iloc[0])
-    if abs(first - n0) <= POROSITY_AGREEMENT:
-        return []
-    return [f"{mfile}: [specimen.initial_porosity] {n0:g} but {file}'s porosity column starts "
-            f"at {first:.4g}: the specimen's porosity (case-from-lab) is meta.json's, the void "
-            "ratios (compression) the column's; make them agree"]
-
-
-def _start_warnings(curve: pd.DataFrame, seating_Pa: float, file) -> list[str]:
-    """A record whose first stress lies far above the seating stress does not start at
-    seating: a stress history before it (a preload) is likely."""
-    first = float(curve[STRESS].iloc[0]) * 1e6
-    if seating_Pa <= 0 or first <= START_RATIO * seating_Pa:
-        return []
-    return [f"{file}: the first stress, {first / 1e6:.4g} MPa, is {first / seating_Pa:.0f} x "
-            f"the seating stress ({seating_Pa / 1e3:g} kPa): the record does not start at "
-            "seating; if the specimen was loaded before it, its first branch is a reload (the "
-            "diagnosis's preloading candidate models such a history)"]
-
-
-def _without_repeats(curve: pd.DataFrame, notes: list) -> pd.DataFrame:
-    """The curve with each row that repeats the strain and stress of the row before it
-    dropped (a logger's repeated record holds no new point, and counts twice in a fit)."""
-    rep = (curve[STRAIN].diff() == 0) & (curve[STRESS].diff() == 0)
-    if not rep.any():
-        return curve
-    notes.append(f"{int(rep.sum())} rows repeat the strain and stress of the row before "
-                 "them: kept once")
-    return curve[~rep].reset_index(drop=True)
 
 
 def _lab_files(path: Path, meta: dict | None) -> tuple[Path, Path | None, str, dict]:
@@ -291,7 +221,7 @@ def _curve(table: pd.DataFrame, csv_path: Path, mfile, columns: dict, strain_col
     """The strain, stress and optional columns of the CSV, as numbers in its units."""
     for col in (strain_col, stress_col):
         if col not in table.columns:
-            _fail(csv_path, f"missing column {col!r}; the columns are "
+            fail_at(csv_path, f"missing column {col!r}; the columns are "
                   f"{', '.join(map(repr, table.columns))} (name yours with --strain-column/"
                   "--stress-column, or rename them to axial_strain and axial_stress_MPa)")
     for col in columns:   # a misspelled column would drop its unit declaration silently
@@ -304,7 +234,7 @@ def _curve(table: pd.DataFrame, csv_path: Path, mfile, columns: dict, strain_col
         if col in table.columns:
             curve[col] = _numeric(table, col, csv_path)
     if len(curve) < 5:
-        _fail(csv_path, f"only {len(curve)} data rows; a curve needs at least 5")
+        fail_at(csv_path, f"only {len(curve)} data rows; a curve needs at least 5")
     return curve
 
 
@@ -328,46 +258,6 @@ def _to_units(curve: pd.DataFrame, csv_path: Path, columns: dict, strain: tuple,
         _unit_factor(columns.get("void_ratio"), {k: v for k, v in STRAIN_UNITS.items()
                                                   if v == 1.0}, csv_path, "void_ratio",
                      "void ratio")
-
-
-def _check_other_columns(curve: pd.DataFrame, csv_path: Path, notes: list):
-    """The optional columns, in their units, against what they can be: a porosity is a
-    fraction, a void ratio positive, a bottom or lateral stress neither a large negative
-    nor many times the axial stress (each names its row and how to declare the unit). A
-    void ratio without a porosity gives the porosity, said in ``notes``."""
-    hint = "declare its unit in meta.json, e.g. \"columns\": {{\"{c}\": \"{u}\"}}"
-    if "porosity" in curve:
-        n = curve["porosity"].to_numpy()
-        bad = np.nonzero(~((n > 0) & (n < 1)))[0]
-        if bad.size:
-            i = int(bad[0])
-            more = (f"; a porosity in percent? {hint.format(c='porosity', u='%')}"
-                    if 1 <= n[i] < 100 else "")
-            _fail(csv_path, f"porosity {n[i]:g} is not a fraction in (0, 1){more}",
-                  row=i, column="porosity")
-    if "void_ratio" in curve:
-        e = curve["void_ratio"].to_numpy()
-        bad = np.nonzero(~(e > 0))[0]
-        if bad.size:
-            _fail(csv_path, f"void ratio {e[bad[0]]:g} is not positive", row=int(bad[0]),
-                  column="void_ratio")
-        if "porosity" not in curve:
-            curve["porosity"] = e / (1 + e)
-            notes.append("porosity from the void_ratio column, n = e / (1 + e)")
-    top = float(curve[STRESS].max())
-    for col in [c for c in SIDE_STRESSES if c in curve]:
-        v = curve[col].to_numpy()
-        i = int(np.argmax(v))
-        if v[i] > SIDE_STRESS_RATIO * top:
-            _fail(csv_path, f"{col} {v[i]:g} MPa is {v[i] / top:.0f} x the largest axial "
-                  f"stress ({top:g} MPa): a column in kPa read as MPa? "
-                  + hint.format(c=col, u="kPa"), row=i, column=col)
-        j = int(np.argmin(v))
-        if v[j] < -SIDE_STRESS_NOISE * top:
-            _fail(csv_path, f"{col} {v[j]:g} MPa is negative beyond noise ({SIDE_STRESS_NOISE:.0%} "
-                  f"of the largest axial stress, {top:g} MPa): the plates and the ring are "
-                  "pressed, not pulled (a sign convention with tension positive? write "
-                  "compression positive)", row=j, column=col)
 
 
 def _test_conditions(test_meta: dict, mfile, curve: pd.DataFrame,
@@ -458,7 +348,7 @@ def _numeric(table: pd.DataFrame, col: str, file) -> np.ndarray:
         what = "empty (NaN)" if (what is None or (isinstance(what, float) and math.isnan(what))
                                  or str(what).strip() == "") else f"{what!r} is not a number"
         more = f" ({bad.size} such rows)" if bad.size > 1 else ""
-        _fail(file, f"value is {what}{more}; every row needs a finite number", row=i, column=col)
+        fail_at(file, f"value is {what}{more}; every row needs a finite number", row=i, column=col)
     return values
 
 
@@ -467,88 +357,9 @@ def _unit_factor(unit, table: dict, file, col, what) -> float:
         return 1.0
     u = str(unit).strip()
     if u not in table:
-        _fail(file, f"unknown {what} unit {unit!r}; use one of "
+        fail_at(file, f"unknown {what} unit {unit!r}; use one of "
               f"{', '.join(repr(k) for k in table if k)}", column=col)
     return table[u]
-
-
-def _check_strain(curve, file, col, n0, declared):
-    e = curve[STRAIN].to_numpy()
-    i = int(np.argmax(np.abs(e)))
-    emax = float(abs(e[i]))
-    hint = (f"if the column is in percent, declare it: \"columns\": {{\"{col}\": \"%\"}} in "
-            "meta.json, or --strain-unit %")
-    if declared in ("%", "percent", "pct"):
-        hint = "the column is declared in percent; check the declaration"
-    if emax > 1:
-        _fail(file, f"strain {e[i]:g} is above 1: a strain written in percent? {hint}",
-              row=i, column=col)
-    if emax > MAX_PLAUSIBLE_STRAIN:
-        _fail(file, f"strain {e[i]:g} is implausible for an oedometer (above "
-              f"{MAX_PLAUSIBLE_STRAIN:g}): a strain written in percent? {hint}", row=i, column=col)
-    if n0 is not None and e[i] > 0:
-        n_end = 1 - (1 - n0) / (1 - e[i])
-        if n_end < 0.05:
-            _fail(file, f"strain {e[i]:g} would leave a porosity of {n_end:.3f} from the initial "
-                  f"{n0:g}: a strain written in percent? {hint}", row=i, column=col)
-    if float(e.max()) <= 0:
-        _fail(file, "the strain never becomes positive: compression must be positive", column=col)
-    if declared in ("%", "percent", "pct") and emax < MIN_PLAUSIBLE_STRAIN:
-        _fail(file, f"the largest strain is {emax * 100:g} % ({emax:g}), implausibly small for "
-              f"an oedometer: the column is declared in percent, are its values fractions? "
-              f"Then declare \"columns\": {{\"{col}\": \"1\"}} in meta.json, or --strain-unit 1",
-              row=i, column=col)
-
-
-def _strain_warnings(curve, file, col, declared) -> list[str]:
-    """What may be right but looks wrong: a strain column the curve's own porosity column
-    contradicts, a strain far off its neighbours."""
-    out = []
-    e = curve[STRAIN].to_numpy()
-    n = curve["porosity"].to_numpy() if "porosity" in curve else None
-    if n is not None and np.all(n < 1):
-        from_n = 1 - (1 - n[0]) / (1 - n)
-        de = e - e[0]
-        if float(np.dot(from_n, from_n)) > 0:
-            k = float(np.dot(de, from_n) / np.dot(from_n, from_n))
-            lo, hi = POROSITY_STRAIN_RATIO
-            if not lo <= k <= hi:
-                unit = f"declared {declared!r}" if declared is not None else "undeclared"
-                out.append(f"{_where(file, column=col)}: the strain ({unit}) is {k:.3g} x the "
-                           f"strain the porosity column gives (largest {float(de.max()):.4g} "
-                           f"against {float(from_n.max()):.4g}); check the strain unit "
-                           "(percent is \"%\" in meta.json columns, or --strain-unit %) and the "
-                           "porosity column")
-    if len(e) >= 5:
-        med = pd.Series(e).rolling(5, center=True, min_periods=3).median().to_numpy()
-        d = e - med
-        sigma = 1.4826 * float(np.median(np.abs(d)))
-        limit = max(OUTLIER_SIGMAS * sigma, OUTLIER_RANGE * float(e.max() - e.min()))
-        for i in np.nonzero(np.abs(d) > limit)[0][:3]:
-            out.append(f"{_where(file, int(i), col)}: strain {e[i]:g} is far from its "
-                       f"neighbours (running median {med[i]:.4g}): an outlier? It is kept")
-    return out
-
-
-def _check_stress(curve, file, col, stages, declared):
-    s = curve[STRESS].to_numpy()
-    i = int(np.argmax(s))
-    smax = float(s[i])
-    if smax <= 0:
-        _fail(file, "the stress never becomes positive: compression must be positive", column=col)
-    hint = (f"declare the unit: \"columns\": {{\"{col}\": \"kPa\"}} in meta.json, or "
-            "--stress-unit kPa")
-    if stages:
-        tmax = max(st.target for st in stages) / 1e6
-        if smax > 100 * tmax:
-            ratio = smax / tmax
-            unit = "kPa" if ratio < 3e4 else "Pa"
-            _fail(file, f"the largest stress is {smax:g} but the stages load to at most "
-                  f"{tmax:g} MPa ({ratio:.0f}x less): the column looks like {unit} read as "
-                  f"MPa; {hint.replace('kPa', unit)}", row=i, column=col)
-    if smax > MAX_PLAUSIBLE_STRESS_MPA:
-        _fail(file, f"stress {smax:g} MPa is implausible for an oedometer: a stress in kPa "
-              f"(or Pa) read as MPa? {hint}", row=i, column=col)
 
 
 def _section(meta, key, file) -> dict:
@@ -652,91 +463,6 @@ def _stages(raw, where) -> list | None:
 
 # ---------------------------------------------------------------------------
 # stages and branches
-
-def stages_from_reversals(stress: np.ndarray, hysteresis: float = 0.05) -> list:
-    """Stages of a curve without a stated protocol: the stress reversals.
-
-    A reversal counts when the stress moves back by more than ``hysteresis``
-    of its range, so measurement noise makes none.
-    """
-    s = np.asarray(stress, float)
-    h = hysteresis * (s.max() - s.min())
-    stages, direction, extreme = [], "load", s[0]
-    for x in s[1:]:
-        if direction == "load":
-            if x > extreme:
-                extreme = x
-            elif x < extreme - h:
-                stages.append(Stage("load", _round_target(extreme), "stress"))
-                direction, extreme = "unload", x
-        else:
-            if x < extreme:
-                extreme = x
-            elif x > extreme + h:
-                stages.append(Stage("unload", _round_target(extreme), "stress"))
-                direction, extreme = "load", x
-    stages.append(Stage(direction, _round_target(extreme), "stress"))
-    return stages
-
-
-def _round_target(mpa: float) -> float:
-    """MPa -> Pa, rounded to 3 significant digits (a reversal is not a precise target)."""
-    if mpa <= 0:
-        return 0.0
-    return float(f"{mpa:.3g}") * 1e6
-
-
-def split_stages(stress: np.ndarray, stages: list, file="curve.csv") -> list[tuple[int, int]]:
-    """Row ranges [a, b) of each stage: a stage ends at the extreme stress reached
-    once the curve is within STAGE_TOLERANCE of the stage span from its target.
-
-    Raises LabDataError naming the stage the curve never reaches.
-    """
-    s = np.asarray(stress, float) * 1e6
-    n = len(s)
-    cuts = []
-    start = 0
-    prev_target = s[0]
-    for k, st in enumerate(stages, start=1):
-        if start >= n:
-            _fail(file, f"the curve ends before stage {k} ({st.label()}); it has {n} rows")
-        tol = STAGE_TOLERANCE * max(abs(st.target - prev_target), 0.05 * st.target, 1.0)
-        seg = s[start:]
-        if st.direction == "load":
-            hit = np.nonzero(seg >= st.target - tol)[0]
-        else:
-            hit = np.nonzero(seg <= st.target + tol)[0]
-        if hit.size == 0:
-            best = seg.max() if st.direction == "load" else seg.min()
-            _fail(file, f"the curve never reaches stage {k} ({st.label()}): after row "
-                  f"{start + 1} the stress goes {'up' if st.direction == 'load' else 'down'} "
-                  f"to {best / 1e6:.4g} MPa only (the stated stages are "
-                  f"{', '.join(x.label() for x in stages)})", column=STRESS)
-        i = start + int(hit[0])
-        # the turning point: the extreme of the run that stays near the target
-        j = i
-        while j + 1 < n and (s[j + 1] >= st.target - tol if st.direction == "load"
-                             else s[j + 1] <= st.target + tol):
-            j += 1
-        run = s[i:j + 1]
-        end = i + int(np.argmax(run) if st.direction == "load" else np.argmin(run)) + 1
-        if k == len(stages):
-            end = n
-        cuts.append((start, end))
-        start, prev_target = end, st.target
-    return cuts
-
-
-def branch_names(stages: list, stage_col: np.ndarray) -> np.ndarray:
-    """'load' (virgin loading), 'unload', 'reload' (loading after an unload), per row."""
-    labels, seen_unload = {0: "load"}, False
-    for k, st in enumerate(stages, start=1):
-        if st.direction == "unload":
-            seen_unload = True
-            labels[k] = "unload"
-        else:
-            labels[k] = "reload" if seen_unload else "load"
-    return np.array([labels[int(k)] for k in stage_col], dtype=object)
 
 
 # ---------------------------------------------------------------------------
