@@ -43,13 +43,11 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from liggghts_oedo.analysis.curve import oedometer_curve  # noqa: E402
 from liggghts_oedo.analysis.parse import TEST_COLUMNS, parse_table, read_data_file  # noqa: E402
-from liggghts_oedo.case.geometry import geometry  # noqa: E402
 from liggghts_oedo.case.schema import DEFAULT_STRAIN_RATE, Case  # noqa: E402
 from liggghts_oedo.engine.executors import CompressJob, make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
-from liggghts_oedo.engine.simulation import stage_directions  # noqa: E402
+from liggghts_oedo.engine.simulation import curve_of_table  # noqa: E402
 from liggghts_oedo.inference.calibrate import modulus_exponent, scaled_curve  # noqa: E402
 from liggghts_oedo.inference.diagnose import PROFILE_LOCAL, curve_as_lab  # noqa: E402
 from liggghts_oedo.lab.compare import compare  # noqa: E402
@@ -66,14 +64,7 @@ def curve_at(case: Case, run_dir: Path, factor: float = 1.0):
     table = parse_table(run_dir / "test_table.txt", TEST_COLUMNS)
     for col in [c for c in table.columns if c.endswith("_force_N")]:
         table[col] = table[col] * factor
-    geo = geometry(case)
-    atoms = read_data_file(run_dir / "packed.data")
-    curve, _ = oedometer_curve(
-        table, area=geo.area, solid_volume=float(np.sum(4 / 3 * np.pi * atoms.radius ** 3)),
-        specific_surface=case.psd.specific_surface(),
-        seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
-        kc_constant=case["analysis.kozeny_carman_constant"], ring_radius=geo.radius)
-    return curve
+    return curve_of_table(case, table, read_data_file(run_dir / "packed.data"))[0]
 
 
 def stored_ladders(store: Path, template: Case) -> list[list[tuple[Case, Path]]]:

@@ -288,6 +288,17 @@ def window_table(case: Case, run_dir: Path, table: pd.DataFrame) -> pd.DataFrame
     return pd.DataFrame(rows)
 
 
+def curve_of_table(case: Case, table: pd.DataFrame, atoms) -> tuple[pd.DataFrame, dict]:
+    """(the oedometer curve, the seating facts) of a test table: the case's cell, stages
+    and seating stress, the packing's (``atoms``, packed.data) solid volume."""
+    geo = geometry(case)
+    return oedometer_curve(
+        table, area=geo.area, solid_volume=float(np.sum(4 / 3 * np.pi * atoms.radius ** 3)),
+        specific_surface=case.psd.specific_surface(),
+        seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
+        kc_constant=case["analysis.kozeny_carman_constant"], ring_radius=geo.radius)
+
+
 def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
     run_dir = Path(run_dir)
     done = json.loads((run_dir / "done.json").read_text()) if (run_dir / "done.json").exists() else {}
@@ -295,15 +306,10 @@ def analyse(case: Case, run_dir: Path, pack_dir: Path | None = None) -> Result:
         pack_dir = run_dir.parent / done["packing"]
     table = parse_table(run_dir / "test_table.txt", TEST_COLUMNS)
     geo = geometry(case)
-    psd = case.psd
     atoms = read_data_file(run_dir / "packed.data")
-    solid = float(np.sum(4 / 3 * np.pi * atoms.radius ** 3))
-    S0 = psd.specific_surface()
+    S0 = case.psd.specific_surface()
     C = case["analysis.kozeny_carman_constant"]
-    curve, seating = oedometer_curve(
-        table, area=geo.area, solid_volume=solid, specific_surface=S0,
-        seating_stress=case["test.seating_stress"], stage_directions=stage_directions(case),
-        kc_constant=C, ring_radius=geo.radius)
+    curve, seating = curve_of_table(case, table, atoms)
     curve.attrs["run_dir"] = str(run_dir)   # effects' postprocess may read their own outputs
     whole = curve      # the whole run, a prelude included: what the energy gate checks
     for name, params in case.effects.items():
