@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import statistics
 import subprocess
@@ -210,7 +211,7 @@ def row_of(label: str, out: Path, variant: str) -> dict:
             "rivals": [r["effect"] for r in d.get("not_told_apart", [])],
             # how often noise alone falls as far as the lowest IC did (its null's p)
             "p_lowest": min((c["p_noise"] for c in d["ranking"]
-                             if c.get("p_noise") is not None and c["p_noise"] == c["p_noise"]),
+                             if c.get("p_noise") is not None and not math.isnan(c["p_noise"])),
                             default=None)}
 
 

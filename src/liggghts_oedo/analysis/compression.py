@@ -79,6 +79,9 @@ def local_fit(x, y, at, half_width: float = SMOOTH_HALF_WIDTH):
     return out[0], out[1], out[2]
 
 
+NO_VOID_RATIO = "no void_ratio or porosity column and no initial porosity"
+
+
 def void_ratio(curve: pd.DataFrame, initial_void_ratio: float | None = None):
     """(void ratio per row, where it came from), or (None, reason).
 
@@ -93,7 +96,7 @@ def void_ratio(curve: pd.DataFrame, initial_void_ratio: float | None = None):
     if initial_void_ratio is not None:
         e0 = float(initial_void_ratio)
         return e0 - (1 + e0) * curve[STRAIN].to_numpy(float), "initial void ratio and strain"
-    return None, "no void_ratio or porosity column and no initial porosity"
+    return None, NO_VOID_RATIO
 
 
 def with_void_ratio(curve: pd.DataFrame, initial_void_ratio: float | None = None) -> pd.DataFrame:
@@ -231,9 +234,9 @@ class CompressionCurve:
     def describe(self) -> str:
         """A few lines for the printed result."""
         f = number
-        known = not self.void_ratio_source.startswith("no ")
-        lines = [f"  compression (void ratio from the {self.void_ratio_source}):" if known
-                 else f"  compression (no void ratio: {self.void_ratio_source}):"]
+        lines = [f"  compression (no void ratio: {NO_VOID_RATIO}):"
+                 if self.void_ratio_source == NO_VOID_RATIO else
+                 f"  compression (void ratio from the {self.void_ratio_source}):"]
         if self.Cc is not None:
             lo, hi = self.Cc_range_MPa
             lines.append(f"    Cc {f(self.Cc, '.4f')} (first loading, {lo:.3g}-{hi:.3g} MPa)")

@@ -77,6 +77,7 @@ OPTIONAL = ("bottom_stress_MPa", "porosity", "void_ratio", LATERAL)
 
 STRAIN_UNITS = {"1": 1.0, "-": 1.0, "": 1.0, "dimensionless": 1.0, "fraction": 1.0,
                 "%": 0.01, "percent": 0.01, "pct": 0.01, "permil": 1e-3, "‰": 1e-3}
+DIMENSIONLESS = {k: v for k, v in STRAIN_UNITS.items() if v == 1.0}
 STRESS_UNITS = {"MPa": 1.0, "kPa": 1e-3, "Pa": 1e-6, "GPa": 1e3, "N/mm2": 1.0,
                 "N/mm^2": 1.0, "bar": 0.1, "psi": 6.894757e-3}
 
@@ -254,9 +255,8 @@ def _to_units(curve: pd.DataFrame, csv_path: Path, columns: dict, strain: tuple,
     if "porosity" in curve:     # a fraction, or declared in percent
         curve["porosity"] *= _unit_factor(columns.get("porosity"), STRAIN_UNITS, csv_path,
                                           "porosity", "porosity")
-    if "void_ratio" in curve:
-        _unit_factor(columns.get("void_ratio"), {k: v for k, v in STRAIN_UNITS.items()
-                                                  if v == 1.0}, csv_path, "void_ratio",
+    if "void_ratio" in curve:   # a plain number: only its dimensionless spellings
+        _unit_factor(columns.get("void_ratio"), DIMENSIONLESS, csv_path, "void_ratio",
                      "void ratio")
 
 
@@ -447,10 +447,7 @@ def _stages(raw, where) -> list | None:
     out = []
     for i, st in enumerate(raw, start=1):
         try:
-            if isinstance(st, (list, tuple)) and len(st) == 2 and isinstance(st[1], (int, float)):
-                stage = parse_stage([str(st[0]), float(st[1])])
-            else:
-                stage = parse_stage(st)
+            stage = parse_stage(st)
         except ValueError as exc:
             raise LabDataError(f"{where} stage {i}: {exc}") from None
         if stage.kind != "stress":
@@ -459,10 +456,6 @@ def _stages(raw, where) -> list | None:
     if out[0].direction != "load":
         raise LabDataError(f"{where}: the first stage must be a load stage")
     return out
-
-
-# ---------------------------------------------------------------------------
-# stages and branches
 
 
 # ---------------------------------------------------------------------------

@@ -154,10 +154,9 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
     # threshold and leaves less than twice its floor if there is one (the lowest IC among
     # them), else its lowest IC; its errors, parameters and curve are that view's (both
     # are kept in ``views``): a fit judged with the toe mapped may leave another toe
-    def passes(v):
-        return views[v]["aic"] < threshold and within_floor(views[v]["after"],
-                                                            views[v]["gap_floor"])
-    view = min(views, key=lambda v: (not passes(v), views[v]["aic"]))
+    closes = {v: within_floor(x["after"], x["gap_floor"]) for v, x in views.items()}
+    view = min(views, key=lambda v: (not (views[v]["aic"] < threshold and closes[v]),
+                                     views[v]["aic"]))
     d = views[view]
     p = float(np.mean(falls <= d["aic"]))
     fit_v = c.fit.fits.get(view)
@@ -171,7 +170,7 @@ def judged(c: Candidate, e0s: dict, floors: dict, dofs: dict, falls: np.ndarray,
                                                for v, x in views.items()]
     if reasons:
         reasons.append(f"noise alone falls this far in {p:.0%} of controls like this")
-    short = not within_floor(d["after"], d["gap_floor"])
+    short = not closes[view]
     if short:
         bound = (f" (its own model's {d['floor']:.2%} at least, on the packings it was "
                  "measured on)" if d["gap_floor"] < d["floor"] else "")
