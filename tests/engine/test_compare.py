@@ -77,3 +77,31 @@ def test_synth_leaves_no_trace_of_truth_or_effect(engine_run, tmp_path):
     plain = read_lab(synth_plain(engine_run, tmp_path))
     # the hidden compliance adds strain: the blind curve is softer than the plain one
     assert lab.curve["axial_strain"].max() > plain.curve["axial_strain"].max()
+
+
+@pytest.mark.liggghts
+def test_cli_compare_of_a_result_folder_runs_nothing(engine_run, tmp_path, capsys):
+    """A result folder is compared as written: an empty run store stays empty, the error
+    is the one of the Result it holds, and an invalid run in it is refused by default."""
+    from liggghts_oedo.engine.results import write_result
+
+    folder = write_result(engine_run.result, tmp_path / "res")
+    lab_dir = ROOT / "lab" / "small_e32_noise0p4"
+    empty = tmp_path / "empty_store"
+    out = tmp_path / "cmp.json"
+    main(["compare", str(folder), "--lab", str(lab_dir), "--runs", str(empty),
+          "--json", str(out), "-o", str(tmp_path / "c"), "--no-progress"])
+    assert not empty.exists() or not any(empty.iterdir())
+    assert "is a result folder" in capsys.readouterr().out
+    direct = compare(engine_run.result, read_lab(lab_dir))
+    assert json.loads(out.read_text())["error"] == pytest.approx(direct.error, rel=1e-4)
+    summary = json.loads((folder / "summary.json").read_text())
+    summary.update(valid=False, validity={"valid": False, "reasons": ["kinetic energy 2.1 x"]})
+    (folder / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(SystemExit) as exit_:
+        main(["compare", str(folder), "--lab", str(lab_dir), "--runs", str(empty),
+              "-o", str(tmp_path / "c2"), "--no-progress"])
+    assert exit_.value.code == 1
+    err = capsys.readouterr().err
+    assert "kinetic energy 2.1 x" in err and "--accept-invalid" in err
+    assert not (tmp_path / "c2").exists()

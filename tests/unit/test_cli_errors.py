@@ -190,6 +190,19 @@ CASES = {
                    "-o", t / "c.toml"],
         1, r"\[particles\.sizes_mm\] the largest size, 700 mm, is more than a quarter of the "
            r"specimen diameter \(6 mm\): sizes in micrometres"),
+    "meta.json diameter_mm in metres": (
+        lambda t: ["case-from-lab", lab_folder(t, meta=_set("specimen.diameter_mm", 0.006)),
+                   "-o", t / "c.toml"],
+        1, r"\[specimen\.diameter_mm\] 0\.006 mm is no oedometer specimen .*a diameter in "
+           r"metres\? .*\(0\.006 m is 6 mm\)"),
+    "meta.json null column unit": (
+        lambda t: ["case-from-lab", lab_folder(t, meta=_set("columns.axial_strain", None)),
+                   "-o", t / "c.toml"],
+        1, r"\[columns\.axial_strain\] is null; give the column's unit as a string"),
+    "compression RESULT --stress-unit": (
+        lambda t: ["compression", ROOT / "results" / "uniform_0p7mm_hertz", "--stress-unit",
+                   "kPa"],
+        2, r"uniform_0p7mm_hertz is a result folder, .*--stress-unit applies to lab data only"),
     "meta.json and curve.csv with a BOM": (
         lambda t: ["case-from-lab", lab_folder(t, raw_meta=lambda b: b"\xef\xbb\xbf" + b),
                    "-o", t / "c.toml"], 0, ""),

@@ -21,7 +21,9 @@ from liggghts_oedo.engine.results import (
     OutputFile,
     ResultFolder,
     command_line,
+    is_result_folder,
     output_file,
+    read_result,
     write_json,
 )
 from liggghts_oedo.engine.simulation import run_case
@@ -107,8 +109,13 @@ def cmd_compare(args):
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-vs-{lab.name}",
                           force=args.force)
     json_out = output_file(args.json, args.force, "--json")
-    res = run_case(case, store_from(args), profile_from(args),
-                   progress=False if args.no_progress else None)
+    if is_result_folder(args.case) and not (args.set or args.use_lab_stages):
+        res = read_result(args.case)    # what run wrote: compared as it is, nothing run
+        print(f"note: {args.case} is a result folder: its curve is compared as written "
+              "(--set or --use-lab-stages runs its case instead)")
+    else:
+        res = run_case(case, store_from(args), profile_from(args),
+                       progress=False if args.no_progress else None)
     cmp = compare(res, lab)
     print(cmp.describe())
     out = folder.target
@@ -123,7 +130,8 @@ def cmd_compare(args):
                                            "normalisation": cmp.normalisation,
                                            "modulus_range_MPa": list(cmp.modulus_range_MPa),
                                            "worst": cmp.worst(), "warnings": cmp.warnings,
-                                           "run_dir": str(res.run_dir)})
+                                           "run_dir": None if res.run_dir is None
+                                           else str(res.run_dir)})
         cmp.points.to_csv(d / "residuals.csv", index=False, float_format="%.7g")
         (d / "case.toml").write_text(case.to_toml())
     if json_out:
@@ -251,7 +259,8 @@ def _add_case_from_lab(sub, common):
 
 def _add_compare(sub, common):
     p = sub.add_parser("compare", help="run a case (if needed) and compare it with a lab curve")
-    p.add_argument("case", help="case file (or folder holding case.toml)")
+    p.add_argument("case", help="case file (or folder holding case.toml); a result folder "
+                   "(what run wrote) is compared as written, without a run")
     p.add_argument("--lab", required=True, help="lab folder (curve.csv + meta.json) or CSV file")
     p.add_argument("-o", "--output", help="folder (default results/<case>-vs-<lab>)")
     options.add_force(p)

@@ -5,14 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import pandas as pd
-
-from liggghts_oedo.analysis.compression import analyse_compression, with_void_ratio
+from liggghts_oedo.analysis.compression import with_void_ratio
 from liggghts_oedo.api import compression
-from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli import options
 from liggghts_oedo.cli.common import add_lab_options, lab_from, print_lab_notes
-from liggghts_oedo.engine.results import ResultFolder, output_file, write_json
+from liggghts_oedo.core.errors import UsageError
+from liggghts_oedo.engine.results import (
+    ResultFolder,
+    compression_of,
+    is_result_folder,
+    output_file,
+    read_result,
+    write_json,
+)
 from liggghts_oedo.report.paraview import export_run
 from liggghts_oedo.report.plots import e_log_stress
 
@@ -28,17 +33,23 @@ def mpa_range(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+LAB_OPTIONS = ("strain_column", "stress_column", "strain_unit", "stress_unit", "lab_stages",
+               "seating_stress")
+
+
 def compression_of_path(path, args, modulus_range=None):
     """(label, curve to plot, CompressionCurve, the LabTest or None) of a result folder
     (curve.csv, over its case.toml's modulus range) or of a lab folder or CSV (read with
-    the lab options of ``args``)."""
+    the lab options of ``args``, which a result folder refuses: its units are the
+    package's own)."""
     path = Path(path)
-    if path.is_dir() and (path / "summary.json").exists():
-        case = path / "case.toml"
-        rng = modulus_range or (Case.load(case)["analysis.modulus_stress_range"]
-                                if case.exists() else (2e6, 10e6))
-        curve = pd.read_csv(path / "curve.csv")
-        return path.name, curve, analyse_compression(curve, modulus_range=rng), None
+    if is_result_folder(path):
+        given = [f"--{k.replace('_', '-')}" for k in LAB_OPTIONS if getattr(args, k, None)]
+        if given:
+            raise UsageError(f"{path} is a result folder, written in the package's own units "
+                             f"and stages: {', '.join(given)} applies to lab data only")
+        res = read_result(path)
+        return path.name, res.curve, compression_of(res, modulus_range), None
     lab = lab_from(args, path)
     n0 = lab.initial_porosity
     curve = with_void_ratio(lab.curve, None if n0 is None else n0 / (1 - n0))

@@ -21,11 +21,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from liggghts_oedo.analysis.compression import analyse_compression
-from liggghts_oedo.core.errors import OutputError
+from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.errors import OedoError, OutputError
 from liggghts_oedo.core.version import __version__
 from liggghts_oedo.decks.context import geometry, render_pack, render_test
+from liggghts_oedo.engine.simulation import Result
 from liggghts_oedo.report import plots
 from liggghts_oedo.report.paraview import export_run
 
@@ -310,6 +313,33 @@ def _keep_runs(result, d: Path):
                 shutil.copyfile(run_dir / name, d / "decks" / kind / name)
         if (run_dir / "log.liggghts").is_file():
             shutil.copyfile(run_dir / "log.liggghts", d / f"log.{kind}.liggghts")
+
+
+RESULT_FILES = ("case.toml", "curve.csv", "summary.json")
+
+
+def is_result_folder(path) -> bool:
+    """Whether ``path`` is a folder `run` wrote (its case, curve and summary)."""
+    path = Path(path)
+    return path.is_dir() and all((path / f).is_file() for f in RESULT_FILES)
+
+
+def read_result(folder) -> Result:
+    """The Result a result folder holds, read back without running anything: its case,
+    curve, summary (energy gate included) and window porosities. ``run_dir`` is the
+    stored run when the store still has it."""
+    folder = Path(folder)
+    missing = [f for f in RESULT_FILES if not (folder / f).is_file()]
+    if missing:
+        raise OedoError(f"{folder}: not a result folder (no {', '.join(missing)}; "
+                        "`liggghts-oedo run CASE` writes one)")
+    summary = json.loads((folder / "summary.json").read_text())
+    snaps = folder / "snapshots.csv"
+    run = summary.get("run_dir")
+    return Result(case=Case.load(folder / "case.toml"),
+                  curve=pd.read_csv(folder / "curve.csv"), summary=summary,
+                  snapshots=pd.read_csv(snaps) if snaps.is_file() else pd.DataFrame(),
+                  run_dir=Path(run) if run and Path(run).is_dir() else None)
 
 
 def compression_of(result, modulus_range=None):

@@ -146,6 +146,7 @@ def read_lab(path, *, strain_column: str | None = None, stress_column: str | Non
     mfile = meta_path or "meta"
     _check_meta_keys(meta, mfile)
     columns = _section(meta, "columns", mfile)
+    _check_units_given(columns, mfile)
     strain_col = strain_column or STRAIN
     stress_col = stress_column or STRESS
     s_unit = strain_unit if strain_unit is not None else columns.get(strain_col, columns.get(STRAIN))
@@ -352,6 +353,16 @@ def _numeric(table: pd.DataFrame, col: str, file) -> np.ndarray:
     return values
 
 
+def _check_units_given(columns: dict, file):
+    """A column listed in [columns] names its unit: a null would silently read as the
+    default unit, which is what a user who wrote the key did not mean."""
+    for col, unit in columns.items():
+        if unit is None or isinstance(unit, (bool, list, dict)):
+            raise LabDataError(f"{file}: [columns.{col}] is {json.dumps(unit)}; give the "
+                               "column's unit as a string (\"MPa\", \"kPa\", \"1\", \"%\"), "
+                               "or leave the key out for the default")
+
+
 def _unit_factor(unit, table: dict, file, col, what) -> float:
     if unit is None:
         return 1.0
@@ -463,6 +474,7 @@ def _stages(raw, where) -> list | None:
 
 MAX_PARTICLES = 3000
 MIN_CELL_DIAMETERS = 12      # scaled-down cell keeps at least this many d50 across
+MIN_SPECIMEN_DIAMETER = 1e-3  # m: below this a lab diameter is a unit slip, not a specimen
 
 
 def lab_psd(particles: dict, template_case: Case | None):
@@ -559,14 +571,21 @@ def _lab_specimen(lab: LabTest, template_case: Case | None, max_particles: int,
 
 
 def _check_sizes(lab: LabTest, psd: PSD, diameter: float, src: str):
-    """Refuse particles too big for the ring (sizes in micrometres, most likely)."""
+    """Refuse particles too big for the ring, blaming the number a unit slip explains:
+    sizes in micrometres, or the specimen's diameter in metres."""
     dmax = float(psd.d.max())
-    if 4 * dmax > diameter:
-        where = (lab.path / "meta.json") if lab.path is not None and lab.path.is_dir() else src
-        raise LabDataError(f"{where}: [particles.sizes_mm] the largest size, {dmax * 1e3:g} mm, "
-                           f"is more than a quarter of the specimen diameter "
-                           f"({diameter * 1e3:g} mm): sizes in micrometres? sizes_mm takes "
-                           "millimetres (700 um is 0.7)")
+    if 4 * dmax <= diameter:
+        return
+    where = (lab.path / "meta.json") if lab.path is not None and lab.path.is_dir() else src
+    if 4 * dmax <= diameter * 1e3 and diameter < MIN_SPECIMEN_DIAMETER:
+        raise LabDataError(f"{where}: [specimen.diameter_mm] {diameter * 1e3:g} mm is no "
+                           f"oedometer specimen (the largest particle is {dmax * 1e3:g} mm): "
+                           f"a diameter in metres? diameter_mm takes millimetres "
+                           f"({diameter * 1e3:g} m is {diameter * 1e6:g} mm)")
+    raise LabDataError(f"{where}: [particles.sizes_mm] the largest size, {dmax * 1e3:g} mm, "
+                       f"is more than a quarter of the specimen diameter "
+                       f"({diameter * 1e3:g} mm): sizes in micrometres? sizes_mm takes "
+                       "millimetres (700 um is 0.7)")
 
 
 @dataclass(frozen=True)
