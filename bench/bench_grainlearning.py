@@ -3,7 +3,7 @@
 
     python3 -m venv .glvenv && .glvenv/bin/pip install grainlearning "pandas<3" \
         matplotlib jinja2 pint meshio tqdm
-    .glvenv/bin/python bench/bench_grainlearning.py [--labs 2] [--samples 12]
+    .glvenv/bin/python bench/bench_grainlearning.py [--labs 2] [--only K] [--samples 12]
         [--iterations 4] [--jobs 2] [--work DIR]
 
 GrainLearning (PyPI `grainlearning`) pins numpy<2, so it runs in its own venv, with this
@@ -187,6 +187,8 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=2027)
     ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
+    ap.add_argument("--only", type=int, action="append", metavar="K",
+                    help="run lab K only (repeatable); the draws stay those of --labs")
     args = ap.parse_args(argv)
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_gl_"))
     base = Case.load(args.case)
@@ -198,6 +200,8 @@ def main(argv=None):
     rows = []
     for k in range(args.labs):
         truth_case, variant, truth = lab_truth(base, k, rng)
+        if args.only and k not in args.only:
+            continue
         lab_dir = work / f"lab_{k:02d}"
         if not (lab_dir / "curve.csv").exists():
             synth(truth_case, lab_dir, noise=noise, seed=k + 1, store=RunStore(work / "truth"),
