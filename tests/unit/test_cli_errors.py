@@ -465,3 +465,22 @@ def test_fuzz_the_command_line(argv):
     def write(root):
         (root / "bad.toml").write_text('name = "x"\n[specimen]\ncell_diameter = 6\n')
     fuzz_run(write, lambda root, out: argv)
+
+
+def test_compression_of_an_invalid_result_folder_is_refused_unless_accepted(tmp_path):
+    """A result folder whose run failed the energy gate gives no Cc by default; with
+    --accept-invalid it does, saying so."""
+    folder = tmp_path / "res"
+    folder.mkdir()
+    src = ROOT / "results" / "uniform_0p7mm_hertz"
+    for name in ("case.toml", "curve.csv", "summary.json"):
+        shutil.copyfile(src / name, folder / name)
+    summary = json.loads((folder / "summary.json").read_text())
+    summary.update(valid=False, validity={"valid": False,
+                                          "reasons": ["kinetic energy 2.1 x the plate's work"]})
+    (folder / "summary.json").write_text(json.dumps(summary))
+    code, out, err = invoke(["compression", folder])
+    assert code == 1 and "kinetic energy 2.1 x the plate's work" in err, err
+    assert "--accept-invalid" in err and "Cc" not in out
+    code, out, err = invoke(["compression", folder, "--accept-invalid"])
+    assert code == 0 and "Cc" in out and "INVALID" in err, err

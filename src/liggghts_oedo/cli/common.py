@@ -35,6 +35,11 @@ def add_common(p: argparse.ArgumentParser):
                    help="run store directory (default: $LIGGGHTS_OEDO_RUNS or ./runs)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (nor progress lines when stderr is not a terminal)")
+    add_accept_invalid(p)
+
+
+def add_accept_invalid(p: argparse.ArgumentParser):
+    """--accept-invalid: the command uses a run that failed the energy gate, loudly."""
     p.add_argument("--accept-invalid", action="store_true",
                    help="judge and fit with runs that fail the energy gate (loudly): by "
                         "default such a run is refused")

@@ -8,7 +8,12 @@ from pathlib import Path
 from liggghts_oedo.analysis.compression import with_void_ratio
 from liggghts_oedo.api import compression
 from liggghts_oedo.cli import options
-from liggghts_oedo.cli.common import add_lab_options, lab_from, print_lab_notes
+from liggghts_oedo.cli.common import (
+    add_accept_invalid,
+    add_lab_options,
+    lab_from,
+    print_lab_notes,
+)
 from liggghts_oedo.core.errors import UsageError
 from liggghts_oedo.engine.results import (
     ResultFolder,
@@ -48,7 +53,7 @@ def compression_of_path(path, args, modulus_range=None):
         if given:
             raise UsageError(f"{path} is a result folder, written in the package's own units "
                              f"and stages: {', '.join(given)} applies to lab data only")
-        res = read_result(path)
+        res = read_result(path).require_valid()   # its Cc is no test's unless the run is
         return path.name, res.curve, compression_of(res, modulus_range), None
     lab = lab_from(args, path)
     n0 = lab.initial_porosity
@@ -90,6 +95,7 @@ def add_commands(sub, common):
     p.add_argument("--json", metavar="FILE", help="write the compression section as JSON")
     p.add_argument("-o", "--output", help="folder for compression.json and e_log_stress.png")
     options.add_force(p)
+    add_accept_invalid(p)
     add_lab_options(p)
     p.set_defaults(func=cmd_compression)
 
