@@ -210,6 +210,10 @@ CASES = {
         lambda t: ["compare", case_file(t, test={"stages": ["load to 8 MPa"]}), "--lab", LAB,
                    "-o", t / "cmp", "--liggghts", fake_liggghts(t), "--runs", t / "runs"],
         1, r"the case's stages \(load to 8 MPa\) are not the lab's"),
+    "compare: a result folder's stages not the lab's": (
+        lambda t: ["compare", ROOT / "results" / "uniform_0p7mm_hertz", "--lab", LAB,
+                   "-o", t / "cmp", "--runs", t / "runs"],
+        1, r"are not the lab's .*the result folder's curve was run on its case's stages"),
     "--runs naming a file": (lambda t: ["run", case_file(t), "-o", t / "out", "--runs",
                                         case_file(t), "--liggghts", fake_liggghts(t)],
                              1, r"case\.toml: cannot be used as the run store \(--runs, "

@@ -101,11 +101,14 @@ def _lab_and_case(args):
 def cmd_compare(args):
     lab, case = _lab_and_case(args)
     if not args.use_lab_stages and not same_stress_path(case, lab):
+        rerun = ("; the result folder's curve was run on its case's stages, and "
+                 "--use-lab-stages runs that case again on the lab's"
+                 if is_result_folder(args.case) else "")
         raise OedoError(
             f"{case.source}: the case's stages "
             f"({', '.join(s.label() for s in case.stages)}) are not the lab's "
             f"({', '.join(lab.stage_labels())}): add --use-lab-stages, or build the case with "
-            "case-from-lab")
+            f"case-from-lab{rerun}")
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-vs-{lab.name}",
                           force=args.force)
     json_out = output_file(args.json, args.force, "--json")
