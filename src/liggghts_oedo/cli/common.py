@@ -75,6 +75,13 @@ def add_lab_options(p: argparse.ArgumentParser):
                    "default: meta.json, else the first stress of the curve)")
 
 
+def lab_options_given(args: argparse.Namespace) -> list[str]:
+    """The lab options of add_lab_options that ``args`` sets, as written on the command line."""
+    return [f"--{k.replace('_', '-')}" for k in ("strain_column", "stress_column", "strain_unit",
+                                                 "stress_unit", "lab_stages", "seating_stress")
+            if getattr(args, k, None) is not None]
+
+
 def print_lab_notes(lab) -> None:
     """A lab's notes on stdout, its warnings (what may be right but looks wrong) on stderr."""
     for n in lab.notes:

@@ -100,10 +100,10 @@ def _lab_and_case(args):
 
 def cmd_compare(args):
     lab, case = _lab_and_case(args)
+    from_folder = is_result_folder(args.case)
     if not args.use_lab_stages and not same_stress_path(case, lab):
         rerun = ("; the result folder's curve was run on its case's stages, and "
-                 "--use-lab-stages runs that case again on the lab's"
-                 if is_result_folder(args.case) else "")
+                 "--use-lab-stages runs that case again on the lab's" if from_folder else "")
         raise OedoError(
             f"{case.source}: the case's stages "
             f"({', '.join(s.label() for s in case.stages)}) are not the lab's "
@@ -112,7 +112,7 @@ def cmd_compare(args):
     folder = ResultFolder(args.output or Path("results") / f"{case.name}-vs-{lab.name}",
                           force=args.force)
     json_out = output_file(args.json, args.force, "--json")
-    if is_result_folder(args.case) and not (args.set or args.use_lab_stages):
+    if from_folder and not (args.set or args.use_lab_stages):
         res = read_result(args.case)    # what run wrote: compared as it is, nothing run
         print(f"note: {args.case} is a result folder: its curve is compared as written "
               "(--set or --use-lab-stages runs its case instead)")

@@ -12,6 +12,7 @@ from liggghts_oedo.cli.common import (
     add_accept_invalid,
     add_lab_options,
     lab_from,
+    lab_options_given,
     print_lab_notes,
 )
 from liggghts_oedo.core.errors import UsageError
@@ -38,10 +39,6 @@ def mpa_range(text: str) -> tuple[float, float]:
     return lo, hi
 
 
-LAB_OPTIONS = ("strain_column", "stress_column", "strain_unit", "stress_unit", "lab_stages",
-               "seating_stress")
-
-
 def compression_of_path(path, args, modulus_range=None):
     """(label, curve to plot, CompressionCurve, the LabTest or None) of a result folder
     (curve.csv, over its case.toml's modulus range) or of a lab folder or CSV (read with
@@ -49,7 +46,7 @@ def compression_of_path(path, args, modulus_range=None):
     package's own)."""
     path = Path(path)
     if is_result_folder(path):
-        given = [f"--{k.replace('_', '-')}" for k in LAB_OPTIONS if getattr(args, k, None)]
+        given = lab_options_given(args)
         if given:
             raise UsageError(f"{path} is a result folder, written in the package's own units "
                              f"and stages: {', '.join(given)} applies to lab data only")

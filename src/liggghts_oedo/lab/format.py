@@ -358,9 +358,9 @@ def _check_units_given(columns: dict, file):
     default unit, which is what a user who wrote the key did not mean."""
     for col, unit in columns.items():
         if unit is None or isinstance(unit, (bool, list, dict)):
-            raise LabDataError(f"{file}: [columns.{col}] is {json.dumps(unit)}; give the "
-                               "column's unit as a string (\"MPa\", \"kPa\", \"1\", \"%\"), "
-                               "or leave the key out for the default")
+            fail_at(file, f"[columns.{col}] is {json.dumps(unit)}; give the column's unit as "
+                    "a string (\"MPa\", \"kPa\", \"1\", \"%\"), or leave the key out for the "
+                    "default")
 
 
 def _unit_factor(unit, table: dict, file, col, what) -> float:
