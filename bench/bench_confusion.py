@@ -30,6 +30,12 @@ from is right, high if it is conservative), the share of labs whose verdict is
 right, the verdicts not told apart from another candidate (and whether the truth is
 among them), the median error fall of the named verdicts (error before / after), and the
 median compressions and minutes per diagnosis.
+
+``--evidence`` measures besides how much of its effect each lab holds: the lab against
+its effect-free twin (its own packing, E_TRUE, Hertz, no effect; `evidence`), the best
+any diagnosis could do without the effect, in the curve and in the features. A lab its
+twin fits within noise in both holds an effect no larger than the noise, where "none" is
+a fair answer; the share of right verdicts is also given on each side of that line.
 """
 from __future__ import annotations
 
@@ -44,6 +50,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from scipy.stats import chi2
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
@@ -51,9 +59,19 @@ from liggghts_oedo.case.schema import Case  # noqa: E402
 from liggghts_oedo.cli.options import noise as noise_option  # noqa: E402
 from liggghts_oedo.core.errors import LiggghtsError  # noqa: E402
 from liggghts_oedo.effects import family_of  # noqa: E402
+from liggghts_oedo.effects.signatures import FEATURE_SCALES, curve_features  # noqa: E402
 from liggghts_oedo.engine.executors import make_executor  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
-from liggghts_oedo.inference.diagnose import NO_EFFECT, diagnose, timed_log  # noqa: E402
+from liggghts_oedo.inference.calibrate import LabObjective, modulus_exponent  # noqa: E402
+from liggghts_oedo.inference.diagnose import (  # noqa: E402
+    E_KEY,
+    NO_EFFECT,
+    PROFILE_LOCAL,
+    Profiles,
+    diagnose,
+    timed_log,
+)
+from liggghts_oedo.inference.diagnose.verdict import LEVEL, WITHIN, within_floor  # noqa: E402
 from liggghts_oedo.lab.format import read_lab  # noqa: E402
 from liggghts_oedo.lab.synth import synth, unseen_case  # noqa: E402
 
@@ -65,8 +83,10 @@ STRENGTHS = {
     "contact_plasticity": ({"plasticity_ratio": 0.2}, {"plasticity_ratio": 0.5}),
     "particle_crushing": ({"strength": "30 MPa"}, {"strength": "15 MPa"}),
     "rolling_resistance": ({"coefficient": 0.1}, {"coefficient": 0.3}),
+    # gaps at the ends of a grain-scale roughness: strong is 1 % of the height, 0.08 d50 on
+    # the small case (2e-3 lay within the noise: its effect-free twin fitted it)
     "bedding": ({"strain": 5e-4, "closure_stress": "0.5 MPa"},
-                {"strain": 2e-3, "closure_stress": "2 MPa"}),
+                {"strain": 1e-2, "closure_stress": "2 MPa"}),
     "preloading": ({"stress": "3 MPa"}, {"stress": "8 MPa"}),
     # the plasticity family's other law: a lab whose grains do not yield as EEPA's
     "hysteretic_plasticity": ({"plasticity_ratio": 0.2}, {"plasticity_ratio": 0.5}),
@@ -102,6 +122,57 @@ def right(truth: str, verdict: str) -> bool:
     return v == t or ("+" in truth and len(v) == 1 and v <= t)
 
 
+def twin_case(case: Case, k: int) -> Case:
+    """The k-th lab's effect-free twin: its own packing (variant and seed), E_TRUE, Hertz
+    contacts, no effect: the model the diagnosis assumes, on the truth's own fabric."""
+    return unseen_case(case.with_values({"particle.youngs_modulus": E_TRUE}), k)[0]
+
+
+def evidence(folder: Path, twin: Case, store: RunStore, executor) -> dict:
+    """How far the lab lies from its effect-free twin: the size of its effect (or outside
+    physics) against the noise, whatever the diagnosis makes of it, in the rule's two
+    kinds of evidence. The curve: the twin at its best modulus at fixed fabric, in each
+    view, in units of the diagnosis' noise floor there (run at the truth's modulus and,
+    where far from it, at the baseline's). The features the lab shows: (lab -
+    twin) over each feature's default packing scatter, and their chi2. The effect is
+    beyond the noise where the twin misses by more than WITHIN floors in every view, or
+    its features by more than their chi2's 1 - LEVEL quantile; within it, even the
+    lab's own packing without the effect fits the lab as well as the rule asks of a
+    named effect, and "none" is a fair answer (kept in evidence.json)."""
+    out = folder / "evidence.json"
+    if out.exists():
+        record = json.loads(out.read_text())
+        if "beyond_noise" in record:
+            return record
+    lab = read_lab(folder / "lab")
+    diag = json.loads((folder / "diagnosis.json").read_text())
+    floors = {v: x["floor"] for v, x in diag["noise"]["views"].items()}
+    # at the truth's modulus and at the baseline's: fixed fabric holds near a run only
+    E = float(twin[E_KEY])
+    moduli = [E] + [E0 for E0 in [diag["baseline"]["parameters"].get(E_KEY)]
+                    if E0 and abs(math.log(E0 / E)) > math.log(PROFILE_LOCAL)]
+    evs = LabObjective(twin, lab, store, Profile(), executor).evaluate_many(
+        [{E_KEY: x} for x in moduli])
+    prof = Profiles(lab, modulus_exponent(twin, E_KEY), (E / 3, E * 3), local=PROFILE_LOCAL)
+    views = {}
+    for v, floor in floors.items():
+        E_best, err = min((prof(ev, v) for ev in evs), key=lambda x: x[1])
+        views[v] = {"error": err, "floor": floor, "floors": err / floor, "modulus": E_best}
+    ev = evs[0]
+    lab_f, twin_f = curve_features(lab.curve), curve_features(ev.result.curve)
+    z = {f: (lab_f[f] - twin_f[f]) / FEATURE_SCALES[f] for f in FEATURE_SCALES
+         if lab_f.get(f) is not None and twin_f.get(f) is not None}
+    chi = float(sum(x * x for x in z.values()))
+    features = {"z": z, "chi2": chi,
+                "beyond": bool(z) and chi > float(chi2.ppf(1 - LEVEL, len(z)))}
+    curve_beyond = not any(within_floor(x["error"], x["floor"]) for x in views.values())
+    record = {"views": views, "features": features, "curve_beyond": curve_beyond,
+              "beyond_noise": curve_beyond or features["beyond"],
+              "runs": [str(x.run_dir) for x in evs]}
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    return record
+
+
 def lab_case(case: Case, k: int, label: str, effects: dict) -> tuple[Case, str]:
     """The truth's case: an unseen packing (k-th), E_TRUE, the effects or the outside
     physics."""
@@ -122,6 +193,9 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", type=noise_option, default="0.4%")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--work", help="work directory (default: a fresh temporary one)")
+    ap.add_argument("--evidence", action="store_true",
+                    help="measure each lab against its effect-free twin too (one compression "
+                         "per lab with a DEM effect; module doc)")
     ap.add_argument("--rejudge", action="store_true",
                     help="diagnose again the labs already diagnosed (module doc)")
     args = ap.parse_args(argv)
@@ -178,6 +252,12 @@ def main(argv=None) -> int:
                                        else record["minutes"])
             out.write_text(json.dumps(record, indent=1, default=float) + "\n")
             (folder / "diagnosis.txt").write_text(diag.describe() + "\n")
+        if args.evidence:
+            executor = make_executor(args.jobs)
+            try:
+                evidence(folder, twin_case(case, k), store, executor)
+            finally:
+                executor.close()
         rows.append(row_of(label, out, variant))
         print_row(rows[-1])
     records = [(label, lab_folder(work, label) / "diagnosis.json")
@@ -204,7 +284,10 @@ def row_of(label: str, out: Path, variant: str) -> dict:
     best = d["ranking"][0] if d["ranking"] else None
     fall = (best["error_before"] / best["error_after"]
             if best and d["verdict"] not in NO_EFFECT and best["error_after"] else None)
+    ev = out.parent / "evidence.json"
+    evid = json.loads(ev.read_text()) if ev.exists() else None
     return {"label": label, "truth": truth_of(label), "verdict": d["verdict"],
+            "evidence": evid,
             "variant": d.get("variant", variant), "runs": d["runs"],
             "minutes": d.get("first_minutes", d["minutes"]), "fall": fall,
             "fp_rate": d.get("false_positive_rate"), "code": d.get("code", "unknown"),
@@ -216,8 +299,13 @@ def row_of(label: str, out: Path, variant: str) -> dict:
 
 
 def print_row(r: dict) -> None:
+    e = r["evidence"]
+    held = "" if e is None else ("twin " + ", ".join(
+        f"{v} {x['floors']:.1f}" for v, x in e["views"].items()) + " floors, features "
+        f"chi2 {e['features']['chi2']:.1f} of {len(e['features']['z'])}"
+        + ("" if e["beyond_noise"] else ": within noise") + "; ")
     print(f"  {r['label']:<42} {r['variant']:<16} verdict {r['verdict']:<30} "
-          f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  "
+          f"{'right' if right(r['truth'], r['verdict']) else 'WRONG'}  {held}"
           + (f"(not told apart from {', '.join(r['rivals'])}) " if r["rivals"] else "")
           + f"{r['runs']} compressions, {r['minutes']:.1f} min (code {r['code']})", flush=True)
 
@@ -277,6 +365,20 @@ def report(rows: list) -> None:
                   "is right, higher where it is conservative)")
     n_right = sum(right(r["truth"], r["verdict"]) for r in rows)
     print(f"right: {n_right} of {len(rows)}")
+    measured = [r for r in rows if r["truth"] != "none" and r["evidence"] is not None]
+    if measured:
+        silent = [r for r in measured if not r["evidence"]["beyond_noise"]]
+        seen = [r for r in measured if r["evidence"]["beyond_noise"]]
+        print(f"labs whose effect is within the noise (their effect-free twin, their own "
+              f"packing at E {E_TRUE}, fits within {WITHIN:g} floors in some view and in "
+              f"its features within their {1 - LEVEL:.0%} chi2): {len(silent)} of "
+              f"{len(measured)}"
+              + (" (" + ", ".join(f"{r['label']}: {r['verdict']}" for r in silent) + ")"
+                 if silent else ""))
+        print(f"right among the labs whose effect is beyond the noise: "
+              f"{sum(right(r['truth'], r['verdict']) for r in seen)} of {len(seen)}; among "
+              f"those within it: {sum(right(r['truth'], r['verdict']) for r in silent)} of "
+              f"{len(silent)}, a wrong effect named on {sum(r['verdict'] not in NO_EFFECT and not right(r['truth'], r['verdict']) for r in silent)}")
     split = [r for r in rows if r["rivals"]]
     if split:
         held = sum(any(right(r["truth"], v) for v in [r["verdict"]] + r["rivals"]) for r in split)
