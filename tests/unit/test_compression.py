@@ -15,6 +15,8 @@ from liggghts_oedo.analysis.compression import (
     Line,
     analyse_compression,
     casagrande_point,
+    resolved_from,
+    stress_noise,
     void_ratio,
 )
 
@@ -240,3 +242,38 @@ def test_a_straight_elog_first_loading_has_no_casagrande_point():
     r = analyse_compression(elog_curve(0.8, 0.1, 0.02))
     assert r.yield_casagrande_MPa is None and any("straight" in n for n in r.notes)
     assert r.yield_pacheco_silva_MPa == pytest.approx(0.05, rel=1e-6)
+
+
+
+def smooth_bend(sy=1.0, cc=0.1, w=0.3, e0=0.8, n=400):
+    """e = e0 - cc w ln(1 + exp((x - log10 sy) / w)): flat, then slope -cc beyond a bend
+    of width w decades at sy; rows evenly in strain, as a constant-rate test records."""
+    x = np.linspace(math.log10(sy) - 1.5, math.log10(sy) + 1.0, 20000)
+    e = e0 - cc * w * np.log1p(np.exp((x - math.log10(sy)) / w))
+    eps = (e0 - e) / (1 + e0)
+    grid = np.linspace(0, eps[-1], n)
+    return pd.DataFrame({"axial_stress_MPa": 10 ** np.interp(grid, eps, x), "axial_strain": grid,
+                         "void_ratio": np.interp(grid, eps, e), "stage": 1, "branch": "load"})
+
+
+def test_casagrande_is_not_moved_by_noise_below_the_stress_it_resolves():
+    """A load cell's noise, 0.4 % of the peak stress, swamps log stress near seating, and
+    a broad bend's largest curvature was then the noise's (below 0.3 MPa on a bend at
+    1 MPa in half the draws). The search starts where the noise moves log stress by at
+    most a quarter of the curvature window, and the construction stays near the clean
+    curve's; the noise is read from the record itself."""
+    clean = smooth_bend()
+    c0 = analyse_compression(clean).yield_casagrande_MPa
+    assert stress_noise(clean["axial_stress_MPa"]) < 1e-3 * 0.004 * 10
+    casas = []
+    for seed in range(8):
+        noisy = clean.copy()
+        sd = 0.004 * float(clean["axial_stress_MPa"].max())
+        noisy["axial_stress_MPa"] += np.random.default_rng(seed).normal(0, sd, len(clean))
+        sd_read = stress_noise(noisy["axial_stress_MPa"])
+        assert sd_read == pytest.approx(sd, rel=0.2)
+        r = analyse_compression(noisy)
+        assert r.max_curvature_MPa >= resolved_from(sd_read)
+        assert any("searched from" in n for n in r.notes)
+        casas.append(r.yield_casagrande_MPa)
+    assert np.median(casas) == pytest.approx(c0, rel=0.2)

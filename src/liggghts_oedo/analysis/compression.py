@@ -11,7 +11,8 @@ virgin branch is the first loading. x = log10 of the vertical stress in MPa thro
   each unload branch, its stress range reported.
 - **Yield stress**, on the first loading, both constructions on the same VCL:
   Casagrande (the point of largest curvature of the e-x curve smoothed over
-  +-CURVATURE_HALF_WIDTH decades, searched at least that far inside the branch and placed
+  +-CURVATURE_HALF_WIDTH decades, searched at least that far inside the branch, and above
+  the stress where the record's own noise moves x by a quarter of that, and placed
   between grid points by a parabola through the largest three; the bisector of the
   horizontal and the tangent there, both from the standard smoothing, meets the VCL, in
   units of e and decades) and Pacheco Silva (the VCL meets the horizontal through the
@@ -48,6 +49,8 @@ GRID_STEP = 0.05            # decades between the reported points of a curve
 CC_SPAN = 0.5               # decades: Cc over the last half log cycle of the first loading
 MIN_CC = 1e-6               # a flatter VCL (round-off on a flat curve) gives no yield stress
 MIN_CURVATURE = 1e-6        # per decade^2: below it a first loading is straight (round-off)
+RESOLVED_FRACTION = 0.25    # Casagrande searches where noise moves log stress by at most
+                            # this share of its curvature window
 SMOOTHING = (f"local quadratic least squares in log10(stress), tricube weights over "
              f"+-{SMOOTH_HALF_WIDTH:g} decade, reported every {GRID_STEP:g} decade; "
              f"Casagrande's curvature over +-{CURVATURE_HALF_WIDTH:g} decade")
@@ -293,8 +296,31 @@ def _vertex(y, i) -> float:
     return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den < 0 else 0.0
 
 
-def yield_stresses(x, e, vcl: Line) -> tuple[float | None, float | None, float | None, list]:
-    """(Casagrande, Pacheco Silva, max-curvature stress, notes) of a first loading, MPa."""
+def stress_noise(stress) -> float:
+    """The standard deviation of a stress record's additive noise (MPa), from the second
+    differences of log stress in row order (a robust median): they vanish on a record
+    sampled evenly in time or in log stress, and noise of standard deviation sd gives them
+    one of sqrt(6) sd / (sigma ln 10) at stress sigma. Positive stresses only."""
+    s = np.asarray(stress, float)
+    s = s[s > 0]
+    if s.size < MIN_WINDOW_POINTS:
+        return 0.0
+    x = np.log10(s)
+    d2 = np.abs(x[2:] - 2 * x[1:-1] + x[:-2]) * s[1:-1] * math.log(10)
+    return float(1.4826 * np.median(d2) / math.sqrt(6))
+
+
+def resolved_from(noise_MPa: float) -> float:
+    """The lowest stress (MPa) whose log10 the noise moves by at most RESOLVED_FRACTION of
+    Casagrande's curvature window: below it the e-log stress curve's bend is noise's."""
+    return noise_MPa / (math.log(10) * RESOLVED_FRACTION * CURVATURE_HALF_WIDTH)
+
+
+def yield_stresses(x, e, vcl: Line, noise_MPa: float = 0.0
+                   ) -> tuple[float | None, float | None, float | None, list]:
+    """(Casagrande, Pacheco Silva, max-curvature stress, notes) of a first loading, MPa;
+    ``noise_MPa`` the stress's noise (:func:`stress_noise`), which bounds Casagrande's
+    search from below (:func:`resolved_from`)."""
     if not vcl.slope < -MIN_CC:
         return None, None, None, ["the void ratio does not fall on the first loading's last "
                                   "half log cycle: no yield stress"]
@@ -303,7 +329,13 @@ def yield_stresses(x, e, vcl: Line) -> tuple[float | None, float | None, float |
     h = CURVATURE_HALF_WIDTH
     val, slope, curv = local_fit(x, e, grid, h)
     kappa = -curv / (1 + slope ** 2) ** 1.5
-    inside = (grid >= grid[0] + h - 1e-9) & (grid <= grid[-1] - h + 1e-9) & np.isfinite(kappa)
+    start = grid[0] + h
+    if noise_MPa > 0 and math.log10(resolved_from(noise_MPa)) > start:
+        start = math.log10(resolved_from(noise_MPa))
+        notes.append(f"Casagrande's point is searched from {10 ** start:.3g} MPa, where the "
+                     f"stress's noise ({noise_MPa:.2g} MPa) moves log stress by at most "
+                     f"{RESOLVED_FRACTION:g} of the curvature window")
+    inside = (grid >= start - 1e-9) & (grid <= grid[-1] - h + 1e-9) & np.isfinite(kappa)
     casa = xp = None
     if inside.any() and not np.nanmax(np.where(inside, kappa, -np.inf)) > MIN_CURVATURE:
         notes.append("the first loading is straight in e-log stress: no bend for Casagrande's "
@@ -368,7 +400,7 @@ def analyse_compression(curve: pd.DataFrame, *, initial_void_ratio: float | None
                 continue
             out.Cc, out.Cc_range_MPa = -vcl.slope, vcl.range_MPa
             (out.yield_casagrande_MPa, out.yield_pacheco_silva_MPa, out.max_curvature_MPa,
-             notes) = yield_stresses(x, e[rows], vcl)
+             notes) = yield_stresses(x, e[rows], vcl, stress_noise(s[rows]))
             out.notes += notes
         elif label == "unload":
             lo, hi = 10 ** float(x.min()), 10 ** float(x.max())
