@@ -122,10 +122,11 @@ def right(truth: str, verdict: str) -> bool:
     return v == t or ("+" in truth and len(v) == 1 and v <= t)
 
 
-def twin_case(case: Case, k: int) -> Case:
-    """The k-th lab's effect-free twin: its own packing (variant and seed), E_TRUE, Hertz
-    contacts, no effect: the model the diagnosis assumes, on the truth's own fabric."""
-    return unseen_case(case.with_values({"particle.youngs_modulus": E_TRUE}), k)[0]
+def twin_case(case: Case, k: int) -> tuple[Case, str]:
+    """The k-th lab's effect-free twin and its packing variant: its own packing (variant
+    and seed), E_TRUE, Hertz contacts, no effect: the model the diagnosis assumes, on the
+    truth's own fabric."""
+    return unseen_case(case.with_values({"particle.youngs_modulus": E_TRUE}), k)
 
 
 def evidence(folder: Path, twin: Case, store: RunStore, executor) -> dict:
@@ -138,12 +139,7 @@ def evidence(folder: Path, twin: Case, store: RunStore, executor) -> dict:
     beyond the noise where the twin misses by more than WITHIN floors in every view, or
     its features by more than their chi2's 1 - LEVEL quantile; within it, even the
     lab's own packing without the effect fits the lab as well as the rule asks of a
-    named effect, and "none" is a fair answer (kept in evidence.json)."""
-    out = folder / "evidence.json"
-    if out.exists():
-        record = json.loads(out.read_text())
-        if "beyond_noise" in record:
-            return record
+    named effect, and "none" is a fair answer (written to evidence.json)."""
     lab = read_lab(folder / "lab")
     diag = json.loads((folder / "diagnosis.json").read_text())
     floors = {v: x["floor"] for v, x in diag["noise"]["views"].items()}
@@ -169,14 +165,14 @@ def evidence(folder: Path, twin: Case, store: RunStore, executor) -> dict:
     record = {"views": views, "features": features, "curve_beyond": curve_beyond,
               "beyond_noise": curve_beyond or features["beyond"],
               "runs": [str(x.run_dir) for x in evs]}
-    out.write_text(json.dumps(record, indent=1) + "\n")
+    (folder / "evidence.json").write_text(json.dumps(record, indent=1) + "\n")
     return record
 
 
 def lab_case(case: Case, k: int, label: str, effects: dict) -> tuple[Case, str]:
-    """The truth's case: an unseen packing (k-th), E_TRUE, the effects or the outside
+    """The truth's case: its twin (:func:`twin_case`) with the effects or the outside
     physics."""
-    c, variant = unseen_case(case.with_values({"particle.youngs_modulus": E_TRUE}), k)
+    c, variant = twin_case(case, k)
     if label == OUTSIDE:
         # Hooke contacts with the effective modulus that gives the Hertz pack's
         # constrained modulus at mid stress, near enough for a calibration to start from
@@ -252,10 +248,10 @@ def main(argv=None) -> int:
                                        else record["minutes"])
             out.write_text(json.dumps(record, indent=1, default=float) + "\n")
             (folder / "diagnosis.txt").write_text(diag.describe() + "\n")
-        if args.evidence:
+        if args.evidence and not (folder / "evidence.json").exists():
             executor = make_executor(args.jobs)
             try:
-                evidence(folder, twin_case(case, k), store, executor)
+                evidence(folder, twin_case(case, k)[0], store, executor)
             finally:
                 executor.close()
         rows.append(row_of(label, out, variant))
@@ -365,20 +361,22 @@ def report(rows: list) -> None:
                   "is right, higher where it is conservative)")
     n_right = sum(right(r["truth"], r["verdict"]) for r in rows)
     print(f"right: {n_right} of {len(rows)}")
-    measured = [r for r in rows if r["truth"] != "none" and r["evidence"] is not None]
-    if measured:
-        silent = [r for r in measured if not r["evidence"]["beyond_noise"]]
-        seen = [r for r in measured if r["evidence"]["beyond_noise"]]
+    with_effect = [r for r in rows if r["truth"] != "none" and r["evidence"] is not None]
+    if with_effect:
+        silent = [r for r in with_effect if not r["evidence"]["beyond_noise"]]
+        seen = [r for r in with_effect if r["evidence"]["beyond_noise"]]
+        wrong = sum(r["verdict"] not in NO_EFFECT and not right(r["truth"], r["verdict"])
+                    for r in silent)
         print(f"labs whose effect is within the noise (their effect-free twin, their own "
               f"packing at E {E_TRUE}, fits within {WITHIN:g} floors in some view and in "
               f"its features within their {1 - LEVEL:.0%} chi2): {len(silent)} of "
-              f"{len(measured)}"
+              f"{len(with_effect)}"
               + (" (" + ", ".join(f"{r['label']}: {r['verdict']}" for r in silent) + ")"
                  if silent else ""))
         print(f"right among the labs whose effect is beyond the noise: "
               f"{sum(right(r['truth'], r['verdict']) for r in seen)} of {len(seen)}; among "
               f"those within it: {sum(right(r['truth'], r['verdict']) for r in silent)} of "
-              f"{len(silent)}, a wrong effect named on {sum(r['verdict'] not in NO_EFFECT and not right(r['truth'], r['verdict']) for r in silent)}")
+              f"{len(silent)}, a wrong effect named on {wrong}")
     split = [r for r in rows if r["rivals"]]
     if split:
         held = sum(any(right(r["truth"], v) for v in [r["verdict"]] + r["rivals"]) for r in split)

@@ -244,7 +244,6 @@ def test_a_straight_elog_first_loading_has_no_casagrande_point():
     assert r.yield_pacheco_silva_MPa == pytest.approx(0.05, rel=1e-6)
 
 
-
 def smooth_bend(sy=1.0, cc=0.1, w=0.3, e0=0.8, n=400):
     """e = e0 - cc w ln(1 + exp((x - log10 sy) / w)): flat, then slope -cc beyond a bend
     of width w decades at sy; rows evenly in strain, as a constant-rate test records."""

@@ -330,8 +330,9 @@ def yield_stresses(x, e, vcl: Line, noise_MPa: float = 0.0
     val, slope, curv = local_fit(x, e, grid, h)
     kappa = -curv / (1 + slope ** 2) ** 1.5
     start = grid[0] + h
-    if noise_MPa > 0 and math.log10(resolved_from(noise_MPa)) > start:
-        start = math.log10(resolved_from(noise_MPa))
+    lowest = math.log10(resolved_from(noise_MPa)) if noise_MPa > 0 else -math.inf
+    if lowest > start:
+        start = lowest
         notes.append(f"Casagrande's point is searched from {10 ** start:.3g} MPa, where the "
                      f"stress's noise ({noise_MPa:.2g} MPa) moves log stress by at most "
                      f"{RESOLVED_FRACTION:g} of the curvature window")
