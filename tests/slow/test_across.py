@@ -1,9 +1,9 @@
-"""Diagnosis across specimens of one material (across.py).
+"""Diagnosis across specimens of one material (across.py), with real LIGGGHTS runs.
 
-Fast tests check the modulus trend and the across judgement on numbers; one real
-diagnosis of two small specimens (0.7 and 2 mm, the model's own packings) with a
-strong hidden size-dependent modulus runs by default; the 1,200-sphere pair with a
-moderate one, and its control, is slow: ``pytest -m slow tests/test_across.py``. (slow studies)"""
+Both are slow studies (``pytest -m slow tests/slow/test_across.py``; the judgement on
+numbers is tested in tests/unit): two small specimens (0.7 and 2 mm, the model's own
+packings) with a strong hidden size-dependent modulus, about 7 min on 2 cores; and the
+1,200-sphere pair with a moderate one and its control, several hours."""
 
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def specimen_lab(store_root, out, case, alpha, E=30e9, noise=0.004, reference_si
     return read_lab(out)
 
 
-@pytest.mark.slow   # two diagnoses at the study's strain rate: about 10 min on 2 cores
+@pytest.mark.slow   # two diagnoses at the study's strain rate: about 7 min on 2 cores
 @pytest.mark.liggghts
 def test_two_small_specimens_name_a_strong_size_dependent_modulus(engine_store, tmp_path):
     """0.7 mm (the small case) and 2 mm (the same specimen scaled by 2/0.7), each lab
