@@ -240,9 +240,11 @@ def rayleigh(case) -> float:
 
 def test_hysteretic_plasticity_renders_walton_braun_meeting_hertz_at_the_mean_force(case):
     """edinburgh/stiffness with exponent 1; k1 equals the Hertz tangent stiffness at the
-    test's mean contact force at 25 GPa and is proportional to the modulus (the fixed-fabric
-    scaling holds); the timestep follows the stiffer unloading branch."""
-    from liggghts_oedo.effects.contact_plasticity import reference_force
+    reference force (the mean contact force of a 50 kPa - 10 MPa test) at 25 GPa, is
+    proportional to the modulus (the fixed-fabric scaling holds) and is the material's:
+    the same case loaded to 70 MPa keeps it; the timestep follows the stiffer unloading
+    branch."""
+    from liggghts_oedo.effects.hysteretic_plasticity import reference_force
     on = case.with_effect("hysteretic_plasticity", {"plasticity_ratio": 0.75})
     deck = test_deck(on)
     assert line_with(deck, "pair_style").startswith(
@@ -251,11 +253,13 @@ def test_hysteretic_plasticity_renders_walton_braun_meeting_hertz_at_the_mean_fo
     np.testing.assert_allclose(property_values(deck, "UnloadingStiffness"), 4.0)  # 1/(1-0.75)
     k1 = property_values(deck, "LoadingStiffness")
     # Hertz by hand, two 0.7 mm spheres of 25 GPa, nu 0.2, at F = sigma_ref d^2
-    F, d = reference_force(on)
+    F, d = reference_force(on), 0.7e-3
     assert F == pytest.approx(math.sqrt(50e3 * 10e6) * d * d)
     e_star, r_star = 25e9 / (2 * (1 - 0.2 ** 2)), d / 4
     delta = (3 * F / (4 * e_star * math.sqrt(r_star))) ** (2 / 3)
     assert k1[0, 0] == pytest.approx(2 * e_star * math.sqrt(r_star * delta), rel=1e-4)
+    high = on.with_values({"test.stages": ["load to 70 MPa"], "test.seating_stress": "200 kPa"})
+    np.testing.assert_array_equal(property_values(test_deck(high), "LoadingStiffness"), k1)
     stiff = test_deck(on.with_values({"particle.youngs_modulus": "50 GPa"}))
     np.testing.assert_allclose(property_values(stiff, "LoadingStiffness")[:1, :1],
                                2 * k1[:1, :1], rtol=1e-4)

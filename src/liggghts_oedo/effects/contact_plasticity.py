@@ -39,12 +39,16 @@ from liggghts_oedo.effects.deck_model import Materials
 OVERLAP_EXPONENT = 1.5      # Hertz: loading is the baseline's curve
 
 
+def typical_diameter(case) -> float:
+    """The diameter (m) of a typical particle: the PSD's weighted geometric mean."""
+    psd = case.psd
+    return float(np.exp(np.sum(psd.w * np.log(psd.d))))
+
+
 def reference_force(case) -> tuple[float, float]:
     """(the mean contact force (N) of the test, at sigma_ref = the geometric mean of the
-    seating and the peak stress: sigma_ref d^2, the diameter d (m) of a typical particle,
-    the PSD's weighted geometric mean)."""
-    psd = case.psd
-    d = float(np.exp(np.sum(psd.w * np.log(psd.d))))
+    seating and the peak stress: sigma_ref d^2, the diameter d (m) of a typical particle)."""
+    d = typical_diameter(case)
     peak = max([s.target for s in case.stages if s.kind == "stress"] or [10e6])
     sigma = math.sqrt(max(case["test.seating_stress"], 1e3) * peak)
     return sigma * d * d, d
