@@ -1,0 +1,123 @@
+#!/usr/bin/env python
+"""Similarity benchmark: is a run at twice the modulus the same run in other units?
+
+    .venv/bin/python bench/bench_similarity.py [--case tests/data/small_case.toml] [--work DIR]
+
+One packing of the case, compressed
+- A: as the case says;
+- B: at twice the particle modulus with every stress target doubled and the strain rate
+  sqrt(2) times higher: the same computation in other units (tests/unit/test_similarity.py
+  checks the decks say so), apart from gravity;
+- C: as B at A's strain rate (the inertial number 1/sqrt(2) of A's): quasi-static if it
+  differs from A no more than the reruns do;
+- D1-D3: A again at a timestep 0.1, 0.2 and 0.3 % smaller: the same physics, another
+  realisation of the pack's rearrangements; their spread is the yardstick.
+
+Printed, with every stress divided by the run's modulus factor: the strain at 1 MPa (the
+toe, set by rearrangement), and the strain gained beyond it on each branch (first loading
+1 to the first target, unloading, reloading 2 MPa to the peak), each against A's. The
+ratio is B's (and C's) difference from A over the reruns' RMS difference from A.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.decks.context import critical_time  # noqa: E402
+from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
+from liggghts_oedo.engine.simulation import analyse, compress, pack  # noqa: E402
+
+ROOT2 = math.sqrt(2.0)
+
+
+def scaled(case: Case, f: float, rate: float, extra: dict | None = None) -> Case:
+    """The case at f x its modulus and stress targets, its strain rate x rate."""
+    c = case.with_values({
+        "particle.youngs_modulus": f"{f * case['particle.youngs_modulus'] / 1e9:.12g} GPa",
+        "test.strain_rate": f"{rate * case['test.strain_rate']:.12g} 1/s",
+        "test.seating_stress": f"{f * case['test.seating_stress'] / 1e3:.12g} kPa",
+        "test.stages": [f"{s['direction']} to {f * s['target'] / 1e6:.12g} MPa"
+                        for s in case["test.stages"]]})
+    return c.with_values(extra) if extra else c
+
+
+def strain_at(curve, stage: int, stress: float) -> float:
+    """The strain where a branch passes ``stress`` (MPa, the curve's already scaled)."""
+    c = curve[curve["stage"] == stage]
+    sig, eps = c["axial_stress_MPa"].to_numpy(float), c["axial_strain"].to_numpy(float)
+    order = np.argsort(sig)
+    if not sig.min() <= stress <= sig.max():
+        raise ValueError(f"stage {stage} does not pass {stress} MPa")
+    return float(np.interp(stress, sig[order], eps[order]))
+
+
+def measures(curve, targets: list[float]) -> dict[str, float]:
+    """The toe strain and the strain gained on each branch beyond it (module doc)."""
+    first, low, peak = targets[0], targets[1], targets[2]
+    lo_unload = 1.2 * low
+    return {"toe strain at 1 MPa": strain_at(curve, 1, 1.0),
+            f"first loading 1-{first:g} MPa": strain_at(curve, 1, 0.98 * first) - strain_at(curve, 1, 1.0),
+            f"unloading {0.8 * first:g}-{lo_unload:g} MPa": strain_at(curve, 2, 0.8 * first) - strain_at(curve, 2, lo_unload),
+            f"reloading 2-{0.98 * peak:g} MPa": strain_at(curve, 3, 0.98 * peak) - strain_at(curve, 3, 2.0)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default=str(ROOT / "tests" / "data" / "small_case.toml"))
+    ap.add_argument("--work", help="folder for the run store")
+    args = ap.parse_args(argv)
+    work = Path(args.work or tempfile.mkdtemp(prefix="bench_similarity_"))
+    store = RunStore(work / "runs")
+    base = Case.load(args.case)
+    stages = base["test.stages"]
+    if [s["kind"] for s in stages] != ["stress"] * 3 or [s["direction"] for s in stages] != [
+            "load", "unload", "load"]:
+        raise SystemExit(f"{args.case}: [test] stages: the bench reads a load / unload / load "
+                         f"protocol to stress targets; the case has {stages}")
+    targets = [s["target"] / 1e6 for s in stages]
+    dt = base["timestep.safety_factor"] * critical_time(base, "test")
+    runs = {"A (as the case)": (1, 1, None),
+            "B (2 E, targets x 2, rate x sqrt 2)": (2, ROOT2, None),
+            "C (2 E, targets x 2, A's rate)": (2, 1, None)}
+    runs.update({f"D{k} (A, timestep -{k / 10:g} %)": (1, 1, {"timestep.value": f"{dt * (1 - k / 1000):.12g} s"})
+                 for k in (1, 2, 3)})
+    got = {}
+    for name, (f, rate, extra) in runs.items():
+        case = scaled(base, f, rate, extra)
+        t0 = time.time()
+        p = pack(case, store, Profile(), progress=False)
+        t = compress(case, store, Profile(), progress=False, pack_dir=p)
+        r = analyse(case, t, p)
+        curve = r.curve.copy()
+        curve["axial_stress_MPa"] = curve["axial_stress_MPa"] / f
+        got[name] = measures(curve, targets)
+        print(f"{name}: {t.name}, {time.time() - t0:.0f} s, energy gate "
+              f"{'VALID' if r.valid else 'INVALID'}", flush=True)
+    names = list(got)
+    a, reruns = got[names[0]], [n for n in names if n.startswith("D")]
+    print(f"\n{args.case}, {base['specimen.particle_count']} spheres; strains x 1e3, stress "
+          "over the run's modulus factor; in brackets the difference from A")
+    for key in a:
+        spread = math.sqrt(np.mean([(got[n][key] - a[key]) ** 2 for n in reruns]))
+        row = "  ".join(f"{n.split()[0]} {got[n][key] * 1e3:.3f}"
+                        + ("" if n == names[0] else f" ({(got[n][key] - a[key]) / a[key]:+.1%})")
+                        for n in names)
+        print(f"{key}: {row}")
+        print(f"  reruns' RMS difference from A {spread / a[key]:.1%}; |B - A| / that "
+              f"{abs(got[names[1]][key] - a[key]) / spread:.2f}; |C - A| / that "
+              f"{abs(got[names[2]][key] - a[key]) / spread:.2f}")
+    print(f"kept in {work}")
+
+
+if __name__ == "__main__":
+    main()
