@@ -160,13 +160,13 @@ def test_the_deck_at_twice_the_modulus_is_the_same_deck_in_other_units(model):
     assert model != "linear" or {r" kn ", r"gamman"} <= seen
 
 
-@pytest.mark.parametrize("model", ["hertz", "linear"] + DEM_EFFECTS)
+# a modulus that depends on the size is what breaks size similarity, by design
+@pytest.mark.parametrize("model", ["hertz", "linear"] + [
+    m for m in DEM_EFFECTS if m != "size_dependent_stiffness"])
 def test_the_deck_of_a_specimen_twice_the_size_is_the_same_deck_in_other_units(model):
     """Every length x 2 (sizes, ring, packed height, length-valued effect parameters), the
     strain rate / 2: lengths, time and stiffnesses in N/m x 2, stresses the same."""
     case, _ = with_model(model)
-    if model == "size_dependent_stiffness":
-        pytest.skip("a modulus that depends on the size is what breaks size similarity")
     lengths = effect_params(model, "length")
     big = case.with_values({
         "psd.sizes": [f"{2 * d * 1e3:.12g} mm" for d in case.psd.d],
