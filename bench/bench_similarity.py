@@ -11,17 +11,22 @@ One packing of the case, compressed
 - C: as B at A's strain rate (the inertial number 1/sqrt(2) of A's): quasi-static if it
   differs from A no more than the reruns do;
 - D1-D3: A again at a timestep 0.1, 0.2 and 0.3 % smaller: the same physics, another
-  realisation of the pack's rearrangements; their spread is the yardstick.
+  realisation of the pack's rearrangements; their spread is the yardstick;
+- S: the packing twice as large in every length (positions, diameters, box; spins / 2),
+  the ring twice as wide, at half the strain rate: the same computation with lengths and
+  time x 2 (tests/unit/test_similarity.py), apart from gravity.
 
 Printed, with every stress divided by the run's modulus factor: the strain at 1 MPa (the
 toe, set by rearrangement), and the strain gained beyond it on each branch (first loading
 1 to the first target, unloading, reloading 2 MPa to the peak), each against A's. The
-ratio is B's (and C's) difference from A over the reruns' RMS difference from A.
+ratio is B's (and C's, S's) difference from A over the reruns' RMS difference from A.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import shutil
 import sys
 import tempfile
 import time
@@ -49,6 +54,35 @@ def scaled(case: Case, f: float, rate: float, extra: dict | None = None) -> Case
         "test.stages": [f"{s['direction']} to {f * s['target'] / 1e6:.12g} MPa"
                         for s in case["test.stages"]]})
     return c.with_values(extra) if extra else c
+
+
+def scaled_packing(pack_dir: Path, s: float) -> Path:
+    """A copy of a finished packing beside it, s times larger in every length: positions,
+    diameters and the box x s, velocities kept, spins / s (time scales as the length)."""
+    out = pack_dir.with_name(f"{pack_dir.name}-x{s:g}")
+    if (out / "done.json").exists():
+        return out
+    out.mkdir(exist_ok=True)
+    lines, section = [], None
+    for line in (pack_dir / "packed.data").read_text().splitlines():
+        w = line.split()
+        if len(w) == 1 and w[0] in ("Atoms", "Velocities"):
+            section = w[0]
+        elif len(w) == 4 and w[2].endswith("lo") and w[3].endswith("hi"):
+            line = f"{float(w[0]) * s!r} {float(w[1]) * s!r} {w[2]} {w[3]}"
+        elif section == "Atoms" and len(w) >= 7:      # id type diameter density x y z ...
+            w[2], w[4], w[5], w[6] = (repr(float(v) * s) for v in (w[2], w[4], w[5], w[6]))
+            line = " ".join(w)
+        elif section == "Velocities" and len(w) == 7:  # id vx vy vz wx wy wz
+            w[4:7] = (repr(float(v) / s) for v in w[4:7])
+            line = " ".join(w)
+        lines.append(line)
+    (out / "packed.data").write_text("\n".join(lines) + "\n")
+    done = json.loads((pack_dir / "done.json").read_text())
+    done["zmax_m"] *= s
+    shutil.copyfile(pack_dir / "definition.json", out / "definition.json")
+    (out / "done.json").write_text(json.dumps(done, indent=1))
+    return out
 
 
 def strain_at(curve, stage: int, stress: float) -> float:
@@ -91,11 +125,18 @@ def main(argv=None):
             "C (2 E, targets x 2, A's rate)": (2, 1, None)}
     runs.update({f"D{k} (A, timestep -{k / 10:g} %)": (1, 1, {"timestep.value": f"{dt * (1 - k / 1000):.12g} s"})
                  for k in (1, 2, 3)})
+    big = base.with_values({
+        "psd.sizes": [f"{2 * d * 1e3:.12g} mm" for d in base.psd.d],
+        "specimen.cell_diameter": f"{2 * base['specimen.cell_diameter'] * 1e3:.12g} mm",
+        "test.strain_rate": f"{base['test.strain_rate'] / 2:.12g} 1/s"})
+    runs["S (every length x 2, rate / 2)"] = (1, 1, None)
     got = {}
     for name, (f, rate, extra) in runs.items():
-        case = scaled(base, f, rate, extra)
+        case = big if name.startswith("S") else scaled(base, f, rate, extra)
         t0 = time.time()
-        p = pack(case, store, Profile(), progress=False)
+        p = pack(base, store, Profile(), progress=False)
+        if name.startswith("S"):
+            p = scaled_packing(p, 2.0)
         t = compress(case, store, Profile(), progress=False, pack_dir=p)
         r = analyse(case, t, p)
         curve = r.curve.copy()
@@ -115,7 +156,8 @@ def main(argv=None):
         print(f"{key}: {row}")
         print(f"  reruns' RMS difference from A {spread / a[key]:.1%}; |B - A| / that "
               f"{abs(got[names[1]][key] - a[key]) / spread:.2f}; |C - A| / that "
-              f"{abs(got[names[2]][key] - a[key]) / spread:.2f}")
+              f"{abs(got[names[2]][key] - a[key]) / spread:.2f}; |S - A| / that "
+              f"{abs(got[names[-1]][key] - a[key]) / spread:.2f}")
     print(f"kept in {work}")
 
 
