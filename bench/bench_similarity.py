@@ -38,22 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from liggghts_oedo.case.schema import Case  # noqa: E402
+from liggghts_oedo.case.similarity import similar_case  # noqa: E402
 from liggghts_oedo.decks.context import critical_time  # noqa: E402
 from liggghts_oedo.engine.runner import Profile, RunStore  # noqa: E402
 from liggghts_oedo.engine.simulation import analyse, compress, pack  # noqa: E402
-
-ROOT2 = math.sqrt(2.0)
-
-
-def scaled(case: Case, f: float, rate: float, extra: dict | None = None) -> Case:
-    """The case at f x its modulus and stress targets, its strain rate x rate."""
-    c = case.with_values({
-        "particle.youngs_modulus": f"{f * case['particle.youngs_modulus'] / 1e9:.12g} GPa",
-        "test.strain_rate": f"{rate * case['test.strain_rate']:.12g} 1/s",
-        "test.seating_stress": f"{f * case['test.seating_stress'] / 1e3:.12g} kPa",
-        "test.stages": [f"{s['direction']} to {f * s['target'] / 1e6:.12g} MPa"
-                        for s in case["test.stages"]]})
-    return c.with_values(extra) if extra else c
 
 
 def scaled_packing(pack_dir: Path, s: float) -> Path:
@@ -120,19 +108,16 @@ def main(argv=None):
                          f"protocol to stress targets; the case has {stages}")
     targets = [s["target"] / 1e6 for s in stages]
     dt = base["timestep.safety_factor"] * critical_time(base, "test")
-    runs = {"A (as the case)": (1, 1, None),
-            "B (2 E, targets x 2, rate x sqrt 2)": (2, ROOT2, None),
-            "C (2 E, targets x 2, A's rate)": (2, 1, None)}
-    runs.update({f"D{k} (A, timestep -{k / 10:g} %)": (1, 1, {"timestep.value": f"{dt * (1 - k / 1000):.12g} s"})
-                 for k in (1, 2, 3)})
-    big = base.with_values({
-        "psd.sizes": [f"{2 * d * 1e3:.12g} mm" for d in base.psd.d],
-        "specimen.cell_diameter": f"{2 * base['specimen.cell_diameter'] * 1e3:.12g} mm",
-        "test.strain_rate": f"{base['test.strain_rate'] / 2:.12g} 1/s"})
-    runs["S (every length x 2, rate / 2)"] = (1, 1, None)
+    similar = similar_case(base, modulus=2.0)
+    runs = {"A (as the case)": (1, base),
+            "B (2 E, targets x 2, rate x sqrt 2)": (2, similar),
+            "C (2 E, targets x 2, A's rate)": (2, similar.with_values(
+                {"test.strain_rate": f"{base['test.strain_rate']:.12g} 1/s"}))}
+    runs.update({f"D{k} (A, timestep -{k / 10:g} %)": (1, base.with_values(
+        {"timestep.value": f"{dt * (1 - k / 1000):.12g} s"})) for k in (1, 2, 3)})
+    runs["S (every length x 2, rate / 2)"] = (1, similar_case(base, length=2.0))
     got = {}
-    for name, (f, rate, extra) in runs.items():
-        case = big if name.startswith("S") else scaled(base, f, rate, extra)
+    for name, (f, case) in runs.items():
         t0 = time.time()
         p = pack(base, store, Profile(), progress=False)
         if name.startswith("S"):

@@ -20,6 +20,7 @@ import pytest
 from helpers import SMALL_CASE
 
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.case.similarity import similar_case
 from liggghts_oedo.decks.context import render_test
 from liggghts_oedo.effects import CATALOGUE
 
@@ -112,18 +113,14 @@ def check_scaled(a: Case, b: Case, factors: tuple, option_factors: dict, s: floa
     return seen
 
 
-def with_model(model: str) -> tuple[Case, list[str]]:
-    """The small case as ``model`` (hertz, linear or an effect at its default strength)
-    and the keys of its moduli."""
+def with_model(model: str) -> Case:
+    """The small case as ``model`` (hertz, linear or an effect at its default strength)."""
     case = Case.load(SMALL_CASE)
-    keys = ["particle.youngs_modulus"]     # the linear springs' is the effective modulus
     if model == "linear":
-        keys.append("contact.effective_modulus")
-        case = case.with_values({"contact.model": "linear", keys[-1]: "1.9 GPa",
+        return case.with_values({"contact.model": "linear",
+                                 "contact.effective_modulus": "1.9 GPa",
                                  "contact.stiffness_ratio": 2.0})
-    elif model in CATALOGUE:
-        case = case.with_effect(model)
-    return case, keys
+    return case.with_effect(model) if model in CATALOGUE else case
 
 
 def effect_params(model: str, kind: str) -> dict[str, float]:
@@ -143,16 +140,9 @@ def option(param: str) -> str:
 def test_the_deck_at_twice_the_modulus_is_the_same_deck_in_other_units(model):
     """The plain decks, and every effect that runs in LIGGGHTS at its default strength:
     its stress-valued parameters double with the modulus, the others stay."""
-    case, keys = with_model(model)
+    case = with_model(model)
     stresses = effect_params(model, "pressure")
-    two = case.with_values({
-        **{k: f"{2 * case[k] / 1e9:.12g} GPa" for k in keys},
-        "test.strain_rate": f"{ROOT2 * case['test.strain_rate']:.12g} 1/s",
-        "test.seating_stress": f"{2 * case['test.seating_stress'] / 1e3:.12g} kPa",
-        "test.stages": [f"{s['direction']} to {2 * s['target'] / 1e6:.12g} MPa"
-                        for s in case["test.stages"]]})
-    if stresses:
-        two = two.with_effect(model, {p: 2 * v for p, v in stresses.items()})
+    two = similar_case(case, modulus=2.0)
     seen = check_scaled(case, two, modulus_factors(2.0),
                         {option(p): 2.0 for p in stresses})
     # every kind is in the deck: stiffness, time, plate speed and the targets
@@ -166,14 +156,9 @@ def test_the_deck_at_twice_the_modulus_is_the_same_deck_in_other_units(model):
 def test_the_deck_of_a_specimen_twice_the_size_is_the_same_deck_in_other_units(model):
     """Every length x 2 (sizes, ring, packed height, length-valued effect parameters), the
     strain rate / 2: lengths, time and stiffnesses in N/m x 2, stresses the same."""
-    case, _ = with_model(model)
+    case = with_model(model)
     lengths = effect_params(model, "length")
-    big = case.with_values({
-        "psd.sizes": [f"{2 * d * 1e3:.12g} mm" for d in case.psd.d],
-        "specimen.cell_diameter": f"{2 * case['specimen.cell_diameter'] * 1e3:.12g} mm",
-        "test.strain_rate": f"{case['test.strain_rate'] / 2:.12g} 1/s"})
-    if lengths:
-        big = big.with_effect(model, {p: 2 * v for p, v in lengths.items()})
+    big = similar_case(case, length=2.0)
     seen = check_scaled(case, big, size_factors(2.0), {option(p): 2.0 for p in lengths}, s=2.0)
     assert {r"^timestep\s", size_factors(2.0)[0][0]} <= seen
     assert model != "linear" or {r" kn ", r"gamman"} <= seen
