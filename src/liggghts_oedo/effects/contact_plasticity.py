@@ -24,7 +24,11 @@ would damp far harder than Hertz does. The effect sets the
 restitution seen by EEPA so that its damping equals the Hertz damping of the
 case at a reference contact (the mean contact force sigma_ref d^2 at
 sigma_ref = geometric mean of seating and peak stress); see
-``matched_restitution``.
+``matched_restitution``. The reference follows the test, unlike hysteretic_plasticity's
+k1: Hertz's own damping grows as delta^(1/4), so the material's restitution damps a pack
+loaded to 70 MPa harder than one loaded to 10 MPa, and EEPA's constant damping is closest
+to it at the test's own overlaps. Under the modulus similarity (2E, targets x 2) the
+overlap and the damping are unchanged.
 """
 from __future__ import annotations
 
