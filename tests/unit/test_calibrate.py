@@ -365,3 +365,31 @@ def test_a_porosity_probe_is_not_refused_by_the_energy_gate_but_a_compression_is
     with pytest.raises(InvalidRunError):
         o.evaluate({"packing.friction": 0.3})
     assert o.compressions == 2
+
+
+def test_the_objectives_own_packing_is_made_only_for_a_run_that_needs_it(tmp_path, monkeypatch):
+    """Every run of a batch that packs its own (a strength of rolling resistance, a packing
+    friction) makes no packing of the objective's case: its one ever made by a diagnosis
+    (rolling resistance at its default strength) was a 2,000-sphere packing no run used.
+    A run on the objective's packing makes it, once."""
+    kinds = []
+
+    class Executor:
+        jobs = 2
+
+        def run(self, jobs, priority=0):
+            kinds.extend(type(j).__name__ for j in jobs)
+            return [SimpleNamespace(pack_dir=str(tmp_path), pack_executed=True,
+                                    liggghts_wall_s=0.0, run_dir=str(tmp_path), executed=True)
+                    for _ in jobs]
+
+    monkeypatch.setattr(obj_mod, "analyse", lambda case, run_dir, pack_dir: SimpleNamespace(
+        summary={"initial_porosity": 0.44}, require_valid=lambda: None))
+    case = Case.load(SMALL_CASE).with_effect("rolling_resistance")
+    o = obj_mod.LabObjective(case, None, RunStore(tmp_path / "runs"), executor=Executor())
+    o.evaluate_many([{"effects.rolling_resistance.coefficient": 0.25},
+                     {"packing.friction": 0.3}], kind="probe")
+    assert kinds == ["CompressJob", "CompressJob"] and o.pack_dir is None
+    o.evaluate_many([{"particle.youngs_modulus": 3e10}, {"particle.youngs_modulus": 4e10}],
+                    kind="probe")
+    assert kinds[2:] == ["PackJob", "CompressJob", "CompressJob"]

@@ -115,9 +115,9 @@ class LabObjective:
         return self.evaluate_many([values or {}])[0]
 
     def evaluate_many(self, batch: list[dict], kind: str = "compression") -> list[Evaluation]:
-        """Evaluate every values of ``batch`` not evaluated before, as one executor batch."""
-        if self.pack_dir is None:
-            self.ensure_packing()
+        """Evaluate every values of ``batch`` not evaluated before, as one executor batch;
+        the objective's own packing is made first where a run needs it (a batch whose every
+        run packs its own, a strength of an effect on the packing, makes none)."""
         batch = [{k: (v if isinstance(v, int) else tidy(float(v)))   # seeds stay whole
                   for k, v in (vals or {}).items()} for vals in batch]
         todo, jobs = [], []
@@ -128,6 +128,8 @@ class LabObjective:
             if kind == "probe":
                 case = probe_case(case)
             own_pack = any(is_packing_key(self.case, k) for k in vals)
+            if not own_pack and self.pack_dir is None:
+                self.ensure_packing()
             jobs.append(CompressJob(case, str(self.store.root), self.profile,
                                     None if own_pack else str(self.pack_dir)))
             todo.append((vals, case))
