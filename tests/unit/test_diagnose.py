@@ -689,26 +689,31 @@ def test_a_failed_run_keeps_the_next_strength_off_its_side_and_tilts_nothing():
     assert u > GRID[1] + 0.03
 
 
-def test_a_grid_at_the_cases_modulus_is_run_only_where_the_first_grid_points_there():
-    """The baseline bent its modulus from the case's 25 GPa to 39.7 GPa. A grid at 39.7 GPa
-    whose best run (in either view) has its best modulus beyond a profile's reach toward
-    25 GPa asks for the grid there too; one whose best runs stay near 39.7 GPa, or go the
-    other way, does not; a grid whose runs all failed does."""
+def test_a_grid_at_the_cases_modulus_follows_a_softened_baseline_and_a_stiffened_one_if_asked():
+    """The baseline bent its modulus from the case's 25 GPa up to 39.7 GPa (a missing
+    stiffening): a grid at 39.7 GPa whose best run (in either view) has its best modulus
+    beyond a profile's reach back toward 25 GPa asks for the grid there too; one whose best
+    runs stay near 39.7 GPa, or go further up, does not; a grid whose runs all failed
+    does. Bent down to 11 GPa (a missing softening, which a fixed-fabric profile does not
+    bring back): the grid at 25 GPa is run whatever the first grid's profiles say (seen: a
+    crushing lab's best run lay at 29.7 GPa while the grid at 11 GPa pointed nowhere)."""
+    key = "effects.wall_friction.friction"
+
     def search(best_E):          # (measured, toe) best modulus of the best run
         def choose(ev, view):
             best = ev.values[key] == 0.3
-            return (best_E[VIEWS.index(view)] if best else 39.7e9, 0.01 if best else 0.05)
+            return (best_E[VIEWS.index(view)] if best else ev.values[E_KEY],
+                    0.01 if best else 0.05)
         return StrengthSearch("wall_friction", key, None, None, choose, choose)
-    key = "effects.wall_friction.friction"
-    runs = [SimpleNamespace(values={key: f, E_KEY: 39.7e9}) for f in (0.1, 0.3, 0.5)]
-    assert search((29e9, 38e9)).wants_case_modulus(runs, 39.7e9, 25e9)
-    assert search((38e9, 30e9)).wants_case_modulus(runs, 39.7e9, 25e9)
-    assert not search((33e9, 36e9)).wants_case_modulus(runs, 39.7e9, 25e9)
-    assert not search((60e9, 60e9)).wants_case_modulus(runs, 39.7e9, 25e9)
-    # the other way round: a baseline bent down, a grid pointing up
-    assert search((20e9, 12e9)).wants_case_modulus(runs, 9.2e9, 25e9)
-    assert not search((8e9, 10e9)).wants_case_modulus(runs, 9.2e9, 25e9)
+
+    def runs(E):
+        return [SimpleNamespace(values={key: f, E_KEY: E}) for f in (0.1, 0.3, 0.5)]
+    assert search((29e9, 38e9)).wants_case_modulus(runs(39.7e9), 39.7e9, 25e9)
+    assert search((38e9, 30e9)).wants_case_modulus(runs(39.7e9), 39.7e9, 25e9)
+    assert not search((33e9, 36e9)).wants_case_modulus(runs(39.7e9), 39.7e9, 25e9)
+    assert not search((60e9, 60e9)).wants_case_modulus(runs(39.7e9), 39.7e9, 25e9)
     assert search((33e9, 36e9)).wants_case_modulus([], 39.7e9, 25e9)
+    assert search((11e9, 11e9)).wants_case_modulus(runs(11e9), 11e9, 25e9)
 
 
 def test_nearly_equal_runs_of_the_two_views_are_run_once():

@@ -2,8 +2,9 @@
 
 A few strengths spread over the parameter's bounds (GRID, log-spaced for log-scale
 parameters) are run at the baseline modulus (and at the case's own as well where the
-baseline bent its modulus beyond PROFILE_LOCAL of it and the first grid's best run, profiled
-over the whole span, wants a modulus that far toward it); each run's error is minimised
+baseline bent its modulus beyond PROFILE_LOCAL of it: always where it softened the particles,
+and where it stiffened them only where the first grid's best run, profiled over the whole
+span, wants a modulus that far back); each run's error is minimised
 over the modulus at fixed fabric (no extra run). A DEM candidate's strength is chosen by
 the curve error together with the features the effect declares (each miss in packing
 scatters costing the noise floor per unit); that objective is predicted between the runs
@@ -235,19 +236,18 @@ class StrengthSearch:
 
     def grid(self, obj: LabObjective, E0: float, E1: float, log) -> list:
         """The grid runs at the baseline's modulus; and at the case's own as well where
-        the baseline bent its modulus beyond a local profile's reach and the grid asks for
-        it (:meth:`wants_case_modulus`): a missing softening makes the particles look
-        soft, and a fixed-fabric profile does not bring a softening run back from there."""
+        the baseline bent its modulus beyond a local profile's reach of it and
+        :meth:`wants_case_modulus`."""
         evs = self.grid_at(obj, E0, log)
         if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL):
             return evs
         if not self.wants_case_modulus(evs, E0, E1):
-            log(f"  {self.name}: no grid at the case's E {E1 / 1e9:.4g} GPa: the grid's best "
-                f"runs at the baseline's {E0 / 1e9:.4g} GPa want no modulus that far toward it")
+            log(f"  {self.name}: no grid at the case's E {E1 / 1e9:.4g} GPa: the baseline "
+                f"stiffened its particles to {E0 / 1e9:.4g} GPa and the grid's best runs want "
+                "no modulus that far back")
             return evs
-        log(f"  {self.name}: grid run at the case's E {E1 / 1e9:.4g} GPa as well (the "
-            f"baseline bent its modulus to {E0 / 1e9:.4g} GPa, beyond a profile's reach, and "
-            "the grid's best run wants a modulus toward the case's)")
+        log(f"  {self.name}: grid run at the case's E {E1 / 1e9:.4g} GPa as well (the baseline "
+            f"bent its modulus to {E0 / 1e9:.4g} GPa, beyond a profile's reach)")
         return evs + self.grid_at(obj, tidy(E1), log)
 
     def grid_at(self, obj: LabObjective, E: float, log) -> list:
@@ -257,18 +257,20 @@ class StrengthSearch:
                                                log), log, self.failed)
 
     def wants_case_modulus(self, evs: list, E0: float, E1: float) -> bool:
-        """Whether the grid at E0 asks for one at E1: in some view its best run, profiled
-        over the whole span, has its best modulus beyond a local profile's reach of E0 on
-        E1's side; or no grid run finished. Fixed fabric is only approximate that far, but
-        it says which way the modulus wants to go; a grid whose best runs stay near E0
-        needs no runs where nothing points."""
-        if not evs:
+        """Whether the grid at the baseline's E0 needs one at the case's E1.
+
+        Always where the baseline softened its particles (E0 < E1): a missing softening
+        (crushing, yield) makes them look soft, and a fixed-fabric profile, which scales
+        the whole strain as elastic, does not bring a softening run back from there. Where
+        it stiffened them (a missing wall friction, say), an effect that stiffens is
+        elastic enough for the profile: the grid at E1 is asked only where, in some view,
+        the first grid's best run, profiled over the whole span, has its best modulus beyond
+        a profile's reach of E0 toward E1; or where no grid run finished."""
+        if not evs or E0 < E1:
             return True
-        toward = math.copysign(1.0, math.log(E1 / E0))
         for v in VIEWS:
             best = min(evs, key=lambda e: self.objective(v, e))
-            step = math.log(self.choose(best, v)[0] / E0)
-            if step * toward > math.log(PROFILE_LOCAL):
+            if math.log(E0 / self.choose(best, v)[0]) > math.log(PROFILE_LOCAL):
                 return True
         return False
 
