@@ -237,22 +237,24 @@ class StrengthSearch:
     def grid(self, obj: LabObjective, E0: float, E1: float, log) -> list:
         """The grid runs at the baseline's modulus; and at the case's own as well where
         the baseline bent its modulus beyond a local profile's reach of it and
-        :meth:`wants_case_modulus`."""
-        evs = self.grid_at(obj, E0, log)
+        :meth:`wants_case_modulus` (a softened baseline's two grids side by side, as that
+        needs no run to decide)."""
         if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL):
-            return evs
-        if not self.wants_case_modulus(evs, E0, E1):
+            return self.grid_at(obj, [E0], log)
+        evs = [] if E0 < E1 else self.grid_at(obj, [E0], log)
+        if E0 > E1 and not self.wants_case_modulus(evs, E0, E1):
             log(f"  {self.name}: no grid at the case's E {E1 / 1e9:.4g} GPa: the baseline "
                 f"stiffened its particles to {E0 / 1e9:.4g} GPa and the grid's best runs want "
                 "no modulus that far back")
             return evs
         log(f"  {self.name}: grid run at the case's E {E1 / 1e9:.4g} GPa as well (the baseline "
             f"bent its modulus to {E0 / 1e9:.4g} GPa, beyond a profile's reach)")
-        return evs + self.grid_at(obj, tidy(E1), log)
+        return evs + self.grid_at(obj, [E0, tidy(E1)] if E0 < E1 else [tidy(E1)], log)
 
-    def grid_at(self, obj: LabObjective, E: float, log) -> list:
-        """The grid's strengths run at modulus E (the failures left out)."""
-        return evaluate_batch(obj, self.packed(obj, [{E_KEY: E, **g}
+    def grid_at(self, obj: LabObjective, moduli: list, log) -> list:
+        """The grid's strengths run at each of ``moduli``, as one batch (the failures left
+        out)."""
+        return evaluate_batch(obj, self.packed(obj, [{E_KEY: E, **g} for E in moduli
                                                      for g in grid_values(self.par, self.key)],
                                                log), log, self.failed)
 
