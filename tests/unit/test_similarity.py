@@ -25,7 +25,6 @@ from liggghts_oedo.decks.context import render_test
 from liggghts_oedo.effects import CATALOGUE
 
 NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.])")
-ROOT2 = math.sqrt(2.0)
 DEM_EFFECTS = sorted(n for n, e in CATALOGUE.items() if e.needs_dem)
 ZMAX = 0.006   # m, the packed height the decks are rendered for
 

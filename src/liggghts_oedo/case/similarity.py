@@ -30,8 +30,8 @@ def similar_case(case: Case, modulus: float = 1.0, length: float = 1.0) -> Case:
         "psd.sizes": [f"{length * d * 1e3:.12g} mm" for d in case.psd.d],
         "specimen.cell_diameter": f"{length * case['specimen.cell_diameter'] * 1e3:.12g} mm"})
     out = case.with_values(values)
+    factor = {"pressure": modulus, "length": length}
     for name, params in case.effects.items():
-        factor = {"pressure": modulus, "length": length}
         out = out.with_effect(name, {p: factor[spec.kind] * params[p]
                                      for p, spec in CATALOGUE[name].parameters.items()
                                      if spec.kind in factor and p in params})

@@ -237,12 +237,12 @@ class StrengthSearch:
     def grid(self, obj: LabObjective, E0: float, E1: float, log) -> list:
         """The grid runs at the baseline's modulus; and at the case's own as well where
         the baseline bent its modulus beyond a local profile's reach of it and
-        :meth:`wants_case_modulus` (a softened baseline's two grids side by side, as that
-        needs no run to decide)."""
+        :meth:`wants_case_modulus` (for a softened baseline it needs no run to decide, and
+        the two grids run side by side)."""
         if abs(math.log(E1 / E0)) <= math.log(PROFILE_LOCAL):
             return self.grid_at(obj, [E0], log)
         evs = [] if E0 < E1 else self.grid_at(obj, [E0], log)
-        if E0 > E1 and not self.wants_case_modulus(evs, E0, E1):
+        if not self.wants_case_modulus(evs, E0, E1):
             log(f"  {self.name}: no grid at the case's E {E1 / 1e9:.4g} GPa: the baseline "
                 f"stiffened its particles to {E0 / 1e9:.4g} GPa and the grid's best runs want "
                 "no modulus that far back")
