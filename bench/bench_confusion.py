@@ -3,10 +3,12 @@
 
     .venv/bin/python bench/bench_confusion.py [--case tests/data/diagnosis_case.toml]
         [--only none,wall_friction:strong,...] [--jobs 2] [--noise 0.4%] [--work DIR]
+        [--lateral]
 
 Each lab is made by `synth` from ``--case`` at E = 30 GPa on a packing the diagnosis
 never uses (lab.synth.unseen_case: another seed, and in turn the case's own insertion,
-a sparse insertion, a cell 1.25 times wider), with 0.4 % noise:
+a sparse insertion, a cell 1.25 times wider), with 0.4 % noise; with ``--lateral`` each
+lab measures the lateral stress too, as a K0 cell does (and the diagnosis uses its K0):
 
 - controls: no effect (three, one per packing variant);
 - every catalogue effect a one-size pack shows, at a weak and a strong strength;
@@ -192,6 +194,8 @@ def main(argv=None) -> int:
     ap.add_argument("--evidence", action="store_true",
                     help="measure each lab against its effect-free twin too (one compression "
                          "per lab with a DEM effect; module doc)")
+    ap.add_argument("--lateral", action="store_true",
+                    help="the labs measure the lateral stress too (a K0 cell; module doc)")
     ap.add_argument("--rejudge", action="store_true",
                     help="diagnose again the labs already diagnosed (module doc)")
     args = ap.parse_args(argv)
@@ -209,7 +213,8 @@ def main(argv=None) -> int:
         todo = [(lab, e) for lab, e in todo if lab in want]
     print(f"$ {' '.join(shlex.quote(a) for a in sys.argv)}")
     print(f"case {case.name} ({args.case}); {len(todo)} labs; noise {args.noise:.2%}; "
-          f"work in {work}")
+          + ("lateral stress measured (K0 cell); " if args.lateral else "")
+          + f"work in {work}")
     rows, unmade = [], []
     code = code_commit()    # the code loaded now, whatever the checkout becomes during the run
     for k, (label, effects) in enumerate(plan()):
@@ -222,10 +227,14 @@ def main(argv=None) -> int:
         if not out.exists():
             folder.mkdir(parents=True, exist_ok=True)
             lab_dir = folder / "lab"
+            if lab_dir.exists() and lateral_of(lab_dir) != args.lateral:
+                ap.error(f"{lab_dir} was made {'with' if lateral_of(lab_dir) else 'without'} "
+                         f"the lateral stress: run {'with' if lateral_of(lab_dir) else 'without'}"
+                         " --lateral, or use another --work")
             if not lab_dir.exists():
                 try:
                     synth(truth_case, lab_dir, noise=args.noise, seed=3 + k, store=store,
-                          progress=False)
+                          progress=False, lateral=args.lateral)
                 except LiggghtsError as exc:
                     # the truth itself does not reach the case's stresses (a crushing
                     # strength the specimen collapses under): no lab to diagnose, said
@@ -244,6 +253,7 @@ def main(argv=None) -> int:
             record = diag.to_json()
             record["variant"] = variant
             record["code"] = code
+            record["lateral"] = args.lateral
             record["first_minutes"] = (first.get("first_minutes", first["minutes"]) if first
                                        else record["minutes"])
             out.write_text(json.dumps(record, indent=1, default=float) + "\n")
@@ -267,6 +277,11 @@ def main(argv=None) -> int:
     if unmade:
         print(f"no lab made ({len(unmade)}): " + "; ".join(f"{lab}: {why}" for lab, why in unmade))
     return 0
+
+
+def lateral_of(lab_dir: Path) -> bool:
+    """Whether a lab folder holds the lateral stress."""
+    return "lateral_stress_MPa" in json.loads((lab_dir / "meta.json").read_text())["columns"]
 
 
 def lab_folder(work: Path, label: str) -> Path:

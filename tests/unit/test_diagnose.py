@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 from helpers import ROOT, SMALL_CASE
 from helpers.diagnose import synth_lab  # noqa: F401
-from helpers.labs import stand_in_curve, stand_in_lab
+from helpers.labs import META, stand_in_curve, stand_in_lab, write_lab
 
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli.main import main
@@ -64,7 +64,10 @@ from liggghts_oedo.inference.diagnose import (
     strength_parameter,
     with_strain_limit,
 )
-from liggghts_oedo.inference.diagnose.features import feature_residual
+from liggghts_oedo.inference.diagnose.features import (
+    failures_in_words,
+    feature_residual,
+)
 from liggghts_oedo.inference.diagnose.fit import (
     PACK_KEY,
     StrengthSearch,
@@ -75,6 +78,7 @@ from liggghts_oedo.inference.diagnose.pairs import fit_pair
 from liggghts_oedo.inference.diagnose.verdict import LEVEL, SIGNATURE_VETO, contradicts
 from liggghts_oedo.inference.diagnose.views import VIEWS
 from liggghts_oedo.lab.compare import compare
+from liggghts_oedo.lab.format import read_lab
 
 DIAGNOSIS_CASE = ROOT / "tests" / "data" / "diagnosis_case.toml"
 
@@ -403,6 +407,37 @@ def test_rivals_are_told_whether_a_lateral_stress_measurement_would_separate_the
     assert "would not tell them apart either" in near
     assert k0_contrast("bedding", stand_in_curve(30e9), "preloading", with_k0(0.44),
                        packings) == ""
+
+
+def test_k0_counts_in_the_features_only_for_a_lab_that_measured_the_lateral_stress(tmp_path):
+    """A K0 cell's lab adds K0 to every candidate's feature chi2 and to the features the
+    null counts; a lab without the lateral stress counts what it counted before."""
+    from liggghts_oedo.inference.diagnose.features import feature_chi2, feature_misses
+
+    def with_k0(c, k0):
+        return c.assign(lateral_stress_MPa=k0 * c["axial_stress_MPa"])
+    model = with_k0(stand_in_curve(30e9), 0.50)
+    model["bottom_stress_MPa"] = 0.9 * model["axial_stress_MPa"]
+    lab = stand_in_curve(30e9)
+    lab["bottom_stress_MPa"] = 0.9 * lab["axial_stress_MPa"]
+    scales = {"bottom_top_ratio": 0.02, "K0": 0.02}
+    blind = curve_features(lab)
+    assert blind["K0"] is None
+    assert len(feature_misses(blind, scales, model)) == 1        # the bottom/top ratio
+    assert feature_chi2(blind, scales, model) == pytest.approx(0.0, abs=1e-12)
+    k0_cell = curve_features(with_k0(lab, 0.30))
+    assert k0_cell["K0"] == pytest.approx(0.30)
+    assert len(feature_misses(k0_cell, scales, model)) == 2
+    assert feature_chi2(k0_cell, scales, model) == pytest.approx(((0.30 - 0.50) / 0.02) ** 2)
+    meta = {**META, "columns": {**META["columns"], "lateral_stress_MPa": "MPa"}}
+    k0_lab = read_lab(write_lab(tmp_path / "lab", strain=lab["axial_strain"],
+                                stress=lab["axial_stress_MPa"], meta=meta,
+                                extra={"lateral_stress_MPa": 0.3 * lab["axial_stress_MPa"]}))
+    words = failures_in_words(compare(model, k0_lab), k0_lab, model, 0.01)
+    assert "K0 on first loading 0.500, lab 0.300" in words
+    assert not any("K0" in w for w in failures_in_words(compare(model, k0_lab), k0_lab,
+                                                        with_k0(stand_in_curve(30e9), 0.31),
+                                                        0.01))
 
 
 def test_feature_evidence_counts_a_feature_only_where_the_fit_moved_it():

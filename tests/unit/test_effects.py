@@ -601,10 +601,15 @@ def test_curve_features_of_a_known_curve():
     assert 0.2 < f["stiffness_growth"] < 0.5        # sigma^(2/3) strain: M ~ sigma^(1/3)
     assert f["unload_stiffness_ratio"] > 1
     assert f["loop_width"] > 0
+    assert f["K0"] is None                           # no lateral stress measured
+    c = loading_loop_curve(permanent=0.6)
+    c["lateral_stress_MPa"] = 0.4 * c["axial_stress_MPa"]
+    assert curve_features(c)["K0"] == pytest.approx(0.4)
 
 
 def test_branches_are_found_from_the_stress_alone():
     c = loading_loop_curve()
+    c["lateral_stress_MPa"] = 0.4 * c["axial_stress_MPa"]
     derived = branch_labels(c["axial_stress_MPa"])
     assert (derived == c["branch"].to_numpy()).mean() > 0.98
     f1 = curve_features(c)

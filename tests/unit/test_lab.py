@@ -329,3 +329,24 @@ def test_a_record_starting_far_above_its_seating_stress_is_said(tmp_path):
     [w] = [w for w in lab.warnings if "does not start at seating" in w]
     assert "preloading" in w
     assert not any("does not start" in w for w in read_lab(write_lab(tmp_path / "ok")).warnings)
+
+
+def test_a_synthetic_k0_cell_reads_the_lateral_stress_on_its_own_gauge(tmp_path):
+    """synth's ``lateral``: the ring's lateral stress with the same relative noise, a
+    column the lab reader takes, and the other channels drawn as without it."""
+    from liggghts_oedo.lab.synth import lab_frame
+    e, s = protocol_curve()
+    model = pd.DataFrame({"axial_strain": e, "axial_stress_MPa": s,
+                          "bottom_stress_MPa": 0.9 * s, "lateral_stress_MPa": 0.45 * s})
+    plain = lab_frame(model, 0.004, np.random.default_rng(3), 0.44)
+    cell = lab_frame(model, 0.004, np.random.default_rng(3), 0.44, lateral=True)
+    assert "lateral_stress_MPa" not in plain
+    pd.testing.assert_frame_equal(cell[list(plain.columns)], plain)
+    miss = cell["lateral_stress_MPa"] - model["lateral_stress_MPa"]
+    assert 0.5 < miss.std() / (0.004 * 0.45 * s.max()) < 1.5
+    meta = {**META, "columns": {**META["columns"], "lateral_stress_MPa": "MPa"}}
+    lab = read_lab(write_lab(tmp_path / "lab", strain=cell["axial_strain"],
+                             stress=cell["axial_stress_MPa"], meta=meta,
+                             extra={"lateral_stress_MPa": cell["lateral_stress_MPa"]}))
+    assert lab.curve["lateral_stress_MPa"].to_numpy() == pytest.approx(
+        cell["lateral_stress_MPa"].to_numpy())

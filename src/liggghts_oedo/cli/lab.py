@@ -233,7 +233,8 @@ def cmd_synth(args):
     out = synth(case, args.output, noise=args.noise, seed=args.seed, force=args.force,
                 store=store_from(args), profile=profile_from(args),
                 progress=False if args.no_progress else None, truth=args.truth, known=known,
-                command=command_line(), record_command=args.record_command)
+                command=command_line(), record_command=args.record_command,
+                lateral=args.lateral)
     print(f"lab data in {out}/ (curve.csv, meta.json)" +
           (f"; truth in {args.truth}" if args.truth else "; the truth is not written "
            "(use --truth FILE)"))
@@ -347,6 +348,9 @@ def _add_synth(sub, common):
                    "poisson_ratio, friction (default none)")
     p.add_argument("--record-command", action="store_true",
                    help="write COMMAND.txt into the lab folder (it shows the truth)")
+    p.add_argument("--lateral", action="store_true",
+                   help="the lab measured the lateral stress too (a K0 cell): write "
+                   "lateral_stress_MPa, with the same noise")
     common(p)
     p.set_defaults(func=cmd_synth)
 

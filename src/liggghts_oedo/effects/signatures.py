@@ -27,6 +27,11 @@ Features (all dimensionless):
 - ``bottom_top_ratio``: median bottom/top plate stress on virgin loading
   above 0.2 x its peak stress (below 1 when the ring carries load).
 - ``initial_porosity``: porosity at the seating point.
+- ``K0``: median lateral over axial stress on the first loading above 0.2 x its peak
+  stress (:func:`first_loading_k0`); None for a lab that did not measure the lateral
+  stress (most do not), so it counts only where a K0 cell gave it. Rolling resistance,
+  a preload and wall friction each move it; a strain-only effect (bedding, frame
+  compliance) does not.
 """
 from __future__ import annotations
 
@@ -36,7 +41,7 @@ import numpy as np
 import pandas as pd
 
 FEATURES = ("permanent_strain_ratio", "unload_stiffness_ratio", "loop_width",
-            "stiffness_growth", "bottom_top_ratio", "initial_porosity")
+            "stiffness_growth", "bottom_top_ratio", "initial_porosity", "K0")
 
 # The size of a residual that counts as clear when nothing better (packing
 # scatter, lab noise) is known: used by Effect.signature_score and signature_z.
@@ -47,6 +52,7 @@ FEATURE_SCALES = {
     "stiffness_growth": 0.05,
     "bottom_top_ratio": 0.02,
     "initial_porosity": 0.005,
+    "K0": 0.02,
 }
 
 REVERSAL_FRACTION = 0.05   # a stress reversal counts when it exceeds 5 % of the stress range
@@ -158,11 +164,11 @@ def _loop_width(eps, sig, unload, reload, top_point, end_point) -> float | None:
     return float(np.nanmean(gap) / (e_top - e_end)) if np.isfinite(gap).any() else None
 
 
-def first_loading_k0(curve: pd.DataFrame) -> float | None:
+def first_loading_k0(curve: pd.DataFrame, labels=None) -> float | None:
     """Median K0 on the first loading above 0.2 x its peak stress: the curve's own ``K0``
-    column, else ``lateral_stress_MPa`` over the axial stress; None without either. Not a
-    signature feature (most labs do not measure it): it says whether measuring the
-    lateral stress would tell two candidates apart."""
+    column, else ``lateral_stress_MPa`` over the axial stress; None without either (the
+    feature ``K0``; for a lab without it, the words say whether measuring the lateral
+    stress would tell two candidates apart). ``labels``: the branches, if known."""
     sig = curve["axial_stress_MPa"].to_numpy(float)
     if "K0" in curve:
         k0 = curve["K0"].to_numpy(float)
@@ -171,7 +177,8 @@ def first_loading_k0(curve: pd.DataFrame) -> float | None:
             k0 = curve["lateral_stress_MPa"].to_numpy(float) / sig
     else:
         return None
-    labels = (curve["branch"].to_numpy() if "branch" in curve else branch_labels(sig))
+    if labels is None:
+        labels = curve["branch"].to_numpy() if "branch" in curve else branch_labels(sig)
     loads = _blocks(labels, "load")
     if not loads:
         return None
@@ -195,6 +202,7 @@ def curve_features(curve: pd.DataFrame) -> dict:
     if "porosity" in curve and len(curve):
         out["initial_porosity"] = float(curve["porosity"].iloc[0])
     out["stiffness_growth"] = _stiffness_growth(eps, sig, labels)
+    out["K0"] = first_loading_k0(curve, labels)
     if "bottom_stress_MPa" in curve:
         bot = curve["bottom_stress_MPa"].to_numpy(float)[a:b]
         keep = (s_load > 0.2 * smax) & np.isfinite(bot)

@@ -1,7 +1,8 @@
 """Synthetic lab data: run a truth case and write it as a lab folder.
 
 The folder looks like a real test and holds nothing of the truth: curve.csv
-(strain, top and bottom stress, porosity from the height) with measurement
+(strain, top and bottom stress, porosity from the height; the lateral stress of a K0
+cell when asked) with measurement
 noise, and meta.json with what a lab knows (geometry at seating, initial
 porosity, PSD, density, the stage protocol, column units). No modulus, no
 effect, no case name, no command line: the truth goes to a separate file
@@ -24,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from liggghts_oedo.case.schema import Case
+from liggghts_oedo.core.columns import LATERAL
 from liggghts_oedo.core.errors import UsageError
 from liggghts_oedo.engine.results import ResultFolder, output_file
 from liggghts_oedo.engine.simulation import run_case
@@ -32,8 +34,9 @@ KNOWN_CHOICES = {"poisson_ratio": "particle.poisson_ratio", "friction": "particl
 
 
 def lab_frame(curve: pd.DataFrame, noise: float, rng: np.random.Generator,
-              initial_porosity: float) -> pd.DataFrame:
-    """Model curve -> lab-like table with noise and the seating zero."""
+              initial_porosity: float, lateral: bool = False) -> pd.DataFrame:
+    """Model curve -> lab-like table with noise and the seating zero; ``lateral``: with
+    the ring's lateral stress as a K0 cell reads it (its own gauge, the same noise)."""
     e = curve["axial_strain"].to_numpy(float)
     s = curve["axial_stress_MPa"].to_numpy(float)
     b = curve["bottom_stress_MPa"].to_numpy(float)
@@ -45,11 +48,15 @@ def lab_frame(curve: pd.DataFrame, noise: float, rng: np.random.Generator,
     s_read = s + rng.normal(0.0, sd_s, n)
     b_read = b + rng.normal(0.0, sd_s, n)
     porosity = 1.0 - (1.0 - initial_porosity) / (1.0 - e_read)
-    return pd.DataFrame({"axial_strain": e_read, "axial_stress_MPa": s_read,
-                         "bottom_stress_MPa": b_read, "porosity": porosity})
+    out = pd.DataFrame({"axial_strain": e_read, "axial_stress_MPa": s_read,
+                        "bottom_stress_MPa": b_read, "porosity": porosity})
+    if lateral:
+        h = curve[LATERAL].to_numpy(float)
+        out[LATERAL] = h + rng.normal(0.0, noise * float(np.abs(h).max()), n)
+    return out
 
 
-def lab_meta(case: Case, result, known=()) -> dict:
+def lab_meta(case: Case, result, known=(), lateral: bool = False) -> dict:
     psd = case.psd
     stages = []
     curve = result.curve
@@ -76,13 +83,14 @@ def lab_meta(case: Case, result, known=()) -> dict:
                  "seating_stress_kPa": float(f"{case['test.seating_stress'] / 1e3:.6g}"),
                  "stages": stages},
         "columns": {"axial_strain": "1", "axial_stress_MPa": "MPa",
-                    "bottom_stress_MPa": "MPa", "porosity": "1"},
+                    "bottom_stress_MPa": "MPa", "porosity": "1",
+                    **({LATERAL: "MPa"} if lateral else {})},
     }
 
 
 def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=None,
           profile=None, progress=None, truth=None, known=(), command: str | None = None,
-          record_command: bool = False, force: bool = False) -> Path:
+          record_command: bool = False, force: bool = False, lateral: bool = False) -> Path:
     """Run ``case`` (the truth) and write a lab folder at ``out_dir``.
 
     noise: standard deviation as a fraction of each channel's full scale
@@ -90,7 +98,8 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     to (case, effects, noise, seed), outside the lab folder unless you put it
     there. known: particle properties the lab states in meta.json
     ("poisson_ratio", "friction"); none by default, so nothing that might be
-    calibrated leaks. record_command: also write COMMAND.txt (the command shows
+    calibrated leaks. lateral: the lab measured the lateral stress too (a K0 cell:
+    ``lateral_stress_MPa``); off by default, as in most oedometers. record_command: also write COMMAND.txt (the command shows
     the truth; off by default). The folder is written as a result folder (see
     results.py: refused over files the package did not write, unless ``force``); so is the
     truth file, which never replaces an existing file.
@@ -103,8 +112,8 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     result = run_case(case, store, profile, progress).require_valid()   # no lab from a spin-up
     rng = np.random.default_rng(seed)
     n0 = round(float(result.summary["initial_porosity"]), 4)
-    table = lab_frame(result.curve, noise, rng, n0)
-    meta = lab_meta(case, result, known)
+    table = lab_frame(result.curve, noise, rng, n0, lateral)
+    meta = lab_meta(case, result, known, lateral)
     with folder as tmp:
         table.to_csv(tmp / "curve.csv", index=False, float_format="%.7g")
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")

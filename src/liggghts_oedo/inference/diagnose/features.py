@@ -137,7 +137,8 @@ def region_failures(cmp: Comparison, lab: LabTest, floor: float) -> list[str]:
 def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
                       floor: float) -> list[str]:
     """Where the baseline fails, in plain words: the regions it misses, then the features
-    (permanent strain, bottom/top stress ratio, constrained modulus) against the lab's."""
+    (permanent strain, bottom/top stress ratio, K0, constrained modulus) against the
+    lab's."""
     out = region_failures(cmp, lab, floor)
     fl, fm = curve_features(lab.curve), curve_features(model_curve)
     ps_l, ps_m = fl.get("permanent_strain_ratio"), fm.get("permanent_strain_ratio")
@@ -146,6 +147,9 @@ def failures_in_words(cmp: Comparison, lab: LabTest, model_curve: pd.DataFrame,
     bt_l, bt_m = fl.get("bottom_top_ratio"), fm.get("bottom_top_ratio")
     if bt_l is not None and bt_m is not None and abs(bt_l - bt_m) > 0.02:
         out.append(f"bottom/top stress ratio {bt_m:.3f}, lab {bt_l:.3f}")
+    k_l, k_m = fl.get("K0"), fm.get("K0")
+    if k_l is not None and k_m is not None and abs(k_l - k_m) > FEATURE_SCALES["K0"]:
+        out.append(f"K0 on first loading {k_m:.3f}, lab {k_l:.3f}")
     M = cmp.constrained_modulus_MPa
     if M.get("model") and M.get("lab"):
         out.append(f"constrained modulus {M['model']:.0f} MPa, lab {M['lab']:.0f} MPa")
