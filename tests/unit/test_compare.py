@@ -195,6 +195,26 @@ def test_lateral_stress_read_and_compared(tmp_path):
     assert compare(model_from(lab), lab).lateral_error is None   # the model has none
 
 
+def test_a_runs_k0_is_read_as_the_labs_lateral_over_axial_stress(tmp_path):
+    """A run's K0 column is against the mean of its plates; with wall friction the bottom
+    carries 0.7 of the top and that K0 is 0.4 / 0.85 of the top's. A K0 cell reads its
+    lateral over its axial stress: the model is read alike, in the comparison and in the
+    diagnosis' feature, and a model with the lab's lateral stress shows no K0 miss."""
+    from liggghts_oedo.effects.signatures import curve_features
+    e, s = protocol_curve()
+    meta = dict(META, columns=dict(META["columns"], lateral_stress_MPa="MPa"))
+    lab = read_lab(write_lab(tmp_path / "lat", meta=meta, extra={"lateral_stress_MPa": 0.4 * s}))
+    sig = lab.curve["axial_stress_MPa"]
+    model = model_from(lab).assign(bottom_stress_MPa=0.7 * sig, lateral_stress_MPa=0.4 * sig,
+                                   K0=0.4 / 0.85)
+    doc = compare(model, lab).to_json()["compression"]
+    assert doc["lab"]["K0_virgin"] == pytest.approx(0.4)
+    assert doc["difference"]["K0_virgin"] == pytest.approx(0.0, abs=1e-12)
+    assert curve_features(model)["K0"] == pytest.approx(curve_features(lab.curve)["K0"])
+    assert curve_features(model.drop(columns="lateral_stress_MPa"))["K0"] == \
+        pytest.approx(0.4 / 0.85)          # a K0 column alone is the curve's own ratio
+
+
 def test_a_lab_cell_of_another_width_in_particle_diameters_is_named(tmp_path):
     case = Case.load(SMALL_CASE)          # 6 mm ring, 0.7 mm spheres: 8.6 d50 across
     same = read_lab(write_lab(tmp_path / "same"))

@@ -27,8 +27,8 @@ Features (all dimensionless):
 - ``bottom_top_ratio``: median bottom/top plate stress on virgin loading
   above 0.2 x its peak stress (below 1 when the ring carries load).
 - ``initial_porosity``: porosity at the seating point.
-- ``K0``: median lateral over axial stress on the first loading above 0.2 x its peak
-  stress (:func:`first_loading_k0`); None for a lab that did not measure the lateral
+- ``K0``: median lateral over axial (top) stress on the first loading above 0.2 x its
+  peak stress (:func:`first_loading_k0`); None for a lab that did not measure the lateral
   stress (most do not), so it counts only where a K0 cell gave it. Rolling resistance,
   a preload and wall friction each move it; a strain-only effect (bedding, frame
   compliance) does not.
@@ -165,16 +165,19 @@ def _loop_width(eps, sig, unload, reload, top_point, end_point) -> float | None:
 
 
 def first_loading_k0(curve: pd.DataFrame, labels=None) -> float | None:
-    """Median K0 on the first loading above 0.2 x its peak stress: the curve's own ``K0``
-    column, else ``lateral_stress_MPa`` over the axial stress; None without either (the
-    feature ``K0``; for a lab without it, the words say whether measuring the lateral
-    stress would tell two candidates apart). ``labels``: the branches, if known."""
+    """Median K0 on the first loading above 0.2 x its peak stress, as a K0 cell reads it:
+    ``lateral_stress_MPa`` over the axial (top) stress, the curve's ``K0`` column only
+    where it has no lateral stress (a run's column is against the mean of the plates',
+    which wall friction sets apart from the top's: lab and model are read alike); None
+    without either (the feature ``K0``; for a lab without it, the words say whether
+    measuring the lateral stress would tell two candidates apart). ``labels``: the
+    branches, if known."""
     sig = curve["axial_stress_MPa"].to_numpy(float)
-    if "K0" in curve:
-        k0 = curve["K0"].to_numpy(float)
-    elif "lateral_stress_MPa" in curve:
+    if "lateral_stress_MPa" in curve:
         with np.errstate(divide="ignore", invalid="ignore"):
             k0 = curve["lateral_stress_MPa"].to_numpy(float) / sig
+    elif "K0" in curve:
+        k0 = curve["K0"].to_numpy(float)
     else:
         return None
     if labels is None:

@@ -109,8 +109,13 @@ class Comparison:
         comparison's modulus range (computed when asked: calibrations compare often)."""
         lo, hi = self.modulus_range_MPa
         n_m, n_l = self.initial_porosity["model"], self.initial_porosity["lab"]
+        model = self.model_curve
+        if LATERAL in self.lab.curve and "K0" not in self.lab.curve and "K0" in model:
+            # the lab's K0 is its lateral over its axial stress: the model's read alike,
+            # not against the mean of its plates (they part with wall friction)
+            model = model.drop(columns="K0")
         return CompressionComparison(
-            analyse_compression(self.model_curve, modulus_range=(lo * 1e6, hi * 1e6),
+            analyse_compression(model, modulus_range=(lo * 1e6, hi * 1e6),
                                 initial_void_ratio=None if n_m is None else n_m / (1 - n_m)),
             analyse_compression(self.lab.curve, modulus_range=(lo * 1e6, hi * 1e6),
                                 initial_void_ratio=None if n_l is None else n_l / (1 - n_l)))
