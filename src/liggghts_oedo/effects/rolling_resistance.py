@@ -5,7 +5,9 @@ epsd2`` (elastic-plastic spring-dashpot, rolling stiffness from the tangential
 one, torque capped at mu_r R F_n) adds the resistance with one coefficient,
 ``coefficientRollingFriction``, for every type pair (walls included: an
 angular grain resists rolling on a plate too). It acts in the packing as well
-(``affects_packing``): angular grains pour looser, so the packing is redone.
+(``affects_packing``): angular grains pour looser, so the packing is redone. Grains that
+do not roll carry a larger friction angle, and a K0 cell reads less lateral stress (Jaky's
+K0 = 1 - sin phi').
 """
 from __future__ import annotations
 
@@ -23,13 +25,13 @@ def apply(ctx: EffectContext, case, params: dict) -> None:
 EFFECT = register(Effect(
     name="rolling_resistance",
     models="resistance of angular grains to rolling, as an epsd2 rolling-friction torque",
-    signature="looser packing (higher initial porosity), softer overall, and a modulus that "
-              "grows faster with stress",
+    signature="looser packing (higher initial porosity), softer overall, a modulus that "
+              "grows faster with stress, and a lower K0",
     parameters={
         "coefficient": Param("float", 0.1, 0.0, 0.5, off=0.0,
                              doc="rolling friction coefficient mu_r (torque <= mu_r R F_n)"),
     },
     affects_packing=True,
     materials=apply,
-    signature_features={"initial_porosity": +1, "stiffness_growth": +1},
+    signature_features={"initial_porosity": +1, "stiffness_growth": +1, "K0": -1},
 ))
