@@ -7,9 +7,9 @@ a reload: stiffer up to the stress reached before, then virgin compression beyon
 stress and an unload back to the seating stress (``Effect.prelude``); the curve keeps
 what follows, its strain zeroed where the record starts (where the lab's gauge was
 zeroed), its stages numbered and its branches named as the record's. The packing is
-the case's own: what the preload does to it is the effect. An unloaded pack keeps lateral
-stress locked in, so a K0 cell reads more of it on the record's first loading, up to the
-preload (K0 of an overconsolidated soil grows with OCR^sin phi', Mayne and Kulhawy).
+the case's own: what the preload does to it is the effect. K0 is not declared: the
+lateral stress an overconsolidated soil keeps (Mayne and Kulhawy's OCR^sin phi') is not
+what a pack of elastic frictional spheres does on every packing (bench/RESULTS.md).
 """
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ EFFECT = register(Effect(
     models="a load the specimen carried before its record starts (overconsolidation)",
     signature="the record starts on a reload, denser than the pack was placed: stiffer up to "
               "the preload stress, then virgin compression; less of the strain reached kept "
-              "after the first unload; a higher K0 up to the preload",
+              "after the first unload",
     parameters={
         "stress": Param("pressure", 10e6, 1e5, 2e8, unit="MPa", log_scale=True,
                         lab_bounds=(0.05, 2.0),
@@ -61,5 +61,5 @@ EFFECT = register(Effect(
     },
     prelude=prelude,
     postprocess=postprocess,
-    signature_features={"permanent_strain_ratio": -1, "initial_porosity": -1, "K0": +1},
+    signature_features={"permanent_strain_ratio": -1, "initial_porosity": -1},
 ))
