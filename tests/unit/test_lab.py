@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -350,3 +351,17 @@ def test_a_synthetic_k0_cell_reads_the_lateral_stress_on_its_own_gauge(tmp_path)
                              extra={"lateral_stress_MPa": cell["lateral_stress_MPa"]}))
     assert lab.curve["lateral_stress_MPa"].to_numpy() == pytest.approx(
         cell["lateral_stress_MPa"].to_numpy())
+
+
+def test_synth_lateral_reaches_the_lab_writer(monkeypatch, tmp_path, capsys):
+    """`synth --lateral` asks synth for the K0 cell's channel; without it, none."""
+    import liggghts_oedo.cli.lab as cli_lab
+    asked = []
+
+    def fake_synth(case, out, **kw):
+        asked.append(kw["lateral"])
+        return Path(out)
+    monkeypatch.setattr(cli_lab, "synth", fake_synth)
+    assert main(["synth", str(SMALL_CASE), "-o", str(tmp_path / "a"), "--lateral"]) in (0, None)
+    assert main(["synth", str(SMALL_CASE), "-o", str(tmp_path / "b")]) in (0, None)
+    assert asked == [True, False]
