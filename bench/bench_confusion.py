@@ -228,9 +228,9 @@ def main(argv=None) -> int:
             folder.mkdir(parents=True, exist_ok=True)
             lab_dir = folder / "lab"
             if lab_dir.exists() and lateral_of(lab_dir) != args.lateral:
-                ap.error(f"{lab_dir} was made {'with' if lateral_of(lab_dir) else 'without'} "
-                         f"the lateral stress: run {'with' if lateral_of(lab_dir) else 'without'}"
-                         " --lateral, or use another --work")
+                made = "with" if lateral_of(lab_dir) else "without"
+                ap.error(f"{lab_dir} was made {made} the lateral stress: run {made} "
+                         "--lateral, or use another --work")
             if not lab_dir.exists():
                 try:
                     synth(truth_case, lab_dir, noise=args.noise, seed=3 + k, store=store,

@@ -29,9 +29,9 @@ Features (all dimensionless):
 - ``initial_porosity``: porosity at the seating point.
 - ``K0``: median lateral over axial (top) stress on the first loading above 0.2 x its
   peak stress (:func:`first_loading_k0`); None for a lab that did not measure the lateral
-  stress (most do not), so it counts only where a K0 cell gave it. Rolling resistance,
-  a preload and wall friction each move it; a strain-only effect (bedding, frame
-  compliance) does not.
+  stress (most do not), so it counts only where a K0 cell gave it. Rolling resistance
+  lowers it and wall friction too; a preload moves it either way with the packing; a
+  strain-only effect (bedding, frame compliance) does not move it.
 """
 from __future__ import annotations
 

@@ -2,11 +2,10 @@
 
 The folder looks like a real test and holds nothing of the truth: curve.csv
 (strain, top and bottom stress, porosity from the height; the lateral stress of a K0
-cell when asked) with measurement
-noise, and meta.json with what a lab knows (geometry at seating, initial
-porosity, PSD, density, the stage protocol, column units). No modulus, no
-effect, no case name, no command line: the truth goes to a separate file
-only when asked (``truth=``; ``--truth FILE`` on the command line).
+cell when asked) with measurement noise, and meta.json with what a lab knows
+(geometry at seating, initial porosity, PSD, density, the stage protocol, column
+units). No modulus, no effect, no case name, no command line: the truth goes to a
+separate file only when asked (``truth=``; ``--truth FILE`` on the command line).
 
 Measurement noise (Gaussian, seeded): the standard deviation is ``noise``
 times the full scale of each channel in this test, i.e. noise x the largest
@@ -99,8 +98,8 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     there. known: particle properties the lab states in meta.json
     ("poisson_ratio", "friction"); none by default, so nothing that might be
     calibrated leaks. lateral: the lab measured the lateral stress too (a K0 cell:
-    ``lateral_stress_MPa``); off by default, as in most oedometers. record_command: also write COMMAND.txt (the command shows
-    the truth; off by default). The folder is written as a result folder (see
+    ``lateral_stress_MPa``); off by default, as in most oedometers. record_command:
+    also write COMMAND.txt (the command shows the truth; off by default). The folder is written as a result folder (see
     results.py: refused over files the package did not write, unless ``force``); so is the
     truth file, which never replaces an existing file.
     Returns the folder.
