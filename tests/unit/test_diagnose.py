@@ -30,6 +30,7 @@ from liggghts_oedo.inference.calibrate import (
     LabObjective,
     make_parameter,
 )
+from liggghts_oedo.inference.calibrate.packing import PackingTrial
 from liggghts_oedo.inference.diagnose import (
     E_KEY,
     GRID,
@@ -75,6 +76,7 @@ from liggghts_oedo.inference.diagnose.fit import (
     packs_anew,
 )
 from liggghts_oedo.inference.diagnose.pairs import fit_pair
+from liggghts_oedo.inference.diagnose.strength import friction_guess
 from liggghts_oedo.inference.diagnose.verdict import LEVEL, SIGNATURE_VETO, contradicts
 from liggghts_oedo.inference.diagnose.views import VIEWS
 from liggghts_oedo.lab.compare import compare
@@ -1002,6 +1004,50 @@ def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_
     assert vals == {E_KEY: 25e9, key: 0.25, PACK_KEY: out[1][PACK_KEY]}
     plain = StrengthSearch("rolling_resistance", key, None, None, None, None)
     assert plain.packed(Objective(), batch, log=lambda *a: None) == batch
+
+
+def test_a_rounds_strength_starts_its_packing_friction_where_the_matched_strengths_put_it():
+    """A round's strength between two matched ones starts its packing friction where
+    their frictions, interpolated in strength, put it: one probe, where the baseline's
+    friction (the case's 0.2 here) misses the porosity and takes more."""
+    key = "effects.rolling_resistance.coefficient"
+    case = Case.load(SMALL_CASE).with_effect("rolling_resistance", {"coefficient": 0.1})
+    assert case[PACK_KEY] == 0.2
+
+    def porosity(v):
+        return 0.45 + (0.01 + 0.1 * v[key]) * v[PACK_KEY]
+
+    probes = []
+
+    class Objective:
+        def __init__(self):
+            self.case = case
+
+        def evaluate_many(self, batch, kind=None):
+            probes.extend(batch)
+            return [SimpleNamespace(result=SimpleNamespace(
+                summary={"initial_porosity": porosity(v)}), pack_dir="pack") for v in batch]
+
+    def searched(grid):
+        search = StrengthSearch("rolling_resistance", key, None, None, None, None,
+                                porosity=0.466)
+        if grid:
+            search.packed(Objective(), [{E_KEY: 25e9, key: th} for th in grid],
+                          log=lambda *a: None)
+        probes.clear()
+        [out] = search.packed(Objective(), [{E_KEY: 25e9, key: 0.15}], log=lambda *a: None)
+        assert abs(porosity(out) - 0.466) <= 0.003
+        return len(probes)
+    assert searched([0.0833, 0.25]) == 1
+    assert searched([]) >= 2
+    # beyond the matched strengths the friction is continued along the end segment
+    mu, slope = friction_guess(0.4, {0.1: [PackingTrial(0.8, 0.466, None)],
+                                     0.2: [PackingTrial(0.6, 0.466, None)]}, 0.466)
+    assert mu == pytest.approx(0.3) and slope is None
+    mu, slope = friction_guess(0.1, {0.1: [PackingTrial(0.5, 0.46, None),
+                                           PackingTrial(0.8, 0.475, None)]}, 0.466)
+    assert slope == pytest.approx(0.05) and mu == pytest.approx(0.5 + 0.006 / 0.05)
+    assert friction_guess(0.1, {}, 0.466) == (None, None)
 
 
 def test_a_verdict_scored_in_the_toe_view_says_what_it_leaves_as_measured():

@@ -45,11 +45,15 @@ class PackingSearch:
 def search_packing_friction(objective: LabObjective, target: float, tol: float = 0.003,
                             max_packings: int = 4, first_porosity: float | None = None,
                             bounds=(0.0, 1.5), values: dict | None = None,
+                            start: float | None = None, slope: float | None = None,
                             log=print) -> PackingSearch:
     """Packing friction whose specimen has the lab's initial porosity ``target``.
 
     ``values``: held in every trial (another way of packing the grains, e.g. another
-    insertion cloud); ``first_porosity`` then does not apply.
+    insertion cloud); ``first_porosity`` then does not apply. ``start``: the first
+    friction tried instead of the case's, and ``slope``: the first guess of d porosity / d
+    friction instead of POROSITY_SLOPE, both where earlier searches predict them (another
+    strength of an effect that loosens the pour); neither applies with ``first_porosity``.
 
     Once the target is bracketed, linear interpolation between the two bracketing
     trials nearest it; before that, a step from the trial nearest the target with the
@@ -61,8 +65,10 @@ def search_packing_friction(objective: LabObjective, target: float, tol: float =
     values = dict(values or {})
     base = objective.case.with_values(values) if values else objective.case
     mu0 = base[KEY]
-    if values:
+    if values or start is not None:
         first_porosity = None
+    if start is not None:
+        mu0 = tidy(min(max(start, bounds[0]), bounds[1]))
     trials: list[PackingTrial] = []
     cases: list[Case] = []       # the case of each trial
 
@@ -82,7 +88,7 @@ def search_packing_friction(objective: LabObjective, target: float, tol: float =
     else:
         trial(mu0)
     while min(abs(t.porosity - target) for t in trials) > tol and len(trials) < max_packings:
-        nxt = tidy(min(max(_next_friction(trials, target), bounds[0]), bounds[1]))
+        nxt = tidy(min(max(_next_friction(trials, target, slope), bounds[0]), bounds[1]))
         if any(math.isclose(nxt, t.packing_friction, abs_tol=1e-3) for t in trials):
             break
         trial(nxt)
@@ -92,18 +98,27 @@ def search_packing_friction(objective: LabObjective, target: float, tol: float =
                          Path(best.pack_dir))
 
 
-def _next_friction(trials: list[PackingTrial], target: float) -> float:
-    """Interpolation inside the bracket, else a slope step from the nearest trial."""
+def trial_slope(trials: list[PackingTrial]) -> float | None:
+    """d porosity / d friction fitted over the trials, where their frictions spread over
+    more than 0.05 (None otherwise), kept in POROSITY_SLOPE_RANGE."""
+    mus = np.array([t.packing_friction for t in trials])
+    if len(trials) < 2 or np.ptp(mus) <= 0.05:
+        return None
+    slope = float(np.polyfit(mus, [t.porosity for t in trials], 1)[0])
+    return min(max(slope, POROSITY_SLOPE_RANGE[0]), POROSITY_SLOPE_RANGE[1])
+
+
+def _next_friction(trials: list[PackingTrial], target: float,
+                   first_slope: float | None = None) -> float:
+    """Interpolation inside the bracket, else a slope step from the nearest trial (the
+    trials' slope, else ``first_slope``, else POROSITY_SLOPE)."""
     below = [t for t in trials if t.porosity < target]
     above = [t for t in trials if t.porosity >= target]
     if below and above:
         m1, n1 = max(below, key=lambda t: t.porosity)[:2]
         m2, n2 = min(above, key=lambda t: t.porosity)[:2]
         return m1 + (target - n1) * (m2 - m1) / (n2 - n1) if n2 != n1 else 0.5 * (m1 + m2)
-    slope = POROSITY_SLOPE
-    mus = np.array([t.packing_friction for t in trials])
-    if len(trials) >= 2 and np.ptp(mus) > 0.05:
-        slope = float(np.polyfit(mus, [t.porosity for t in trials], 1)[0])
+    slope = trial_slope(trials) or first_slope or POROSITY_SLOPE
     slope = min(max(slope, POROSITY_SLOPE_RANGE[0]), POROSITY_SLOPE_RANGE[1])
     mu_n, n_n = min(trials, key=lambda t: abs(t.porosity - target))[:2]
     step = (target - n_n) / slope

@@ -47,6 +47,7 @@ from liggghts_oedo.inference.diagnose.candidate import Fit, ViewFit
 from liggghts_oedo.inference.diagnose.features import feature_z, mean_square
 from liggghts_oedo.inference.diagnose.strength import (
     GRID,
+    friction_guess,
     grid_values,
     merged,
     next_strength,
@@ -175,6 +176,7 @@ class StrengthSearch:
         self.name, self.key, self.par, self.features = name, key, par, features
         self.porosity = porosity   # the lab's, matched at each strength (module doc)
         self._friction = {}        # strength -> the packing friction that matches it
+        self._trials = {}          # strength -> its packing-friction search's trials
         self.eff = CATALOGUE[name]
         self.pname = key.rsplit(".", 1)[1]
         self.choose, self.profiles = choose, profiles
@@ -214,23 +216,32 @@ class StrengthSearch:
         if self.porosity is None:
             return batch
         todo = {v[self.key]: v for v in batch if v[self.key] not in self._friction}
+        unit = self.par.to_unit if self.par is not None else float
+        # each strength starts where the strengths matched before predict (friction_guess)
+        matched = {unit(th): trials for th, trials in self._trials.items()}
+        guesses = {th: friction_guess(unit(th), matched, self.porosity) for th in todo}
 
-        def match(vals):
+        def match(th):
+            start, slope = guesses[th]
             try:
-                ps = search_packing_friction(obj, self.porosity, values=vals,
-                                             max_packings=PACKINGS_PER_STRENGTH, log=log)
+                ps = search_packing_friction(obj, self.porosity,
+                                             values={self.key: th, E_KEY: todo[th][E_KEY]},
+                                             max_packings=PACKINGS_PER_STRENGTH, start=start,
+                                             slope=slope, log=log)
+                self._trials[th] = ps.trials
                 return ps.value
             except Exception as exc:    # a packing that fails: the baseline's friction
-                log(f"    {self.name}: no packing friction matched at {vals}: "
-                    f"{str(exc).splitlines()[0]}")
+                log(f"    {self.name}: no packing friction matched at {self.pname} "
+                    f"{quantity(self.key, th)}: {str(exc).splitlines()[0]}")
                 return None
         if todo:
             log(f"    {self.name}: the packing friction matched to the lab's initial porosity "
                 f"{self.porosity:.4f} at " + ", ".join(
-                    f"{self.pname} {quantity(self.key, th)}" for th in todo))
+                    f"{self.pname} {quantity(self.key, th)}"
+                    + (f" (from {guesses[th][0]:.4g})" if guesses[th][0] is not None else "")
+                    for th in todo))
             with ThreadPoolExecutor(max_workers=len(todo)) as pool:
-                self._friction.update(zip(todo, pool.map(
-                    match, [{self.key: th, E_KEY: v[E_KEY]} for th, v in todo.items()])))
+                self._friction.update(zip(todo, pool.map(match, list(todo))))
         return [{**v, PACK_KEY: self._friction[v[self.key]]}
                 if self._friction.get(v[self.key]) is not None else v for v in batch]
 

@@ -9,6 +9,7 @@ import numpy as np
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.effects import CATALOGUE
 from liggghts_oedo.inference.calibrate import make_parameter, tidy
+from liggghts_oedo.inference.calibrate.packing import MAX_FRICTION_STEP, trial_slope
 from liggghts_oedo.inference.diagnose.views import PROFILE_LOCAL
 from liggghts_oedo.lab.format import STRAIN, STRESS, LabTest
 
@@ -114,6 +115,43 @@ def next_strength(rows, weight: float, spacing: float, min_move: float = 0.05,
     if min_gain > 0 and math.sqrt(at_runs) - math.sqrt(float(np.min(y))) <= min_gain:
         return []
     return [(u, float(best[nearest][1]))]
+
+
+def friction_guess(u: float, matched: dict, target: float) -> tuple[float | None, float | None]:
+    """(the first packing friction to try at unit strength ``u``, the first guess of
+    d porosity / d friction there) from the strengths already matched, ``matched``: unit
+    strength -> its search's trials (:class:`.calibrate.packing.PackingTrial`); (None,
+    None) with none.
+
+    Each matched strength's friction for the ``target`` porosity is its trial nearest the
+    target, moved along its trials' slope where they have one; friction and slope are
+    interpolated linearly in strength, continued along the end segments, the friction no
+    further than MAX_FRICTION_STEP from the nearest strength's: the friction that gives a
+    porosity changes steadily with the strength of an effect that loosens the pour, so a
+    round's strength between two matched ones starts near its answer instead of at the
+    baseline's friction."""
+    if not matched:
+        return None, None
+    us, mus, sus, slopes = [], [], [], []
+    for v in sorted(matched):
+        trials = matched[v]
+        if not trials:
+            continue
+        near = min(trials, key=lambda t: abs(t.porosity - target))
+        s = trial_slope(trials)
+        step = 0.0 if s is None else (target - near.porosity) / s
+        us.append(v)
+        mus.append(near.packing_friction + max(-MAX_FRICTION_STEP, min(MAX_FRICTION_STEP, step)))
+        if s is not None:
+            sus.append(v)
+            slopes.append(s)
+    if not us:
+        return None, None
+    mu = float(_extrapolated(u, us, mus))
+    nearest = mus[int(np.argmin(np.abs(np.asarray(us) - u)))]
+    mu = min(max(mu, nearest - MAX_FRICTION_STEP), nearest + MAX_FRICTION_STEP)
+    slope = float(_extrapolated(u, sus, slopes)) if sus else None
+    return mu, slope
 
 
 def merged(pairs, within: float = 0.05, local: float = PROFILE_LOCAL) -> list:
