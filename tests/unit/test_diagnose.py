@@ -967,33 +967,41 @@ def test_a_signature_vetoes_a_candidate_only_beyond_noise():
     assert pre.signature_z({}) == 0.0
 
 
+ROLLING_KEY = "effects.rolling_resistance.coefficient"
+
+
+def rolling_porosity(v):
+    """A pour that rolling resistance loosens the more, the higher its packing friction."""
+    return 0.45 + (0.01 + 0.1 * v[ROLLING_KEY]) * v[PACK_KEY]
+
+
+class PorosityProbes:
+    """The probes a packing-friction search asks for, each with rolling_porosity, and
+    the values asked (``probes``)."""
+
+    def __init__(self):
+        self.case = Case.load(SMALL_CASE).with_effect("rolling_resistance", {"coefficient": 0.1})
+        self.probes = []
+
+    def evaluate_many(self, batch, kind=None):
+        self.probes.extend(batch)
+        return [SimpleNamespace(result=SimpleNamespace(
+            summary={"initial_porosity": rolling_porosity(v)}), pack_dir="pack") for v in batch]
+
+
 def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_strength():
     """Rolling resistance loosens a pack the more, the higher the packing friction: each
     strength gets the friction that gives the lab's porosity with it on (found once a
     strength, the moduli sharing it), and its fitted run carries that friction."""
-    key = "effects.rolling_resistance.coefficient"
-    case = Case.load(SMALL_CASE).with_effect("rolling_resistance", {"coefficient": 0.1})
-
-    def porosity(v):
-        return 0.45 + (0.01 + 0.1 * v[key]) * v[PACK_KEY]
-
-    probes = []
-
-    class Objective:       # the probes a packing-friction search asks for
-        def __init__(self):
-            self.case = case
-
-        def evaluate_many(self, batch, kind=None):
-            probes.extend(batch)
-            return [SimpleNamespace(result=SimpleNamespace(
-                summary={"initial_porosity": porosity(v)}), pack_dir="pack") for v in batch]
-
+    key, porosity = ROLLING_KEY, rolling_porosity
+    obj = PorosityProbes()
+    case = obj.case
     batch = [{E_KEY: 25e9, key: 0.0833}, {E_KEY: 25e9, key: 0.25}, {E_KEY: 30e9, key: 0.25}]
     search = StrengthSearch("rolling_resistance", key, None, None, None, None, porosity=0.466)
-    out = search.packed(Objective(), batch, log=lambda *a: None)
+    out = search.packed(obj, batch, log=lambda *a: None)
     assert [abs(porosity(v) - 0.466) <= 0.003 for v in out] == [True] * 3
     assert out[1][PACK_KEY] == out[2][PACK_KEY] < out[0][PACK_KEY]
-    assert {v[key] for v in probes} == {0.0833, 0.25}
+    assert {v[key] for v in obj.probes} == {0.0833, 0.25}
     assert [{k: v[k] for k in (E_KEY, key)} for v in out] == batch
     # its fit's run is found again at its friction; without a porosity nothing changes
     vf = ViewFit({E_KEY: 27e9, key: 0.25, PACK_KEY: out[1][PACK_KEY]}, run_modulus=25e9)
@@ -1003,41 +1011,26 @@ def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_
     _, vals = fitted_run("rolling_resistance", vf, case, lab, runner)
     assert vals == {E_KEY: 25e9, key: 0.25, PACK_KEY: out[1][PACK_KEY]}
     plain = StrengthSearch("rolling_resistance", key, None, None, None, None)
-    assert plain.packed(Objective(), batch, log=lambda *a: None) == batch
+    assert plain.packed(obj, batch, log=lambda *a: None) == batch
 
 
 def test_a_rounds_strength_starts_its_packing_friction_where_the_matched_strengths_put_it():
     """A round's strength between two matched ones starts its packing friction where
     their frictions, interpolated in strength, put it: one probe, where the baseline's
     friction (the case's 0.2 here) misses the porosity and takes more."""
-    key = "effects.rolling_resistance.coefficient"
-    case = Case.load(SMALL_CASE).with_effect("rolling_resistance", {"coefficient": 0.1})
-    assert case[PACK_KEY] == 0.2
-
-    def porosity(v):
-        return 0.45 + (0.01 + 0.1 * v[key]) * v[PACK_KEY]
-
-    probes = []
-
-    class Objective:
-        def __init__(self):
-            self.case = case
-
-        def evaluate_many(self, batch, kind=None):
-            probes.extend(batch)
-            return [SimpleNamespace(result=SimpleNamespace(
-                summary={"initial_porosity": porosity(v)}), pack_dir="pack") for v in batch]
+    key = ROLLING_KEY
+    assert PorosityProbes().case[PACK_KEY] == 0.2
 
     def searched(grid):
         search = StrengthSearch("rolling_resistance", key, None, None, None, None,
                                 porosity=0.466)
+        obj = PorosityProbes()
         if grid:
-            search.packed(Objective(), [{E_KEY: 25e9, key: th} for th in grid],
-                          log=lambda *a: None)
-        probes.clear()
-        [out] = search.packed(Objective(), [{E_KEY: 25e9, key: 0.15}], log=lambda *a: None)
-        assert abs(porosity(out) - 0.466) <= 0.003
-        return len(probes)
+            search.packed(obj, [{E_KEY: 25e9, key: th} for th in grid], log=lambda *a: None)
+        obj.probes.clear()
+        [out] = search.packed(obj, [{E_KEY: 25e9, key: 0.15}], log=lambda *a: None)
+        assert abs(rolling_porosity(out) - 0.466) <= 0.003
+        return len(obj.probes)
     assert searched([0.0833, 0.25]) == 1
     assert searched([]) >= 2
     # beyond the matched strengths the friction is continued along the end segment
