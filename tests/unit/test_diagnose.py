@@ -1045,8 +1045,9 @@ def test_a_rounds_strength_starts_its_packing_friction_where_the_matched_strengt
 
 def test_a_verdict_scored_in_the_toe_view_says_what_it_leaves_as_measured():
     """Named in the toe view (2.09 -> 1.74 %), the fit leaves 11.60 % as measured against
-    a floor of 1.28 %: the words say 9.1 floors, and that what it explains is in what the
-    toe view maps away; a fit within the floor as measured gets no such words."""
+    a floor of 1.28 %: the words say 9.1 floors, and that what it leaves is in the seating
+    toe, which the toe view maps away; a fit within the floor as measured gets no such
+    words."""
     def lines(measured_after):
         c = Candidate("particle_crushing", Fit(0.1156, measured_after), Evidence(),
                       Judgement(-18.1, True, "", "toe",
@@ -1057,6 +1058,6 @@ def test_a_verdict_scored_in_the_toe_view_says_what_it_leaves_as_measured():
                          0, 0, 0.0).verdict_lines()
     [words] = [x for x in lines(0.1160) if "as measured" in x]
     assert "11.56% -> 11.60%; it leaves 9.1 x the floor of 1.28% there" in words
-    assert "maps away" in words
+    assert "what it leaves is in the seating toe" in words and "maps away" in words
     [words] = [x for x in lines(0.0200) if "as measured" in x]
     assert "floor" not in words

@@ -110,7 +110,8 @@ class Diagnosis:
         if best.view != "measured" and m:
             f = self.noise.get("views", {}).get("measured", {}).get("floor")
             far = (f"; it leaves {m[1] / f:.1f} x the floor of {f:.2%} there: what it "
-                   "explains is in what the toe view maps away") if f and \
+                   "leaves is in the seating toe, which the toe view maps away and this "
+                   "effect does not explain") if f and \
                 not within_floor(m[1], f) else ""
             lines.append(f"  as measured (toe not mapped): {m[0]:.2%} -> {m[1]:.2%}{far}")
         kin = [c for c in self.ranking if c.effect != best.effect and PAIR not in c.effect
