@@ -83,7 +83,10 @@ STRENGTHS = {
     "wall_friction": ({"friction": 0.15}, {"friction": 0.4}),
     "apparatus_compliance": ({"modulus": "1 GPa"}, {"modulus": "300 MPa"}),
     "contact_plasticity": ({"plasticity_ratio": 0.2}, {"plasticity_ratio": 0.5}),
-    "particle_crushing": ({"strength": "30 MPa"}, {"strength": "15 MPa"}),
+    # on the small case loaded to 10 MPa 30 MPa already misses the baseline by 19 %, and 15
+    # MPa collapses past the strain limit: 45 MPa (Weibull m 5: (30 / 45)^5 = 0.13 of the
+    # breakage odds) is the weak one
+    "particle_crushing": ({"strength": "45 MPa"}, {"strength": "30 MPa"}),
     "rolling_resistance": ({"coefficient": 0.1}, {"coefficient": 0.3}),
     # gaps at the ends of a grain-scale roughness: strong is 1 % of the height, 0.08 d50 on
     # the small case (2e-3 lay within the noise: its effect-free twin fitted it)
