@@ -997,7 +997,8 @@ def test_a_candidate_that_acts_on_the_packing_matches_the_labs_porosity_at_each_
     obj = PorosityProbes()
     case = obj.case
     batch = [{E_KEY: 25e9, key: 0.0833}, {E_KEY: 25e9, key: 0.25}, {E_KEY: 30e9, key: 0.25}]
-    search = StrengthSearch("rolling_resistance", key, None, None, None, None, porosity=0.466)
+    search = StrengthSearch("rolling_resistance", key, make_parameter(case, key), None, None,
+                            None, porosity=0.466)
     out = search.packed(obj, batch, log=lambda *a: None)
     assert [abs(porosity(v) - 0.466) <= 0.003 for v in out] == [True] * 3
     assert out[1][PACK_KEY] == out[2][PACK_KEY] < out[0][PACK_KEY]
@@ -1022,9 +1023,9 @@ def test_a_rounds_strength_starts_its_packing_friction_where_the_matched_strengt
     assert PorosityProbes().case[PACK_KEY] == 0.2
 
     def searched(grid):
-        search = StrengthSearch("rolling_resistance", key, None, None, None, None,
-                                porosity=0.466)
         obj = PorosityProbes()
+        search = StrengthSearch("rolling_resistance", key, make_parameter(obj.case, key), None,
+                                None, None, porosity=0.466)
         if grid:
             search.packed(obj, [{E_KEY: 25e9, key: th} for th in grid], log=lambda *a: None)
         obj.probes.clear()

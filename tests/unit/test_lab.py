@@ -16,6 +16,7 @@ import pytest
 from helpers import SMALL_CASE
 from helpers.labs import META, protocol_curve, write_lab
 
+import liggghts_oedo.cli.lab as cli_lab
 from liggghts_oedo.case.schema import Case
 from liggghts_oedo.cli.main import main
 from liggghts_oedo.core.errors import LabDataError
@@ -355,7 +356,6 @@ def test_a_synthetic_k0_cell_reads_the_lateral_stress_on_its_own_gauge(tmp_path)
 
 def test_synth_lateral_reaches_the_lab_writer(monkeypatch, tmp_path, capsys):
     """`synth --lateral` asks synth for the K0 cell's channel; without it, none."""
-    import liggghts_oedo.cli.lab as cli_lab
     asked = []
 
     def fake_synth(case, out, **kw):

@@ -99,9 +99,9 @@ def synth(case: Case, out_dir, noise: float = 0.004, seed: int = 1, *, store=Non
     ("poisson_ratio", "friction"); none by default, so nothing that might be
     calibrated leaks. lateral: the lab measured the lateral stress too (a K0 cell:
     ``lateral_stress_MPa``); off by default, as in most oedometers. record_command:
-    also write COMMAND.txt (the command shows the truth; off by default). The folder is written as a result folder (see
-    results.py: refused over files the package did not write, unless ``force``); so is the
-    truth file, which never replaces an existing file.
+    also write COMMAND.txt (the command shows the truth; off by default). The folder is
+    written as a result folder (see results.py: refused over files the package did not
+    write, unless ``force``); so is the truth file, which never replaces an existing file.
     Returns the folder.
     """
     if not 0 <= noise < 0.2:

@@ -53,7 +53,8 @@ def search_packing_friction(objective: LabObjective, target: float, tol: float =
     insertion cloud); ``first_porosity`` then does not apply. ``start``: the first
     friction tried instead of the case's, and ``slope``: the first guess of d porosity / d
     friction instead of POROSITY_SLOPE, both where earlier searches predict them (another
-    strength of an effect that loosens the pour); neither applies with ``first_porosity``.
+    strength of an effect that loosens the pour); ``first_porosity``, the porosity at the
+    case's friction, does not apply with ``start``.
 
     Once the target is bracketed, linear interpolation between the two bracketing
     trials nearest it; before that, a step from the trial nearest the target with the

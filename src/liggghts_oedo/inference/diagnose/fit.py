@@ -216,7 +216,7 @@ class StrengthSearch:
         if self.porosity is None:
             return batch
         todo = {v[self.key]: v for v in batch if v[self.key] not in self._friction}
-        unit = self.par.to_unit if self.par is not None else float
+        unit = self.par.to_unit
         # each strength starts where the strengths matched before predict (friction_guess)
         matched = {unit(th): trials for th, trials in self._trials.items()}
         guesses = {th: friction_guess(unit(th), matched, self.porosity) for th in todo}

@@ -130,8 +130,6 @@ def friction_guess(u: float, matched: dict, target: float) -> tuple[float | None
     porosity changes steadily with the strength of an effect that loosens the pour, so a
     round's strength between two matched ones starts near its answer instead of at the
     baseline's friction."""
-    if not matched:
-        return None, None
     us, mus, sus, slopes = [], [], [], []
     for v in sorted(matched):
         trials = matched[v]
